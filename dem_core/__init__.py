@@ -1,0 +1,46 @@
+"""dem_core: a compact Hertz–Mindlin DEM engine for spheres, in Numba."""
+
+from .contact import CohesionModel, RollingModel
+from .errors import (
+    ConfigError,
+    NeighborOverflowError,
+    SimulationDivergedError,
+    SimulationError,
+    TimeStepError,
+)
+from .insertion import BoxRegion, CylinderRegion, insert_random, poured_fill
+from .materials import Interaction, Material, pair_table
+from .simulation import ContactModel, EnergyReport, Particles, Periodic, Shake, Simulation
+from .timestep import TimestepPolicy, hertz_contact_time, rayleigh_time
+from .walls import Cylinder, Motion, Plane, WallKind
+
+__all__ = [
+    "BoxRegion",
+    "CohesionModel",
+    "ConfigError",
+    "ContactModel",
+    "Cylinder",
+    "CylinderRegion",
+    "EnergyReport",
+    "Interaction",
+    "Material",
+    "Motion",
+    "NeighborOverflowError",
+    "Particles",
+    "Periodic",
+    "Plane",
+    "RollingModel",
+    "Shake",
+    "SimulationDivergedError",
+    "SimulationError",
+    "Simulation",
+    "TimeStepError",
+    "TimestepPolicy",
+    "WallKind",
+    "hertz_contact_time",
+    "insert_random",
+    "pair_table",
+    "poured_fill",
+    "rayleigh_time",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,310 @@
+"""Loop kernels: particle–particle and particle–wall contact forces, stored energy.
+
+Forces are scattered serially into ``force``/``torque`` in pair order, so a run is
+bit-reproducible. Dissipated energy is accumulated into ``diss``:
+``diss[0]`` normal damping, ``diss[1]`` tangential damping, ``diss[2]`` sliding,
+``diss[3]`` rolling, ``diss[4]`` spring release (see ``contact.hertz_mindlin``)
+[J]; the work done by each wall on the particles is added to
+``wall_work`` [J].
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._jit import njit
+from .contact import (
+    contact_stored_energy,
+    hertz_mindlin,
+    sjkr_area_sphere,
+    sjkr_area_wall,
+    sjkr_energy_sphere,
+    sjkr_energy_wall,
+)
+from .walls import wall_distance, wall_velocity
+
+# status bits (see errors.Status)
+_OVERLAP_TOO_LARGE = 8
+
+
+@njit
+def _min_image(dx, dy, dz, periodic_axis, period_len):
+    if periodic_axis == 0:
+        dx -= period_len * math.floor(dx / period_len + 0.5)
+    elif periodic_axis == 1:
+        dy -= period_len * math.floor(dy / period_len + 0.5)
+    elif periodic_axis == 2:
+        dz -= period_len * math.floor(dz / period_len + 0.5)
+    return dx, dy, dz
+
+
+@njit
+def pair_forces(
+    pos,
+    vel,
+    omega,
+    radius,
+    mass,
+    mat_id,
+    pair_i,
+    pair_j,
+    n_pairs,
+    hist,
+    pp,
+    rolling_model,
+    cohesion_model,
+    tangential_damping,
+    periodic_axis,
+    period_len,
+    overlap_limit,
+    dt,
+    force,
+    torque,
+    diss,
+):
+    """Add all particle–particle contact forces (out: force, torque, hist, diss).
+
+    Returns
+    -------
+    (status, particle) : (int, int)
+        ``status`` has the OVERLAP_TOO_LARGE bit set when an overlap exceeds
+        ``overlap_limit`` times the smaller radius, ``particle`` is then its index.
+    """
+    status = 0
+    bad = -1
+    d_nd = 0.0
+    d_td = 0.0
+    d_sl = 0.0
+    d_rl = 0.0
+    d_rel = 0.0
+    for k in range(n_pairs):
+        i = pair_i[k]
+        j = pair_j[k]
+        dx, dy, dz = _min_image(
+            pos[i, 0] - pos[j, 0],
+            pos[i, 1] - pos[j, 1],
+            pos[i, 2] - pos[j, 2],
+            periodic_axis,
+            period_len,
+        )
+        r2 = dx * dx + dy * dy + dz * dz
+        ri = radius[i]
+        rj = radius[j]
+        rs = ri + rj
+        if r2 >= rs * rs:
+            if hist[k, 6] != 0.0 or hist[k, 7] != 0.0 or hist[k, 0] != 0.0:
+                d_rel += hist[k, 6] + hist[k, 7]
+                for c in range(8):
+                    hist[k, c] = 0.0
+            continue
+        r = math.sqrt(r2)
+        inv_r = 1.0 / r
+        nx = dx * inv_r
+        ny = dy * inv_r
+        nz = dz * inv_r
+        delta = rs - r
+        if delta > overlap_limit * min(ri, rj):
+            status |= _OVERLAP_TOO_LARGE
+            bad = i
+        mi = mass[i]
+        mj = mass[j]
+        R_eff = ri * rj / rs
+        m_eff = mi * mj / (mi + mj)
+        ci = ri - 0.5 * delta
+        cj = rj - 0.5 * delta
+        sx = ci * omega[i, 0] + cj * omega[j, 0]
+        sy = ci * omega[i, 1] + cj * omega[j, 1]
+        sz = ci * omega[i, 2] + cj * omega[j, 2]
+        vx = vel[i, 0] - vel[j, 0] - (sy * nz - sz * ny)
+        vy = vel[i, 1] - vel[j, 1] - (sz * nx - sx * nz)
+        vz = vel[i, 2] - vel[j, 2] - (sx * ny - sy * nx)
+        wx = omega[i, 0] - omega[j, 0]
+        wy = omega[i, 1] - omega[j, 1]
+        wz = omega[i, 2] - omega[j, 2]
+        inv_I_sum = 2.5 / (mi * ri * ri) + 2.5 / (mj * rj * rj)
+        area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
+        (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
+            delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, R_eff, m_eff, inv_I_sum,
+            pp[mat_id[i], mat_id[j]], area, hist, k, rolling_model, tangential_damping, dt,
+        )  # fmt: skip
+        d_nd += e_nd
+        d_td += e_td
+        d_sl += e_sl
+        d_rl += e_rl
+        d_rel += e_rel
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
+        force[j, 0] -= fx
+        force[j, 1] -= fy
+        force[j, 2] -= fz
+        # torque of the tangential force: -c (n × F_t) on both spheres
+        cx = ny * ftz - nz * fty
+        cy = nz * ftx - nx * ftz
+        cz = nx * fty - ny * ftx
+        torque[i, 0] += mx - ci * cx
+        torque[i, 1] += my - ci * cy
+        torque[i, 2] += mz - ci * cz
+        torque[j, 0] += -mx - cj * cx
+        torque[j, 1] += -my - cj * cy
+        torque[j, 2] += -mz - cj * cz
+    diss[0] += d_nd
+    diss[1] += d_td
+    diss[2] += d_sl
+    diss[3] += d_rl
+    diss[4] += d_rel
+    return status, bad
+
+
+@njit
+def wall_forces(
+    pos,
+    vel,
+    omega,
+    radius,
+    mass,
+    mat_id,
+    wall_kind,
+    wall_geom,
+    wall_frame,
+    wall_mat,
+    wall_hist,
+    pp,
+    rolling_model,
+    cohesion_model,
+    tangential_damping,
+    overlap_limit,
+    dt,
+    force,
+    torque,
+    diss,
+    wall_work,
+):
+    """Add all particle–wall contact forces (out: force, torque, wall_hist, diss, wall_work).
+
+    ``wall_hist`` has shape (N * W, 8): row ``i * W + w`` is the history of
+    particle ``i`` against wall ``w``. Rolling friction uses ``ω_i - ω_wall``.
+    """
+    n = pos.shape[0]
+    n_walls = wall_kind.shape[0]
+    status = 0
+    bad = -1
+    d_nd = 0.0
+    d_td = 0.0
+    d_sl = 0.0
+    d_rl = 0.0
+    d_rel = 0.0
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        ri = radius[i]
+        for w in range(n_walls):
+            d, nx, ny, nz, inside = wall_distance(wall_kind, wall_geom, wall_frame, w, xi, yi, zi)
+            k = i * n_walls + w
+            delta = ri - d
+            if not inside or delta <= 0.0 or d <= -ri:
+                if wall_hist[k, 6] != 0.0 or wall_hist[k, 7] != 0.0 or wall_hist[k, 0] != 0.0:
+                    d_rel += wall_hist[k, 6] + wall_hist[k, 7]
+                    for c in range(8):
+                        wall_hist[k, c] = 0.0
+                continue
+            if delta > overlap_limit * ri:
+                status |= _OVERLAP_TOO_LARGE
+                bad = i
+            c_arm = ri - 0.5 * delta
+            px = xi - c_arm * nx
+            py = yi - c_arm * ny
+            pz = zi - c_arm * nz
+            uwx, uwy, uwz = wall_velocity(wall_frame, w, px, py, pz)
+            ox = omega[i, 0]
+            oy = omega[i, 1]
+            oz = omega[i, 2]
+            vx = vel[i, 0] - c_arm * (oy * nz - oz * ny) - uwx
+            vy = vel[i, 1] - c_arm * (oz * nx - ox * nz) - uwy
+            vz = vel[i, 2] - c_arm * (ox * ny - oy * nx) - uwz
+            swx = wall_frame[w, 12]
+            swy = wall_frame[w, 13]
+            swz = wall_frame[w, 14]
+            mi = mass[i]
+            area = sjkr_area_wall(d, ri) if cohesion_model == 1 else 0.0
+            (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
+                delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ri, mi,
+                2.5 / (mi * ri * ri), pp[mat_id[i], wall_mat[w]], area, wall_hist, k,
+                rolling_model, tangential_damping, dt,
+            )  # fmt: skip
+            d_nd += e_nd
+            d_td += e_td
+            d_sl += e_sl
+            d_rl += e_rl
+            d_rel += e_rel
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[i, 2] += fz
+            torque[i, 0] += mx - c_arm * (ny * ftz - nz * fty)
+            torque[i, 1] += my - c_arm * (nz * ftx - nx * ftz)
+            torque[i, 2] += mz - c_arm * (nx * fty - ny * ftx)
+            wall_work[w] += (fx * uwx + fy * uwy + fz * uwz + mx * swx + my * swy + mz * swz) * dt
+    diss[0] += d_nd
+    diss[1] += d_td
+    diss[2] += d_sl
+    diss[3] += d_rl
+    diss[4] += d_rel
+    return status, bad
+
+
+@njit
+def stored_energy(
+    pos,
+    radius,
+    mat_id,
+    pair_i,
+    pair_j,
+    n_pairs,
+    hist,
+    wall_kind,
+    wall_geom,
+    wall_frame,
+    wall_mat,
+    wall_hist,
+    pp,
+    rolling_model,
+    cohesion_model,
+    periodic_axis,
+    period_len,
+):
+    """Return (elastic, cohesive) energy [J] stored in all contacts."""
+    u_el = 0.0
+    u_coh = 0.0
+    for k in range(n_pairs):
+        i = pair_i[k]
+        j = pair_j[k]
+        dx, dy, dz = _min_image(
+            pos[i, 0] - pos[j, 0],
+            pos[i, 1] - pos[j, 1],
+            pos[i, 2] - pos[j, 2],
+            periodic_axis,
+            period_len,
+        )
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        rs = radius[i] + radius[j]
+        if r >= rs:
+            continue
+        p = pp[mat_id[i], mat_id[j]]
+        u_el += contact_stored_energy(rs - r, radius[i] * radius[j] / rs, p, hist, k, rolling_model)
+        if cohesion_model == 1 and p[5] > 0.0:
+            u_coh += sjkr_energy_sphere(r, radius[i], radius[j], p[5])
+    n_walls = wall_kind.shape[0]
+    for i in range(pos.shape[0]):
+        for w in range(n_walls):
+            d, nx, ny, nz, inside = wall_distance(
+                wall_kind, wall_geom, wall_frame, w, pos[i, 0], pos[i, 1], pos[i, 2]
+            )
+            ri = radius[i]
+            if not inside or d >= ri or d <= -ri:
+                continue
+            p = pp[mat_id[i], wall_mat[w]]
+            u_el += contact_stored_energy(ri - d, ri, p, wall_hist, i * n_walls + w, rolling_model)
+            if cohesion_model == 1 and p[5] > 0.0:
+                u_coh += sjkr_energy_wall(d, ri, p[5])
+    return u_el, u_coh

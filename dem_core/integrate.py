@@ -1,0 +1,203 @@
+"""The step loop: velocity Verlet with rotation, neighbour rebuilds, force phases.
+
+``run_chunk`` advances the state by up to ``n_steps`` steps entirely inside
+compiled code and returns a small status tuple; the Python driver in
+``simulation.py`` handles buffer growth, progress and errors.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._jit import njit
+from .forces import pair_forces, wall_forces
+from .neighbors import build_pairs, merge_history
+from .walls import wall_frames
+
+_PAIR_OVERFLOW = 1
+_NONFINITE = 2
+_ESCAPED = 4
+
+
+@njit
+def body_acceleration(t, gravity, shake_acc, shake_omega):
+    """Uniform body acceleration [m/s²] at time t: gravity plus a sinusoidal frame shake."""
+    s = math.sin(shake_omega * t)
+    return (
+        gravity[0] + shake_acc[0] * s,
+        gravity[1] + shake_acc[1] * s,
+        gravity[2] + shake_acc[2] * s,
+    )
+
+
+@njit
+def compute_forces(
+    t, dt, pos, vel, omega, radius, mass, mat_id, gravity, shake_acc, shake_omega,
+    pair_i, pair_j, n_pairs, hist,
+    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_hist,
+    pp, rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
+    overlap_limit, force, torque, diss, wall_work,
+):  # fmt: skip
+    """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...)."""
+    n = pos.shape[0]
+    ax, ay, az = body_acceleration(t, gravity, shake_acc, shake_omega)
+    for i in range(n):
+        m = mass[i]
+        force[i, 0] = m * ax
+        force[i, 1] = m * ay
+        force[i, 2] = m * az
+        torque[i, 0] = 0.0
+        torque[i, 1] = 0.0
+        torque[i, 2] = 0.0
+    wall_frames(t, wall_geom, wall_motion, wall_frame)
+    st1, bad1 = pair_forces(
+        pos, vel, omega, radius, mass, mat_id, pair_i, pair_j, n_pairs, hist, pp,
+        rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
+        overlap_limit, dt, force, torque, diss,
+    )  # fmt: skip
+    st2, bad2 = wall_forces(
+        pos, vel, omega, radius, mass, mat_id, wall_kind, wall_geom, wall_frame,
+        wall_mat, wall_hist, pp, rolling_model, cohesion_model, tangential_damping,
+        overlap_limit, dt, force, torque, diss, wall_work,
+    )  # fmt: skip
+    if st1 != 0:
+        return st1, bad1
+    return st2, bad2
+
+
+@njit
+def rebuild(
+    pos, radius, level, level_cell, skin, periodic_axis, period_lo, period_len,
+    meta, cell_of, cell_start, cell_sorted, pos_build,
+    pair_i, pair_j, n_pairs, hist, pair_i2, pair_j2, hist2,
+):  # fmt: skip
+    """Wrap periodic coordinates, rebuild the pair list and carry history over.
+
+    Returns the new number of pairs; a value larger than the capacity means the
+    buffers must grow (the old list and history are then left untouched).
+    """
+    n = pos.shape[0]
+    if periodic_axis >= 0:
+        for i in range(n):
+            x = pos[i, periodic_axis]
+            pos[i, periodic_axis] = x - period_len * math.floor((x - period_lo) / period_len)
+    n_new = build_pairs(
+        pos, radius, level, level_cell, skin, periodic_axis, period_lo, period_len,
+        meta, cell_of, cell_start, cell_sorted, pair_i2, pair_j2,
+    )  # fmt: skip
+    if n_new > pair_i2.shape[0]:
+        return n_new
+    merge_history(n, pair_i, pair_j, n_pairs, hist, pair_i2, pair_j2, n_new, hist2)
+    for k in range(n_new):
+        pair_i[k] = pair_i2[k]
+        pair_j[k] = pair_j2[k]
+        for c in range(hist.shape[1]):
+            hist[k, c] = hist2[k, c]
+    for i in range(n):
+        pos_build[i, 0] = pos[i, 0]
+        pos_build[i, 1] = pos[i, 1]
+        pos_build[i, 2] = pos[i, 2]
+    return n_new
+
+
+@njit
+def run_chunk(
+    n_steps, t0, dt, resume_after_drift,
+    pos, vel, omega, force, torque, radius, mass, inv_mass, inv_inertia, mat_id,
+    gravity, shake_acc, shake_omega, domain_lo, domain_hi,
+    level, level_cell, skin, periodic_axis, period_lo, period_len,
+    meta, cell_of, cell_start, cell_sorted, pos_build,
+    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
+    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_hist,
+    pp, rolling_model, cohesion_model, tangential_damping, overlap_limit,
+    diss, wall_work,
+):  # fmt: skip
+    """Advance up to ``n_steps`` velocity-Verlet steps from time ``t0``.
+
+    ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
+    ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
+    after an overflow. ``diss[5]`` accumulates the work of the body force [J].
+
+    Returns
+    -------
+    (status, steps_done, particle) : (int, int, int)
+        ``status`` is 0 when all steps were done. On PAIR_OVERFLOW the step
+        ``steps_done`` has been drifted but not finished: grow the buffers and call
+        again with ``resume_after_drift=True``. Other bits mean divergence at
+        particle ``particle``.
+    """
+    n = pos.shape[0]
+    half = 0.5 * dt
+    half_skin2 = 0.25 * skin * skin
+    for s in range(n_steps):
+        t_start = t0 + s * dt
+        need_rebuild = True
+        if not (s == 0 and resume_after_drift):
+            ax, ay, az = body_acceleration(t_start + half, gravity, shake_acc, shake_omega)
+            w_body = 0.0
+            max_d2 = 0.0
+            for i in range(n):
+                im = inv_mass[i]
+                ii = inv_inertia[i]
+                vx = vel[i, 0] + half * force[i, 0] * im
+                vy = vel[i, 1] + half * force[i, 1] * im
+                vz = vel[i, 2] + half * force[i, 2] * im
+                vel[i, 0] = vx
+                vel[i, 1] = vy
+                vel[i, 2] = vz
+                omega[i, 0] += half * torque[i, 0] * ii
+                omega[i, 1] += half * torque[i, 1] * ii
+                omega[i, 2] += half * torque[i, 2] * ii
+                x = pos[i, 0] + dt * vx
+                y = pos[i, 1] + dt * vy
+                z = pos[i, 2] + dt * vz
+                pos[i, 0] = x
+                pos[i, 1] = y
+                pos[i, 2] = z
+                w_body += mass[i] * (ax * vx + ay * vy + az * vz) * dt
+                ex = x - pos_build[i, 0]
+                ey = y - pos_build[i, 1]
+                ez = z - pos_build[i, 2]
+                d2 = ex * ex + ey * ey + ez * ez
+                if d2 > max_d2:
+                    max_d2 = d2
+                if not d2 < math.inf:  # NaN or infinite
+                    return _NONFINITE, s, i
+                if (
+                    x < domain_lo[0] or x > domain_hi[0]
+                    or y < domain_lo[1] or y > domain_hi[1]
+                    or z < domain_lo[2] or z > domain_hi[2]
+                ):  # fmt: skip
+                    return _ESCAPED, s, i
+            diss[5] += w_body
+            need_rebuild = max_d2 > half_skin2
+        if need_rebuild:
+            n_new = rebuild(
+                pos, radius, level, level_cell, skin, periodic_axis, period_lo,
+                period_len, meta, cell_of, cell_start, cell_sorted, pos_build,
+                pair_i, pair_j, counts[0], hist, pair_i2, pair_j2, hist2,
+            )  # fmt: skip
+            if n_new > pair_i2.shape[0]:
+                counts[2] = n_new
+                return _PAIR_OVERFLOW, s, -1
+            counts[0] = n_new
+            counts[1] += 1
+        status, bad = compute_forces(
+            t_start + dt, dt, pos, vel, omega, radius, mass, mat_id, gravity, shake_acc,
+            shake_omega, pair_i, pair_j, counts[0], hist, wall_kind, wall_geom,
+            wall_motion, wall_frame, wall_mat, wall_hist, pp, rolling_model,
+            cohesion_model, tangential_damping, periodic_axis, period_len,
+            overlap_limit, force, torque, diss, wall_work,
+        )  # fmt: skip
+        if status != 0:
+            return status, s, bad
+        for i in range(n):
+            im = inv_mass[i]
+            ii = inv_inertia[i]
+            vel[i, 0] += half * force[i, 0] * im
+            vel[i, 1] += half * force[i, 1] * im
+            vel[i, 2] += half * force[i, 2] * im
+            omega[i, 0] += half * torque[i, 0] * ii
+            omega[i, 1] += half * torque[i, 1] * ii
+            omega[i, 2] += half * torque[i, 2] * ii
+    return 0, n_steps, -1

@@ -1,0 +1,646 @@
+"""The Python driver: configuration, validation, buffers, chunked runs, energy report."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validate import array_field, in_range, positive, vector3
+from .contact import CohesionModel, RollingModel
+from .errors import ConfigError, NeighborOverflowError, SimulationDivergedError, Status
+from .forces import stored_energy
+from .integrate import compute_forces, rebuild, run_chunk
+from .materials import P_K_COH, P_MU_R, Interaction, Material, pair_table
+from .neighbors import assign_levels
+from .timestep import TimestepPolicy, TimestepReport, check_timestep, timestep_report
+from .walls import FRAME_SLOTS, Cylinder, Plane, pack_walls, wall_distance, wall_frames
+
+
+@dataclass(frozen=True, slots=True)
+class ContactModel:
+    """Which sub-models the Hertz–Mindlin contact uses.
+
+    Parameters
+    ----------
+    rolling : {"none", "cdt", "epsd"}
+        Rolling resistance: constant directional torque or elastic–plastic
+        spring–dashpot.
+    tangential_damping : bool
+        Mindlin tangential dashpot while sticking (EDEM and LIGGGHTS default: on).
+
+    SJKR cohesion is active for every pair with a cohesion energy density > 0.
+    """
+
+    rolling: str = "cdt"
+    tangential_damping: bool = True
+
+    def __post_init__(self) -> None:
+        if self.rolling not in ("none", "cdt", "epsd"):
+            raise ConfigError(
+                f"`model.rolling` must be one of 'none', 'cdt', 'epsd'; got {self.rolling!r}"
+            )
+
+    @property
+    def rolling_code(self) -> int:
+        return int({"none": RollingModel.NONE, "cdt": RollingModel.CDT, "epsd": RollingModel.EPSD}[self.rolling])
+
+
+@dataclass(frozen=True, slots=True)
+class Periodic:
+    """A periodic boundary along one Cartesian axis ``axis`` (0, 1, 2) on [lo, hi) [m]."""
+
+    axis: int
+    lo: float
+    hi: float
+
+    def __post_init__(self) -> None:
+        if self.axis not in (0, 1, 2):
+            raise ConfigError(f"`periodic.axis` must be 0, 1 or 2; got {self.axis!r}")
+        lo = float(self.lo)
+        hi = float(self.hi)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ConfigError(f"`periodic` needs finite lo < hi; got lo={self.lo!r}, hi={self.hi!r}")
+
+    @property
+    def length(self) -> float:
+        return float(self.hi) - float(self.lo)
+
+
+@dataclass(frozen=True, slots=True)
+class Shake:
+    """Sinusoidal frame acceleration ``amplitude · sin(2π f t)`` [m/s²] added to gravity.
+
+    Shaking a rigid box ``x = A sin(ωt)`` is, in the box frame, this extra uniform
+    acceleration with ``amplitude = -A ω²`` ... up to the sign convention of the phase.
+    """
+
+    amplitude: tuple[float, float, float]
+    frequency: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "amplitude", vector3("shake.amplitude", self.amplitude))
+        positive("shake.frequency", self.frequency)
+
+
+@dataclass(frozen=True)
+class Particles:
+    """Initial particle state.
+
+    Parameters
+    ----------
+    position : array, shape (N, 3), [m]
+    radius : array, shape (N,), [m]
+    material : str or sequence of str
+        One material name for all particles, or one per particle.
+    velocity, angular_velocity : array, shape (N, 3), optional [m/s], [rad/s]
+    """
+
+    position: np.ndarray
+    radius: np.ndarray
+    material: str | Sequence[str]
+    velocity: np.ndarray | None = None
+    angular_velocity: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        pos = array_field("particles.position", self.position, (None, 3))
+        n = pos.shape[0]
+        if n == 0:
+            raise ConfigError("`particles.position` must hold at least one particle")
+        rad = array_field("particles.radius", self.radius, (n,))
+        bad = np.nonzero(rad <= 0.0)[0]
+        if bad.size:
+            raise ConfigError(
+                f"`particles.radius[{bad[0]}]` must be in (0, inf); got {rad[bad[0]]!r}"
+            )
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "radius", rad)
+        for name in ("velocity", "angular_velocity"):
+            v = getattr(self, name)
+            object.__setattr__(
+                self,
+                name,
+                np.zeros((n, 3)) if v is None else array_field(f"particles.{name}", v, (n, 3)),
+            )
+        if not isinstance(self.material, str):
+            mats = tuple(self.material)
+            if len(mats) != n:
+                raise ConfigError(
+                    f"`particles.material` must name one material or {n}; got {len(mats)}"
+                )
+            object.__setattr__(self, "material", mats)
+
+    @property
+    def n(self) -> int:
+        return int(self.position.shape[0])
+
+
+@dataclass(frozen=True)
+class EnergyReport:
+    """Energy bookkeeping since the start of the simulation [J].
+
+    The balance ``kinetic + stored - (kinetic0 + stored0) = wall_work + body_work
+    - dissipated`` closes up to the time-integration error, reported as
+    ``residual`` (and ``relative_residual`` relative to the largest term).
+    """
+
+    kinetic_translational: float
+    kinetic_rotational: float
+    stored_elastic: float
+    stored_cohesive: float
+    wall_work: dict[str, float]
+    body_work: float
+    dissipation: dict[str, float]
+    initial_total: float
+
+    @property
+    def kinetic(self) -> float:
+        return self.kinetic_translational + self.kinetic_rotational
+
+    @property
+    def total(self) -> float:
+        """Kinetic plus stored energy [J]."""
+        return self.kinetic + self.stored_elastic + self.stored_cohesive
+
+    @property
+    def dissipated(self) -> float:
+        return float(sum(self.dissipation.values()))
+
+    @property
+    def residual(self) -> float:
+        inflow = sum(self.wall_work.values()) + self.body_work
+        return self.total - self.initial_total - inflow + self.dissipated
+
+    @property
+    def relative_residual(self) -> float:
+        scale = max(
+            abs(self.total),
+            abs(self.initial_total),
+            self.dissipated,
+            abs(self.body_work),
+            sum(abs(v) for v in self.wall_work.values()),
+            1e-300,
+        )
+        return self.residual / scale
+
+    def as_dict(self) -> dict:
+        return {
+            "kinetic_translational": self.kinetic_translational,
+            "kinetic_rotational": self.kinetic_rotational,
+            "stored_elastic": self.stored_elastic,
+            "stored_cohesive": self.stored_cohesive,
+            "wall_work": dict(self.wall_work),
+            "body_work": self.body_work,
+            "dissipation": dict(self.dissipation),
+            "residual": self.residual,
+            "relative_residual": self.relative_residual,
+        }
+
+
+HIST_COLS = 8  # contact history columns (see contact.hertz_mindlin)
+
+ProgressFn = Callable[["Simulation"], bool | None]
+
+
+@dataclass
+class _Buffers:
+    pair_i: np.ndarray
+    pair_j: np.ndarray
+    hist: np.ndarray
+    pair_i2: np.ndarray
+    pair_j2: np.ndarray
+    hist2: np.ndarray
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.int64))
+
+
+class Simulation:
+    """A DEM simulation of spheres with Hertz–Mindlin contacts.
+
+    Parameters
+    ----------
+    particles : Particles
+    materials : sequence of Material
+        Particle and wall materials.
+    interactions : mapping (name, name) -> Interaction
+        Contact parameters of every material pair that can meet.
+    walls : sequence of Plane or Cylinder
+    model : ContactModel
+    gravity : 3-vector [m/s²]
+    dt : float or "auto"
+        Time step [s]; checked against the Rayleigh and Hertz limits.
+    impact_speed : float
+        Expected relative impact speed [m/s] for the Hertz contact-time limit.
+    skin : float, optional
+        Verlet skin [m]; default 0.2 × the smallest diameter.
+    periodic : Periodic, optional
+    shake : Shake, optional
+    domain : (lo, hi) 3-vectors, optional
+        A particle leaving this box stops the run; by default the box of the
+        initial particles and walls enlarged by its size (at least 0.5 m).
+    overlap_limit : float
+        Largest accepted overlap as a fraction of the smaller radius.
+    timestep_policy : TimestepPolicy
+    """
+
+    def __init__(
+        self,
+        particles: Particles,
+        materials: Sequence[Material],
+        interactions: Mapping[tuple[str, str], Interaction],
+        walls: Sequence[Plane | Cylinder] = (),
+        *,
+        model: ContactModel | None = None,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        dt: float | str = "auto",
+        impact_speed: float = 1.0,
+        skin: float | None = None,
+        periodic: Periodic | None = None,
+        shake: Shake | None = None,
+        domain: tuple[Sequence[float], Sequence[float]] | None = None,
+        overlap_limit: float = 0.5,
+        timestep_policy: TimestepPolicy | None = None,
+    ) -> None:
+        if not isinstance(particles, Particles):
+            raise ConfigError(f"`particles` must be a Particles; got {type(particles).__name__}")
+        self.model = model or ContactModel()
+        self.table = pair_table(materials, interactions)
+        self.policy = timestep_policy or TimestepPolicy()
+        n = particles.n
+        self.n = n
+        if isinstance(particles.material, str):
+            mat_id = np.full(n, self.table.index(particles.material), dtype=np.int32)
+        else:
+            names = {m: self.table.index(m) for m in set(particles.material)}
+            mat_id = np.array([names[m] for m in particles.material], dtype=np.int32)
+        self.mat_id = mat_id
+        self.walls = tuple(walls)
+        self._walls = pack_walls(self.walls, self.table.index)
+        used = sorted(set(int(m) for m in np.unique(mat_id)))
+        for a in used:
+            for b in used:
+                self.table.require(a, b, "particle–particle contacts")
+            for w, wm in zip(self.walls, self._walls.material, strict=True):
+                self.table.require(a, int(wm), f"wall {w.name!r}")
+        for k in used:
+            if math.isinf(self.table.materials[k].young_modulus):
+                raise ConfigError(
+                    f"particle material {self.table.materials[k].name!r} has "
+                    "`young_modulus` = inf; only wall materials may be rigid"
+                )
+
+        self.radius = particles.radius.copy()
+        self.pos = particles.position.copy()
+        self.vel = particles.velocity.copy()
+        self.omega = particles.angular_velocity.copy()
+        rho = np.array([self.table.materials[k].density for k in mat_id])
+        self.mass = rho * 4.0 / 3.0 * np.pi * self.radius**3
+        self.inv_mass = 1.0 / self.mass
+        self.inv_inertia = 1.0 / (0.4 * self.mass * self.radius**2)
+
+        self.gravity = np.asarray(vector3("gravity", gravity))
+        self.shake = shake
+        self._shake_acc = np.asarray(shake.amplitude) if shake else np.zeros(3)
+        self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
+        self.periodic = periodic
+        self.overlap_limit = in_range("overlap_limit", overlap_limit, 0.0, 1.0, lo_open=True)
+        self.skin = (
+            0.4 * float(self.radius.min()) if skin is None else positive("skin", skin)
+        )
+        if periodic is not None:
+            cut = 2.0 * float(self.radius.max()) + self.skin
+            if periodic.length < 2.0 * cut:
+                raise ConfigError(
+                    f"`periodic` length {periodic.length:g} m must be at least "
+                    f"{2 * cut:g} m (twice the largest diameter plus skin)"
+                )
+
+        # time step
+        radii = {}
+        for k in used:
+            r = self.radius[mat_id == k]
+            radii[k] = (float(r.min()), float(r.max()))
+        self.timestep: TimestepReport = timestep_report(
+            self.table, radii, {int(m) for m in self._walls.material}, impact_speed, self.policy
+        )
+        if isinstance(dt, str):
+            if dt != "auto":
+                raise ConfigError(f"`dt` must be a number of seconds or 'auto'; got {dt!r}")
+            self.dt = self.timestep.auto
+        else:
+            self.dt = positive("dt", dt)
+            check_timestep(self.dt, self.timestep, self.policy)
+
+        self._pp = np.ascontiguousarray(self.table.values)
+        self._cohesion = int(
+            CohesionModel.SJKR if np.any(self._pp[..., P_K_COH] > 0) else CohesionModel.NONE
+        )
+        self._rolling = self.model.rolling_code
+        if not np.any(self._pp[..., P_MU_R] > 0):
+            self._rolling = int(RollingModel.NONE) if self._rolling == 0 else self._rolling
+
+        self.time = 0.0
+        self.step = 0
+        self._frame = np.zeros((len(self.walls), FRAME_SLOTS))
+        self._check_wall_overlaps()
+        self._setup_domain(domain)
+        self._setup_neighbors()
+        # normal damping, tangential damping, sliding, rolling, spring release, body work
+        self.diss = np.zeros(6)
+        self.wall_work = np.zeros(len(self.walls))
+        self._initial_forces()
+        self.initial_energy = self.energy().total
+
+    # ------------------------------------------------------------------ setup
+    def _check_wall_overlaps(self) -> None:
+        wall_frames(0.0, self._walls.geom, self._walls.motion, self._frame)
+        for w, wall in enumerate(self.walls):
+            for i in range(self.n):
+                d, _, _, _, inside = wall_distance(
+                    self._walls.kind, self._walls.geom, self._frame, w, *self.pos[i]
+                )
+                if inside and -self.radius[i] < d < self.radius[i]:
+                    raise ConfigError(
+                        f"particle {i} (radius {self.radius[i]:g} m at {self.pos[i].tolist()}) "
+                        f"overlaps wall {wall.name!r} at start by {self.radius[i] - d:.3g} m; "
+                        "move it inside the walls"
+                    )
+
+    def _setup_domain(self, domain) -> None:
+        if domain is None:
+            pts = [self.pos.min(axis=0), self.pos.max(axis=0)]
+            for w in self.walls:
+                p = np.asarray(w.point)
+                extent = w.radius if math.isfinite(w.radius) else 0.0
+                pts += [p - extent, p + extent]
+                if isinstance(w, Cylinder) or w.motion.orbit_omega != (0.0, 0.0, 0.0):
+                    c = np.asarray(w.motion.orbit_center)
+                    reach = np.linalg.norm(p - c) + extent
+                    pts += [c - reach, c + reach]
+            lo = np.min(pts, axis=0)
+            hi = np.max(pts, axis=0)
+            pad = max(float(np.max(hi - lo)), 0.5) + 4.0 * float(self.radius.max())
+            lo = lo - pad
+            hi = hi + pad
+        else:
+            lo = np.asarray(vector3("domain[0]", domain[0]))
+            hi = np.asarray(vector3("domain[1]", domain[1]))
+            if not np.all(lo < hi):
+                raise ConfigError(f"`domain` must satisfy lo < hi componentwise; got {domain!r}")
+            outside = np.nonzero(np.any((self.pos < lo) | (self.pos > hi), axis=1))[0]
+            if outside.size:
+                raise ConfigError(f"particle {outside[0]} starts outside `domain`")
+        if self.periodic is not None:
+            lo[self.periodic.axis] = -math.inf
+            hi[self.periodic.axis] = math.inf
+        self.domain_lo = lo.astype(np.float64)
+        self.domain_hi = hi.astype(np.float64)
+
+    def _setup_neighbors(self) -> None:
+        self.level, self.level_cell = assign_levels(self.radius, self.skin)
+        self._meta = np.zeros((len(self.level_cell), 10))
+        self._cell_of = np.zeros(self.n, dtype=np.int64)
+        self._cell_sorted = np.zeros(self.n, dtype=np.int64)
+        self._cell_start = np.zeros(max(8 * self.n, 4096) + 1, dtype=np.int64)
+        self._pos_build = self.pos.copy()
+        cap = max(64, 8 * self.n)
+        self._buf = self._alloc_pairs(cap)
+        n_wall = len(self.walls)
+        self.wall_hist = np.zeros((self.n * max(n_wall, 1), HIST_COLS))
+        self._rebuild()
+
+    @staticmethod
+    def _alloc_pairs(cap: int) -> _Buffers:
+        return _Buffers(
+            pair_i=np.zeros(cap, dtype=np.int32),
+            pair_j=np.zeros(cap, dtype=np.int32),
+            hist=np.zeros((cap, HIST_COLS)),
+            pair_i2=np.zeros(cap, dtype=np.int32),
+            pair_j2=np.zeros(cap, dtype=np.int32),
+            hist2=np.zeros((cap, HIST_COLS)),
+        )
+
+    def _grow_pairs(self, needed: int) -> None:
+        cap = int(needed * 1.5) + 64
+        if cap > 200 * self.n + 10_000:
+            raise NeighborOverflowError(
+                f"the pair list would need {needed} pairs for {self.n} particles; "
+                "the skin or the particle packing is unreasonable"
+            )
+        old = self._buf
+        new = self._alloc_pairs(cap)
+        n_old = int(old.counts[0])
+        new.pair_i[:n_old] = old.pair_i[:n_old]
+        new.pair_j[:n_old] = old.pair_j[:n_old]
+        new.hist[:n_old] = old.hist[:n_old]
+        new.counts[:] = old.counts
+        self._buf = new
+
+    def _periodic_args(self) -> tuple[int, float, float]:
+        if self.periodic is None:
+            return -1, 0.0, 1.0
+        return self.periodic.axis, float(self.periodic.lo), self.periodic.length
+
+    def _rebuild(self) -> None:
+        ax, plo, plen = self._periodic_args()
+        while True:
+            b = self._buf
+            n_new = rebuild(
+                self.pos, self.radius, self.level, self.level_cell, self.skin, ax, plo, plen,
+                self._meta, self._cell_of, self._cell_start, self._cell_sorted,
+                self._pos_build, b.pair_i, b.pair_j, int(b.counts[0]), b.hist,
+                b.pair_i2, b.pair_j2, b.hist2,
+            )  # fmt: skip
+            if n_new <= b.pair_i2.shape[0]:
+                b.counts[0] = n_new
+                b.counts[1] += 1
+                return
+            self._grow_pairs(n_new)
+
+    def _initial_forces(self) -> None:
+        ax, _, plen = self._periodic_args()
+        b = self._buf
+        self.force = np.zeros((self.n, 3))
+        self.torque = np.zeros((self.n, 3))
+        scratch_diss = np.zeros(6)
+        scratch_work = np.zeros(len(self.walls))
+        hist = b.hist.copy()
+        wall_hist = self.wall_hist.copy()
+        status, bad = compute_forces(
+            self.time, 0.0, self.pos, self.vel, self.omega, self.radius, self.mass,
+            self.mat_id, self.gravity, self._shake_acc, self._shake_omega, b.pair_i,
+            b.pair_j, int(b.counts[0]), hist, self._walls.kind, self._walls.geom,
+            self._walls.motion, self._frame, self._walls.material, wall_hist, self._pp,
+            self._rolling, self._cohesion, self.model.tangential_damping, ax, plen,
+            self.overlap_limit, self.force, self.torque, scratch_diss, scratch_work,
+        )  # fmt: skip
+        if status:
+            self._raise_diverged(status, 0, bad)
+
+    # ------------------------------------------------------------------ running
+    def run(
+        self,
+        duration: float | None = None,
+        *,
+        steps: int | None = None,
+        progress: ProgressFn | None = None,
+        chunk_seconds: float = 1.0,
+    ) -> None:
+        """Advance by ``duration`` [s] or by ``steps`` steps.
+
+        ``progress(sim)`` is called after every chunk (about ``chunk_seconds`` of
+        wall time); returning True stops the run early.
+        """
+        if (duration is None) == (steps is None):
+            raise ConfigError("give exactly one of `duration` [s] or `steps`")
+        if steps is None:
+            positive("duration", duration)
+            steps = int(math.ceil(duration / self.dt - 1e-9))
+        elif not isinstance(steps, int | np.integer) or steps < 0:
+            raise ConfigError(f"`steps` must be a non-negative integer; got {steps!r}")
+        remaining = int(steps)
+        chunk = 64
+        resume = False
+        ax, plo, plen = self._periodic_args()
+        while remaining > 0:
+            n_now = min(chunk, remaining)
+            b = self._buf
+            t_wall = time.perf_counter()
+            status, done, bad = run_chunk(
+                n_now, self.time, self.dt, resume,
+                self.pos, self.vel, self.omega, self.force, self.torque, self.radius,
+                self.mass, self.inv_mass, self.inv_inertia, self.mat_id,
+                self.gravity, self._shake_acc, self._shake_omega, self.domain_lo, self.domain_hi,
+                self.level, self.level_cell, self.skin, ax, plo, plen,
+                self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
+                b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
+                self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
+                self._walls.material, self.wall_hist, self._pp, self._rolling,
+                self._cohesion, self.model.tangential_damping, self.overlap_limit,
+                self.diss, self.wall_work,
+            )  # fmt: skip
+            elapsed = time.perf_counter() - t_wall
+            self.step += done
+            self.time = self.step * self.dt
+            remaining -= done
+            resume = False
+            if status == Status.PAIR_OVERFLOW:
+                self._grow_pairs(int(b.counts[2]))
+                resume = True
+                continue
+            if status:
+                self._raise_diverged(status, self.step, bad)
+            if elapsed < 0.5 * chunk_seconds:
+                chunk = min(chunk * 2, 1 << 22)
+            elif elapsed > 2.0 * chunk_seconds and chunk > 1:
+                chunk //= 2
+            if progress is not None and progress(self):
+                return
+
+    def _raise_diverged(self, status: int, step: int, particle: int) -> None:
+        st = Status(status)
+        detail = {
+            "status": st.name,
+            "position": self.pos[particle].tolist(),
+            "velocity": self.vel[particle].tolist(),
+            "angular_velocity": self.omega[particle].tolist(),
+            "radius": float(self.radius[particle]),
+            "time": step * self.dt,
+        }
+        if Status.NONFINITE in st:
+            what = "its state became non-finite"
+        elif Status.PARTICLE_ESCAPED in st:
+            what = (
+                f"it left the domain {self.domain_lo.tolist()}..{self.domain_hi.tolist()}"
+            )
+        else:
+            what = (
+                f"an overlap exceeded {self.overlap_limit:g} × its radius "
+                "(tunnelling through a wall or a blow-up)"
+            )
+        raise SimulationDivergedError(
+            f"simulation diverged at step {step} (t = {step * self.dt:.6g} s): particle "
+            f"{particle} {what}; position {detail['position']}, velocity "
+            f"{detail['velocity']} m/s. Reduce `dt` (now {self.dt:.3g} s) or check the "
+            "set-up.",
+            step=step,
+            particle=int(particle),
+            detail=detail,
+        )
+
+    # ------------------------------------------------------------------ observables
+    @property
+    def n_pairs(self) -> int:
+        return int(self._buf.counts[0])
+
+    @property
+    def n_rebuilds(self) -> int:
+        return int(self._buf.counts[1])
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current Verlet pair list (copies)."""
+        n = self.n_pairs
+        return self._buf.pair_i[:n].copy(), self._buf.pair_j[:n].copy()
+
+    def contacts(self) -> np.ndarray:
+        """Indices ``(i, j)`` of the touching particle pairs, shape (C, 2)."""
+        i, j = self.pairs()
+        d = self.pos[i] - self.pos[j]
+        if self.periodic is not None:
+            a, L = self.periodic.axis, self.periodic.length
+            d[:, a] -= L * np.floor(d[:, a] / L + 0.5)
+        touch = np.einsum("ij,ij->i", d, d) < (self.radius[i] + self.radius[j]) ** 2
+        return np.stack([i[touch], j[touch]], axis=1)
+
+    def coordination_number(self) -> float:
+        """Mean particle–particle contacts per particle (each contact counted twice)."""
+        return 2.0 * len(self.contacts()) / self.n
+
+    def energy(self) -> EnergyReport:
+        """The energy bookkeeping since the start (see :class:`EnergyReport`)."""
+        ax, _, plen = self._periodic_args()
+        b = self._buf
+        wall_frames(self.time, self._walls.geom, self._walls.motion, self._frame)
+        u_el, u_coh = stored_energy(
+            self.pos, self.radius, self.mat_id, b.pair_i, b.pair_j, int(b.counts[0]), b.hist,
+            self._walls.kind, self._walls.geom, self._frame, self._walls.material,
+            self.wall_hist, self._pp, self._rolling, self._cohesion, ax, plen,
+        )  # fmt: skip
+        ke_t = 0.5 * float(np.sum(self.mass * np.einsum("ij,ij->i", self.vel, self.vel)))
+        inertia = 0.4 * self.mass * self.radius**2
+        ke_r = 0.5 * float(np.sum(inertia * np.einsum("ij,ij->i", self.omega, self.omega)))
+        return EnergyReport(
+            kinetic_translational=ke_t,
+            kinetic_rotational=ke_r,
+            stored_elastic=float(u_el),
+            stored_cohesive=float(u_coh),
+            wall_work={name: float(w) for name, w in zip(self._walls.names, self.wall_work, strict=True)},
+            body_work=float(self.diss[5]),
+            dissipation={
+                "normal_damping": float(self.diss[0]),
+                "tangential_damping": float(self.diss[1]),
+                "sliding": float(self.diss[2]),
+                "rolling": float(self.diss[3]),
+                "spring_release": float(self.diss[4]),
+            },
+            initial_total=getattr(self, "initial_energy", 0.0),
+        )
+
+    def wall_velocity(self, wall: int, points: np.ndarray, t: float | None = None) -> np.ndarray:
+        """Velocity [m/s] of wall ``wall`` at world ``points`` (shape (K, 3)) at time ``t``."""
+        from .walls import wall_velocity as _wv
+
+        t = self.time if t is None else float(t)
+        frame = np.zeros_like(self._frame)
+        wall_frames(t, self._walls.geom, self._walls.motion, frame)
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        return np.array([_wv(frame, wall, *p) for p in pts])
+
+    def wall_frame(self, t: float | None = None) -> np.ndarray:
+        """World-frame wall geometry at time ``t`` (see ``walls.FRAME_SLOTS``)."""
+        t = self.time if t is None else float(t)
+        frame = np.zeros_like(self._frame)
+        wall_frames(t, self._walls.geom, self._walls.motion, frame)
+        return frame

@@ -1,0 +1,1 @@
+"""service: the millcal command line, REST API and workers."""

@@ -1,0 +1,96 @@
+"""The ``millcal`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """Run a small rotating-drum slice and print progress and the energy balance."""
+    from dem_core import (
+        ContactModel,
+        Cylinder,
+        CylinderRegion,
+        Interaction,
+        Material,
+        Motion,
+        Particles,
+        Periodic,
+        Simulation,
+        insert_random,
+    )
+
+    rng = np.random.default_rng(args.seed)
+    drum_r, depth, r_p = 0.04, 0.012, 0.001
+    n = args.particles
+    radius = r_p * (1.0 + 0.05 * (2.0 * rng.random(n) - 1.0))
+    omega = args.rpm * 2.0 * math.pi / 60.0
+    region = CylinderRegion((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), drum_r - 2e-4, (0.0, depth))
+    pos = insert_random(region, radius, rng=rng, periodic_axis=1, period=(0.0, depth))
+    powder = Material("powder", 5e6, 0.3, 2500.0)
+    steel = Material("steel", 2e11, 0.3, 7800.0)
+    inter = {
+        ("powder", "powder"): Interaction(0.5, 0.5, 0.1),
+        ("powder", "steel"): Interaction(0.5, 0.5, 0.1),
+    }
+    drum = Cylinder(
+        (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), drum_r, "steel",
+        motion=Motion.rotation((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), omega), name="drum",
+    )  # fmt: skip
+    sim = Simulation(
+        Particles(pos, radius, "powder"), [powder, steel], inter, [drum],
+        model=ContactModel(rolling="cdt"), dt="auto", impact_speed=0.5,
+        periodic=Periodic(1, 0.0, depth),
+    )  # fmt: skip
+    t_start = time.perf_counter()
+    cpu_start = time.process_time()
+
+    def report(s: Simulation) -> None:
+        wall = time.perf_counter() - t_start
+        rate = s.step * s.n / max(wall, 1e-9)
+        print(
+            json.dumps(
+                {
+                    "t": round(s.time, 4),
+                    "steps": s.step,
+                    "particle_steps_per_s": round(rate),
+                    "kinetic_J": s.energy().kinetic,
+                    "contacts_per_particle": round(s.coordination_number(), 3),
+                }
+            ),
+            flush=True,
+        )
+
+    print(
+        f"drum slice: {n} particles, D = {2 * drum_r * 1e3:.0f} mm, {args.rpm} rpm, "
+        f"dt = {sim.dt:.3g} s, {args.seconds} s simulated",
+        flush=True,
+    )
+    sim.run(args.seconds, progress=report, chunk_seconds=2.0)
+    energy = sim.energy()
+    print(json.dumps({"energy": energy.as_dict(), "cpu_s": time.process_time() - cpu_start}))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``millcal`` console script."""
+    parser = argparse.ArgumentParser(prog="millcal", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="run a small rotating-drum simulation")
+    demo.add_argument("--particles", type=int, default=1500)
+    demo.add_argument("--rpm", type=float, default=10.0)
+    demo.add_argument("--seconds", type=float, default=3.0)
+    demo.add_argument("--seed", type=int, default=1)
+    demo.set_defaults(func=_demo)
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

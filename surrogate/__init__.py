@@ -1,0 +1,1 @@
+"""surrogate: designs of experiments, kriging and calibration (arrays in, arrays out)."""
