@@ -10,7 +10,14 @@ from .errors import (
 )
 from .insertion import BoxRegion, CylinderRegion, insert_random, poured_fill
 from .materials import Interaction, Material, pair_table
-from .simulation import ContactModel, EnergyReport, Particles, Periodic, Shake, Simulation
+from .simulation import (
+    ContactModel,
+    EnergyReport,
+    Particles,
+    Periodic,
+    Shake,
+    Simulation,
+)
 from .timestep import TimestepPolicy, hertz_contact_time, rayleigh_time
 from .walls import Cylinder, Motion, Plane, WallKind
 
@@ -31,9 +38,9 @@ __all__ = [
     "Plane",
     "RollingModel",
     "Shake",
+    "Simulation",
     "SimulationDivergedError",
     "SimulationError",
-    "Simulation",
     "TimeStepError",
     "TimestepPolicy",
     "WallKind",

@@ -56,7 +56,9 @@ def in_range(
     if bad:
         left = "(" if lo_open else "["
         right = ")" if hi_open else "]"
-        raise ConfigError(f"`{name}` must be in {left}{lo:g}, {hi:g}{right}; got {value!r}")
+        raise ConfigError(
+            f"`{name}` must be in {left}{lo:g}, {hi:g}{right}; got {value!r}"
+        )
     return v
 
 

@@ -60,7 +60,7 @@ def sjkr_area_wall(dist: float, r_i: float) -> float:
     return math.pi * a if a > 0.0 else 0.0
 
 
-@njit
+@njit(inline="always")
 def hertz_mindlin(
     delta: float,
     nx: float,
@@ -76,6 +76,8 @@ def hertz_mindlin(
     m_eff: float,
     inv_I_sum: float,
     pp: np.ndarray,
+    ma: int,
+    mb: int,
     coh_area: float,
     hist: np.ndarray,
     k: int,
@@ -109,8 +111,10 @@ def hertz_mindlin(
     alone causes (``F/m*`` normal, ``3.5 F/m*`` tangential for solid spheres,
     ``M · inv_I_sum`` rolling), which makes the balance exact for an isolated
     contact and removes the O(dt) bias otherwise.
-    pp : ndarray, shape (N_PAIR_SLOTS,)
+    pp : ndarray, shape (M, M, N_PAIR_SLOTS)
         Mixed pair parameters (see ``materials.P_*``).
+    ma, mb : int
+        Material ids of i and of the partner.
     coh_area : float
         SJKR contact area [m²] (ignored when the cohesion energy density is 0).
     hist : ndarray, shape (P, 8)
@@ -135,12 +139,12 @@ def hertz_mindlin(
         overlap (``S_t ∝ sqrt(δ)``) and the springs are turned with the contact
         plane; it is lost to the particles, so it is booked as dissipation.
     """
-    E_eff = pp[0]
-    G_eff = pp[1]
-    damp = pp[2]
-    mu_s = pp[3]
-    mu_r = pp[4]
-    k_coh = pp[5]
+    E_eff = pp[ma, mb, 0]
+    G_eff = pp[ma, mb, 1]
+    damp = pp[ma, mb, 2]
+    mu_s = pp[ma, mb, 3]
+    mu_r = pp[ma, mb, 4]
+    k_coh = pp[ma, mb, 5]
     # --- normal: Hertz spring + Tsuji-type dashpot
     vn = vx * nx + vy * ny + vz * nz
     sqrtval = math.sqrt(R_eff * delta)
@@ -186,19 +190,32 @@ def hertz_mindlin(
         sz *= ratio
         # work absorbed by the friction force minus the change of spring energy
         c_t = 1.75 * dt / m_eff
-        w_in = -(
-            ftx * (vtx + c_t * ftx) + fty * (vty + c_t * fty) + ftz * (vtz + c_t * ftz)
-        ) * dt
-        d_sl = w_in - 0.5 * kt * (sx * sx + sy * sy + sz * sz - ox * ox - oy * oy - oz * oz)
+        w_in = (
+            -(
+                ftx * (vtx + c_t * ftx)
+                + fty * (vty + c_t * fty)
+                + ftz * (vtz + c_t * ftz)
+            )
+            * dt
+        )
+        d_sl = w_in - 0.5 * kt * (
+            sx * sx + sy * sy + sz * sz - ox * ox - oy * oy - oz * oz
+        )
     elif tangential_damping:
-        gamma_t = damp * math.sqrt(kt * m_eff)
+        gamma_t = gamma_n * pp[ma, mb, 7]
         ftx -= gamma_t * vtx
         fty -= gamma_t * vty
         ftz -= gamma_t * vtz
         c_t = 1.75 * dt / m_eff
-        d_td = gamma_t * (
-            vtx * (vtx + c_t * ftx) + vty * (vty + c_t * fty) + vtz * (vtz + c_t * ftz)
-        ) * dt
+        d_td = (
+            gamma_t
+            * (
+                vtx * (vtx + c_t * ftx)
+                + vty * (vty + c_t * fty)
+                + vtz * (vtz + c_t * ftz)
+            )
+            * dt
+        )
     hist[k, 0] = sx
     hist[k, 1] = sy
     hist[k, 2] = sz
@@ -221,9 +238,14 @@ def hertz_mindlin(
                 my = -m_mag * wsy / ws
                 mz = -m_mag * wsz / ws
                 c_w = 0.5 * dt * inv_I_sum
-                d_rl = -(
-                    mx * (wsx + c_w * mx) + my * (wsy + c_w * my) + mz * (wsz + c_w * mz)
-                ) * dt
+                d_rl = (
+                    -(
+                        mx * (wsx + c_w * mx)
+                        + my * (wsy + c_w * my)
+                        + mz * (wsz + c_w * mz)
+                    )
+                    * dt
+                )
         else:
             kr = 2.25 * kn * mu_r * mu_r * R_eff * R_eff
             qx = hist[k, 3]
@@ -248,20 +270,34 @@ def hertz_mindlin(
                 mx = rx
                 my = ry
                 mz = rz
-                w_in = -(
-                    mx * (wsx + c_w * mx) + my * (wsy + c_w * my) + mz * (wsz + c_w * mz)
-                ) * dt
-                d_rl = w_in - 0.5 * (
-                    rx * rx + ry * ry + rz * rz - qx * qx - qy * qy - qz * qz
-                ) / kr
+                w_in = (
+                    -(
+                        mx * (wsx + c_w * mx)
+                        + my * (wsy + c_w * my)
+                        + mz * (wsz + c_w * mz)
+                    )
+                    * dt
+                )
+                d_rl = (
+                    w_in
+                    - 0.5
+                    * (rx * rx + ry * ry + rz * rz - qx * qx - qy * qy - qz * qz)
+                    / kr
+                )
             else:
-                c_r = pp[6] * 2.0 * math.sqrt(3.5 / inv_I_sum * kr)
+                c_r = pp[ma, mb, 6] * 2.0 * math.sqrt(3.5 / inv_I_sum * kr)
                 mx = rx - c_r * wsx
                 my = ry - c_r * wsy
                 mz = rz - c_r * wsz
-                d_rl = c_r * (
-                    wsx * (wsx + c_w * mx) + wsy * (wsy + c_w * my) + wsz * (wsz + c_w * mz)
-                ) * dt
+                d_rl = (
+                    c_r
+                    * (
+                        wsx * (wsx + c_w * mx)
+                        + wsy * (wsy + c_w * my)
+                        + wsz * (wsz + c_w * mz)
+                    )
+                    * dt
+                )
             hist[k, 3] = rx
             hist[k, 4] = ry
             hist[k, 5] = rz
@@ -290,19 +326,21 @@ def contact_stored_energy(
     delta: float,
     R_eff: float,
     pp: np.ndarray,
+    ma: int,
+    mb: int,
     hist: np.ndarray,
     k: int,
     rolling_model: int,
 ) -> float:
     """Elastic energy [J] stored in one contact: Hertz, tangential and EPSD springs."""
-    E_eff = pp[0]
+    E_eff = pp[ma, mb, 0]
     sqrtval = math.sqrt(R_eff * delta)
     kn = (4.0 / 3.0) * E_eff * sqrtval
     u = 0.4 * kn * delta * delta
-    kt = 8.0 * pp[1] * sqrtval
+    kt = 8.0 * pp[ma, mb, 1] * sqrtval
     u += 0.5 * kt * (hist[k, 0] ** 2 + hist[k, 1] ** 2 + hist[k, 2] ** 2)
-    if rolling_model == 2 and pp[4] > 0.0:
-        kr = 2.25 * kn * pp[4] * pp[4] * R_eff * R_eff
+    if rolling_model == 2 and pp[ma, mb, 4] > 0.0:
+        kr = 2.25 * kn * pp[ma, mb, 4] * pp[ma, mb, 4] * R_eff * R_eff
         u += 0.5 * (hist[k, 3] ** 2 + hist[k, 4] ** 2 + hist[k, 5] ** 2) / kr
     return u
 
@@ -313,8 +351,14 @@ def sjkr_energy_sphere(dist: float, r_i: float, r_j: float, k_coh: float) -> flo
     s = r_i + r_j
     d = r_i - r_j
     r = dist
-    integral = 0.25 * math.pi * (
-        (s * s + d * d) * (s - r) - (s**3 - r**3) / 3.0 + s * s * d * d * (1.0 / s - 1.0 / r)
+    integral = (
+        0.25
+        * math.pi
+        * (
+            (s * s + d * d) * (s - r)
+            - (s**3 - r**3) / 3.0
+            + s * s * d * d * (1.0 / s - 1.0 / r)
+        )
     )
     return -k_coh * integral
 

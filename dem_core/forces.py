@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ._jit import njit
 from .contact import (
     contact_stored_energy,
@@ -44,7 +46,8 @@ def pair_forces(
     vel,
     omega,
     radius,
-    mass,
+    inv_mass,
+    inv_inertia,
     mat_id,
     pair_i,
     pair_j,
@@ -58,11 +61,14 @@ def pair_forces(
     period_len,
     overlap_limit,
     dt,
+    work,
     force,
     torque,
     diss,
 ):
     """Add all particle–particle contact forces (out: force, torque, hist, diss).
+
+    ``work`` is an int array of at least ``n_pairs`` entries (scratch).
 
     Returns
     -------
@@ -77,7 +83,29 @@ def pair_forces(
     d_sl = 0.0
     d_rl = 0.0
     d_rel = 0.0
+    # pass 1: find the touching pairs without a data-dependent branch
+    n_touch = 0
     for k in range(n_pairs):
+        i = pair_i[k]
+        j = pair_j[k]
+        dx, dy, dz = _min_image(
+            pos[i, 0] - pos[j, 0],
+            pos[i, 1] - pos[j, 1],
+            pos[i, 2] - pos[j, 2],
+            periodic_axis,
+            period_len,
+        )
+        rs = radius[i] + radius[j]
+        apart = dx * dx + dy * dy + dz * dz >= rs * rs
+        work[n_touch] = k
+        n_touch += 1 - apart
+        if apart & (hist[k, 6] + hist[k, 7] > 0.0):
+            d_rel += hist[k, 6] + hist[k, 7]  # springs released at separation
+            for c in range(8):
+                hist[k, c] = 0.0
+    # pass 2: the contact law on touching pairs only
+    for q in range(n_touch):
+        k = work[q]
         i = pair_i[k]
         j = pair_j[k]
         dx, dy, dz = _min_image(
@@ -91,12 +119,6 @@ def pair_forces(
         ri = radius[i]
         rj = radius[j]
         rs = ri + rj
-        if r2 >= rs * rs:
-            if hist[k, 6] != 0.0 or hist[k, 7] != 0.0 or hist[k, 0] != 0.0:
-                d_rel += hist[k, 6] + hist[k, 7]
-                for c in range(8):
-                    hist[k, c] = 0.0
-            continue
         r = math.sqrt(r2)
         inv_r = 1.0 / r
         nx = dx * inv_r
@@ -106,10 +128,8 @@ def pair_forces(
         if delta > overlap_limit * min(ri, rj):
             status |= _OVERLAP_TOO_LARGE
             bad = i
-        mi = mass[i]
-        mj = mass[j]
         R_eff = ri * rj / rs
-        m_eff = mi * mj / (mi + mj)
+        m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
         ci = ri - 0.5 * delta
         cj = rj - 0.5 * delta
         sx = ci * omega[i, 0] + cj * omega[j, 0]
@@ -121,11 +141,11 @@ def pair_forces(
         wx = omega[i, 0] - omega[j, 0]
         wy = omega[i, 1] - omega[j, 1]
         wz = omega[i, 2] - omega[j, 2]
-        inv_I_sum = 2.5 / (mi * ri * ri) + 2.5 / (mj * rj * rj)
+        inv_I_sum = inv_inertia[i] + inv_inertia[j]
         area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
         (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
             delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, R_eff, m_eff, inv_I_sum,
-            pp[mat_id[i], mat_id[j]], area, hist, k, rolling_model, tangential_damping, dt,
+            pp, mat_id[i], mat_id[j], area, hist, k, rolling_model, tangential_damping, dt,
         )  # fmt: skip
         d_nd += e_nd
         d_td += e_td
@@ -156,100 +176,138 @@ def pair_forces(
     return status, bad
 
 
+@njit(inline="always")
+def _wall_contact(
+    i, w, pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+    wall_frame, wall_mat, wall_hist, pp, rolling_model, cohesion_model,
+    tangential_damping, overlap_limit, dt, force, torque, wall_work, acc,
+):  # fmt: skip
+    """One particle–wall contact; returns the OVERLAP_TOO_LARGE bit or 0."""
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    ri = radius[i]
+    n_walls = wall_kind.shape[0]
+    d, nx, ny, nz, inside = wall_distance(
+        wall_kind, wall_geom, wall_frame, w, xi, yi, zi
+    )
+    k = i * n_walls + w
+    delta = ri - d
+    if not inside or delta <= 0.0 or d <= -ri:
+        if wall_hist[k, 6] + wall_hist[k, 7] > 0.0:
+            acc[4] += (
+                wall_hist[k, 6] + wall_hist[k, 7]
+            )  # springs released at separation
+            for c in range(8):
+                wall_hist[k, c] = 0.0
+        return 0
+    status = _OVERLAP_TOO_LARGE if delta > overlap_limit * ri else 0
+    c_arm = ri - 0.5 * delta
+    uwx, uwy, uwz = wall_velocity(
+        wall_frame, w, xi - c_arm * nx, yi - c_arm * ny, zi - c_arm * nz
+    )
+    ox = omega[i, 0]
+    oy = omega[i, 1]
+    oz = omega[i, 2]
+    vx = vel[i, 0] - c_arm * (oy * nz - oz * ny) - uwx
+    vy = vel[i, 1] - c_arm * (oz * nx - ox * nz) - uwy
+    vz = vel[i, 2] - c_arm * (ox * ny - oy * nx) - uwz
+    swx = wall_frame[w, 12]
+    swy = wall_frame[w, 13]
+    swz = wall_frame[w, 14]
+    area = sjkr_area_wall(d, ri) if cohesion_model == 1 else 0.0
+    (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
+        delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ri, mass[i],
+        inv_inertia[i], pp, mat_id[i], wall_mat[w], area, wall_hist, k,
+        rolling_model, tangential_damping, dt,
+    )  # fmt: skip
+    acc[0] += e_nd
+    acc[1] += e_td
+    acc[2] += e_sl
+    acc[3] += e_rl
+    acc[4] += e_rel
+    force[i, 0] += fx
+    force[i, 1] += fy
+    force[i, 2] += fz
+    torque[i, 0] += mx - c_arm * (ny * ftz - nz * fty)
+    torque[i, 1] += my - c_arm * (nz * ftx - nx * ftz)
+    torque[i, 2] += mz - c_arm * (nx * fty - ny * ftx)
+    wall_work[w] += (
+        fx * uwx + fy * uwy + fz * uwz + mx * swx + my * swy + mz * swz
+    ) * dt
+    return status
+
+
+@njit
+def wall_candidates(
+    pos, radius, skin, wall_kind, wall_geom, wall_frame, wall_static, cand_i, cand_w
+):
+    """List (out: cand_i, cand_w) the particles within ``radius + skin`` of each wall
+    whose geometry does not change as it moves; return how many."""
+    n_walls = wall_kind.shape[0]
+    count = 0
+    for i in range(pos.shape[0]):
+        reach = radius[i] + skin
+        for w in range(n_walls):
+            if not wall_static[w]:
+                continue
+            d, _, _, _, _ = wall_distance(
+                wall_kind, wall_geom, wall_frame, w, pos[i, 0], pos[i, 1], pos[i, 2]
+            )
+            if -reach < d < reach:
+                cand_i[count] = i
+                cand_w[count] = w
+                count += 1
+    return count
+
+
 @njit
 def wall_forces(
-    pos,
-    vel,
-    omega,
-    radius,
-    mass,
-    mat_id,
-    wall_kind,
-    wall_geom,
-    wall_frame,
-    wall_mat,
-    wall_hist,
-    pp,
-    rolling_model,
-    cohesion_model,
-    tangential_damping,
-    overlap_limit,
-    dt,
-    force,
-    torque,
-    diss,
-    wall_work,
-):
+    pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+    wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
+    rolling_model, cohesion_model, tangential_damping, overlap_limit, dt,
+    force, torque, diss, wall_work,
+):  # fmt: skip
     """Add all particle–wall contact forces (out: force, torque, wall_hist, diss, wall_work).
 
-    ``wall_hist`` has shape (N * W, 8): row ``i * W + w`` is the history of
-    particle ``i`` against wall ``w``. Rolling friction uses ``ω_i - ω_wall``.
+    Walls whose geometry is unchanged by their motion (``wall_static``: fixed
+    walls, a drum turning about its own axis) are checked only for the
+    candidates ``cand_i, cand_w`` listed at the last neighbour rebuild; the other
+    walls (a revolving planetary bowl) against every particle. ``wall_hist`` has
+    shape (N * W, 8): row ``i * W + w`` is the history of particle ``i`` against
+    wall ``w``. Rolling friction uses ``ω_i - ω_wall``.
+
+    Returns (status, particle) as :func:`pair_forces`.
     """
-    n = pos.shape[0]
-    n_walls = wall_kind.shape[0]
     status = 0
     bad = -1
-    d_nd = 0.0
-    d_td = 0.0
-    d_sl = 0.0
-    d_rl = 0.0
-    d_rel = 0.0
-    for i in range(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
-        ri = radius[i]
-        for w in range(n_walls):
-            d, nx, ny, nz, inside = wall_distance(wall_kind, wall_geom, wall_frame, w, xi, yi, zi)
-            k = i * n_walls + w
-            delta = ri - d
-            if not inside or delta <= 0.0 or d <= -ri:
-                if wall_hist[k, 6] != 0.0 or wall_hist[k, 7] != 0.0 or wall_hist[k, 0] != 0.0:
-                    d_rel += wall_hist[k, 6] + wall_hist[k, 7]
-                    for c in range(8):
-                        wall_hist[k, c] = 0.0
-                continue
-            if delta > overlap_limit * ri:
-                status |= _OVERLAP_TOO_LARGE
-                bad = i
-            c_arm = ri - 0.5 * delta
-            px = xi - c_arm * nx
-            py = yi - c_arm * ny
-            pz = zi - c_arm * nz
-            uwx, uwy, uwz = wall_velocity(wall_frame, w, px, py, pz)
-            ox = omega[i, 0]
-            oy = omega[i, 1]
-            oz = omega[i, 2]
-            vx = vel[i, 0] - c_arm * (oy * nz - oz * ny) - uwx
-            vy = vel[i, 1] - c_arm * (oz * nx - ox * nz) - uwy
-            vz = vel[i, 2] - c_arm * (ox * ny - oy * nx) - uwz
-            swx = wall_frame[w, 12]
-            swy = wall_frame[w, 13]
-            swz = wall_frame[w, 14]
-            mi = mass[i]
-            area = sjkr_area_wall(d, ri) if cohesion_model == 1 else 0.0
-            (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
-                delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ri, mi,
-                2.5 / (mi * ri * ri), pp[mat_id[i], wall_mat[w]], area, wall_hist, k,
-                rolling_model, tangential_damping, dt,
+    acc = np.zeros(5)
+    for q in range(n_cand):
+        i = cand_i[q]
+        st = _wall_contact(
+            i, cand_w[q], pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind,
+            wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
+            cohesion_model, tangential_damping, overlap_limit, dt, force, torque,
+            wall_work, acc,
+        )  # fmt: skip
+        if st:
+            status |= st
+            bad = i
+    for w in range(wall_kind.shape[0]):
+        if wall_static[w]:
+            continue
+        for i in range(pos.shape[0]):
+            st = _wall_contact(
+                i, w, pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind,
+                wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
+                cohesion_model, tangential_damping, overlap_limit, dt, force, torque,
+                wall_work, acc,
             )  # fmt: skip
-            d_nd += e_nd
-            d_td += e_td
-            d_sl += e_sl
-            d_rl += e_rl
-            d_rel += e_rel
-            force[i, 0] += fx
-            force[i, 1] += fy
-            force[i, 2] += fz
-            torque[i, 0] += mx - c_arm * (ny * ftz - nz * fty)
-            torque[i, 1] += my - c_arm * (nz * ftx - nx * ftz)
-            torque[i, 2] += mz - c_arm * (nx * fty - ny * ftx)
-            wall_work[w] += (fx * uwx + fy * uwy + fz * uwz + mx * swx + my * swy + mz * swz) * dt
-    diss[0] += d_nd
-    diss[1] += d_td
-    diss[2] += d_sl
-    diss[3] += d_rl
-    diss[4] += d_rel
+            if st:
+                status |= st
+                bad = i
+    for c in range(5):
+        diss[c] += acc[c]
     return status, bad
 
 
@@ -290,21 +348,27 @@ def stored_energy(
         rs = radius[i] + radius[j]
         if r >= rs:
             continue
-        p = pp[mat_id[i], mat_id[j]]
-        u_el += contact_stored_energy(rs - r, radius[i] * radius[j] / rs, p, hist, k, rolling_model)
-        if cohesion_model == 1 and p[5] > 0.0:
-            u_coh += sjkr_energy_sphere(r, radius[i], radius[j], p[5])
+        ma = mat_id[i]
+        mb = mat_id[j]
+        u_el += contact_stored_energy(
+            rs - r, radius[i] * radius[j] / rs, pp, ma, mb, hist, k, rolling_model
+        )
+        if cohesion_model == 1 and pp[ma, mb, 5] > 0.0:
+            u_coh += sjkr_energy_sphere(r, radius[i], radius[j], pp[ma, mb, 5])
     n_walls = wall_kind.shape[0]
     for i in range(pos.shape[0]):
         for w in range(n_walls):
-            d, nx, ny, nz, inside = wall_distance(
+            d, _nx, _ny, _nz, inside = wall_distance(
                 wall_kind, wall_geom, wall_frame, w, pos[i, 0], pos[i, 1], pos[i, 2]
             )
             ri = radius[i]
             if not inside or d >= ri or d <= -ri:
                 continue
-            p = pp[mat_id[i], wall_mat[w]]
-            u_el += contact_stored_energy(ri - d, ri, p, wall_hist, i * n_walls + w, rolling_model)
-            if cohesion_model == 1 and p[5] > 0.0:
-                u_coh += sjkr_energy_wall(d, ri, p[5])
+            ma = mat_id[i]
+            mb = wall_mat[w]
+            u_el += contact_stored_energy(
+                ri - d, ri, pp, ma, mb, wall_hist, i * n_walls + w, rolling_model
+            )
+            if cohesion_model == 1 and pp[ma, mb, 5] > 0.0:
+                u_coh += sjkr_energy_wall(d, ri, pp[ma, mb, 5])
     return u_el, u_coh

@@ -23,7 +23,9 @@ class BoxRegion:
         lo = vector3("region.lo", self.lo)
         hi = vector3("region.hi", self.hi)
         if not all(a < b for a, b in zip(lo, hi, strict=True)):
-            raise ConfigError(f"`region` needs lo < hi componentwise; got {lo} and {hi}")
+            raise ConfigError(
+                f"`region` needs lo < hi componentwise; got {lo} and {hi}"
+            )
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
 
@@ -48,7 +50,9 @@ class CylinderRegion:
         object.__setattr__(self, "radius", positive("region.radius", self.radius))
         lo, hi = (float(v) for v in self.z_range)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ConfigError(f"`region.z_range` needs finite lo < hi; got {self.z_range!r}")
+            raise ConfigError(
+                f"`region.z_range` needs finite lo < hi; got {self.z_range!r}"
+            )
         object.__setattr__(self, "z_range", (lo, hi))
 
     @property
@@ -63,7 +67,9 @@ def _region_arrays(region: Region) -> tuple[int, np.ndarray]:
     if isinstance(region, BoxRegion):
         return 0, np.array([*region.lo, *region.hi, 0.0, 0.0, 0.0, 0.0, 0.0])
     if isinstance(region, CylinderRegion):
-        return 1, np.array([*region.point, *region.axis, region.radius, *region.z_range])
+        return 1, np.array(
+            [*region.point, *region.axis, region.radius, *region.z_range]
+        )
     raise ConfigError(f"`region` must be a BoxRegion or CylinderRegion; got {region!r}")
 
 
@@ -161,7 +167,7 @@ def _insert(kind, geom, radius, order, periodic_axis, period_lo, period_len, see
                     clash = True
                     break
             if not clash:
-                reach = int(math.ceil((r + min(r_max, 2.0 * cs)) / cs))
+                reach = math.ceil((r + min(r_max, 2.0 * cs)) / cs)
                 cc = np.empty(3, dtype=np.int64)
                 for d in range(3):
                     cc[d] = min(max(int((p[d] - lo[d]) / cs), 0), nc[d] - 1)
@@ -267,7 +273,9 @@ def insert_random(
     """
     radius = np.ascontiguousarray(radius, dtype=np.float64)
     if radius.ndim != 1 or radius.size == 0 or not np.all(radius > 0):
-        raise ConfigError("`radius` must be a non-empty 1-D array of values in (0, inf)")
+        raise ConfigError(
+            "`radius` must be a non-empty 1-D array of values in (0, inf)"
+        )
     kind, geom = _region_arrays(region)
     seed = (
         int(rng.integers(0, 2**31 - 1))
@@ -327,13 +335,19 @@ def poured_fill(
         column: Region = BoxRegion(tuple(lo), tuple(hi))
     elif isinstance(base, CylinderRegion):
         if abs(base.axis[axis]) < 0.999:
-            raise ConfigError("a poured cylinder region must have its axis along `axis`")
+            raise ConfigError(
+                "a poured cylinder region must have its axis along `axis`"
+            )
         area = math.pi * base.radius**2
         z0, z1 = base.z_range
-        column = CylinderRegion(base.point, base.axis, base.radius, (z0, z0 + max(vol / area, z1 - z0)))
+        column = CylinderRegion(
+            base.point, base.axis, base.radius, (z0, z0 + max(vol / area, z1 - z0))
+        )
     else:
         raise ConfigError(f"`base` must be a BoxRegion or CylinderRegion; got {base!r}")
-    pos = insert_random(column, radius, rng=rng, periodic_axis=periodic_axis, period=period)
+    pos = insert_random(
+        column, radius, rng=rng, periodic_axis=periodic_axis, period=period
+    )
     vel = np.zeros_like(pos)
     vel[:, axis] = -abs(float(drop_speed))
     return pos, vel

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ._jit import njit
-from .forces import pair_forces, wall_forces
+from .forces import pair_forces, wall_candidates, wall_forces
 from .neighbors import build_pairs, merge_history
 from .walls import wall_frames
 
@@ -32,10 +32,11 @@ def body_acceleration(t, gravity, shake_acc, shake_omega):
 
 @njit
 def compute_forces(
-    t, dt, pos, vel, omega, radius, mass, mat_id, gravity, shake_acc, shake_omega,
-    pair_i, pair_j, n_pairs, hist,
-    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_hist,
-    pp, rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
+    t, dt, pos, vel, omega, radius, mass, inv_mass, inv_inertia, mat_id, gravity,
+    shake_acc, shake_omega,
+    pair_i, pair_j, n_pairs, hist, work,
+    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
+    cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
     overlap_limit, force, torque, diss, wall_work,
 ):  # fmt: skip
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...)."""
@@ -51,14 +52,16 @@ def compute_forces(
         torque[i, 2] = 0.0
     wall_frames(t, wall_geom, wall_motion, wall_frame)
     st1, bad1 = pair_forces(
-        pos, vel, omega, radius, mass, mat_id, pair_i, pair_j, n_pairs, hist, pp,
+        pos, vel, omega, radius, inv_mass, inv_inertia, mat_id, pair_i, pair_j, n_pairs,
+        hist, pp,
         rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
-        overlap_limit, dt, force, torque, diss,
+        overlap_limit, dt, work, force, torque, diss,
     )  # fmt: skip
     st2, bad2 = wall_forces(
-        pos, vel, omega, radius, mass, mat_id, wall_kind, wall_geom, wall_frame,
-        wall_mat, wall_hist, pp, rolling_model, cohesion_model, tangential_damping,
-        overlap_limit, dt, force, torque, diss, wall_work,
+        pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+        wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
+        rolling_model, cohesion_model, tangential_damping, overlap_limit, dt,
+        force, torque, diss, wall_work,
     )  # fmt: skip
     if st1 != 0:
         return st1, bad1
@@ -80,7 +83,9 @@ def rebuild(
     if periodic_axis >= 0:
         for i in range(n):
             x = pos[i, periodic_axis]
-            pos[i, periodic_axis] = x - period_len * math.floor((x - period_lo) / period_len)
+            pos[i, periodic_axis] = x - period_len * math.floor(
+                (x - period_lo) / period_len
+            )
     n_new = build_pairs(
         pos, radius, level, level_cell, skin, periodic_axis, period_lo, period_len,
         meta, cell_of, cell_start, cell_sorted, pair_i2, pair_j2,
@@ -108,7 +113,8 @@ def run_chunk(
     level, level_cell, skin, periodic_axis, period_lo, period_len,
     meta, cell_of, cell_start, cell_sorted, pos_build,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
-    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_hist,
+    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
+    cand_i, cand_w, wall_hist,
     pp, rolling_model, cohesion_model, tangential_damping, overlap_limit,
     diss, wall_work,
 ):  # fmt: skip
@@ -116,7 +122,7 @@ def run_chunk(
 
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
-    after an overflow. ``diss[5]`` accumulates the work of the body force [J].
+    after an overflow, ``counts[3]`` the number of wall candidates. ``diss[5]`` accumulates the work of the body force [J].
 
     Returns
     -------
@@ -133,7 +139,9 @@ def run_chunk(
         t_start = t0 + s * dt
         need_rebuild = True
         if not (s == 0 and resume_after_drift):
-            ax, ay, az = body_acceleration(t_start + half, gravity, shake_acc, shake_omega)
+            ax, ay, az = body_acceleration(
+                t_start + half, gravity, shake_acc, shake_omega
+            )
             w_body = 0.0
             max_d2 = 0.0
             for i in range(n):
@@ -182,10 +190,15 @@ def run_chunk(
                 return _PAIR_OVERFLOW, s, -1
             counts[0] = n_new
             counts[1] += 1
+            counts[3] = wall_candidates(
+                pos, radius, skin, wall_kind, wall_geom, wall_frame, wall_static,
+                cand_i, cand_w,
+            )  # fmt: skip
         status, bad = compute_forces(
-            t_start + dt, dt, pos, vel, omega, radius, mass, mat_id, gravity, shake_acc,
-            shake_omega, pair_i, pair_j, counts[0], hist, wall_kind, wall_geom,
-            wall_motion, wall_frame, wall_mat, wall_hist, pp, rolling_model,
+            t_start + dt, dt, pos, vel, omega, radius, mass, inv_mass, inv_inertia, mat_id,
+            gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist, pair_j2,
+            wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
+            cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,
             cohesion_model, tangential_damping, periodic_axis, period_len,
             overlap_limit, force, torque, diss, wall_work,
         )  # fmt: skip

@@ -29,7 +29,8 @@ P_MU_S = 3  # sliding friction coefficient [-]
 P_MU_R = 4  # rolling friction coefficient [-]
 P_K_COH = 5  # SJKR cohesion energy density [J/m^3]
 P_ETA_R = 6  # EPSD rolling viscous damping ratio [-]
-N_PAIR_SLOTS = 7
+P_T_RATIO = 7  # sqrt(S_t / S_n) = sqrt(4 G* / E*)  [-]
+N_PAIR_SLOTS = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,15 +56,26 @@ class Material:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ConfigError(f"`material.name` must be a non-empty string; got {self.name!r}")
+            raise ConfigError(
+                f"`material.name` must be a non-empty string; got {self.name!r}"
+            )
         p = f"material[{self.name}]"
         object.__setattr__(
-            self, "young_modulus", positive(f"{p}.young_modulus", self.young_modulus, allow_inf=True)
+            self,
+            "young_modulus",
+            positive(f"{p}.young_modulus", self.young_modulus, allow_inf=True),
         )
         object.__setattr__(
             self,
             "poisson_ratio",
-            in_range(f"{p}.poisson_ratio", self.poisson_ratio, -1.0, 0.5, lo_open=True, hi_open=True),
+            in_range(
+                f"{p}.poisson_ratio",
+                self.poisson_ratio,
+                -1.0,
+                0.5,
+                lo_open=True,
+                hi_open=True,
+            ),
         )
         object.__setattr__(self, "density", positive(f"{p}.density", self.density))
 
@@ -99,7 +111,9 @@ class Interaction:
 
     def __post_init__(self) -> None:
         object.__setattr__(
-            self, "restitution", in_range("restitution", self.restitution, 0.0, 1.0, lo_open=True)
+            self,
+            "restitution",
+            in_range("restitution", self.restitution, 0.0, 1.0, lo_open=True),
         )
         for name in (
             "sliding_friction",
@@ -195,14 +209,18 @@ def pair_table(
     index = {name: k for k, name in enumerate(names)}
     for key, inter in interactions.items():
         if not (isinstance(key, tuple) and len(key) == 2):
-            raise ConfigError(f"interaction keys must be (material, material); got {key!r}")
+            raise ConfigError(
+                f"interaction keys must be (material, material); got {key!r}"
+            )
         for name in key:
             if name not in index:
                 raise ConfigError(
                     f"interaction {key!r} names unknown material {name!r}; known: {names}"
                 )
         if not isinstance(inter, Interaction):
-            raise ConfigError(f"interaction {key!r} must be an Interaction; got {inter!r}")
+            raise ConfigError(
+                f"interaction {key!r} must be an Interaction; got {inter!r}"
+            )
         a, b = index[key[0]], index[key[1]]
         if math.isinf(mats[a].young_modulus) and math.isinf(mats[b].young_modulus):
             continue  # rigid-rigid pairs (wall-wall) never interact
@@ -215,7 +233,10 @@ def pair_table(
         row[P_MU_R] = inter.rolling_friction
         row[P_K_COH] = inter.cohesion_energy_density
         row[P_ETA_R] = inter.rolling_damping
+        row[P_T_RATIO] = math.sqrt(4.0 * g_eff / e_eff)
         values[a, b] = row
         values[b, a] = row
         defined[a, b] = defined[b, a] = True
-    return PairTable(materials=mats, values=np.ascontiguousarray(values), defined=defined)
+    return PairTable(
+        materials=mats, values=np.ascontiguousarray(values), defined=defined
+    )

@@ -23,7 +23,9 @@ import numpy as np
 from ._jit import njit
 
 
-def assign_levels(radius: np.ndarray, skin: float) -> tuple[np.ndarray, np.ndarray]:
+def assign_levels(
+    radius: np.ndarray, skin: float, *, hierarchical: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """Bin particles into size levels.
 
     Parameters
@@ -31,6 +33,8 @@ def assign_levels(radius: np.ndarray, skin: float) -> tuple[np.ndarray, np.ndarr
     radius : ndarray, shape (N,), [m]
     skin : float
         Verlet skin [m].
+    hierarchical : bool
+        False puts every particle on one level (a single grid).
 
     Returns
     -------
@@ -39,16 +43,24 @@ def assign_levels(radius: np.ndarray, skin: float) -> tuple[np.ndarray, np.ndarr
     level_cell : ndarray, shape (L,), [m]
         Minimum cell edge of each level: ``2 r_max(level) + skin``.
     """
+    if not hierarchical:
+        return np.zeros(radius.shape[0], dtype=np.int32), np.array(
+            [2.0 * radius.max() + skin]
+        )
     r_min = float(radius.min())
     raw = np.floor(np.log2(radius / r_min) + 1e-12).astype(np.int64)
     used = np.unique(raw)
     level = np.searchsorted(used, raw).astype(np.int32)
-    level_cell = np.array([2.0 * float(radius[level == k].max()) + skin for k in range(len(used))])
+    level_cell = np.array(
+        [2.0 * float(radius[level == k].max()) + skin for k in range(len(used))]
+    )
     return level, level_cell
 
 
 @njit
-def _grid_setup(pos, n_levels, level_cell, periodic_axis, period_lo, period_len, max_cells, meta):
+def _grid_setup(
+    pos, n_levels, level_cell, periodic_axis, period_lo, period_len, max_cells, meta
+):
     """Fill ``meta[l] = (lo xyz, cell edge xyz, n cells xyz, offset)`` for every level."""
     n = pos.shape[0]
     lo = np.empty(3)
@@ -149,7 +161,9 @@ def build_pairs(
     n = pos.shape[0]
     n_levels = level_cell.shape[0]
     max_cells = cell_start.shape[0] - 1
-    total = _grid_setup(pos, n_levels, level_cell, periodic_axis, period_lo, period_len, max_cells, meta)
+    total = _grid_setup(
+        pos, n_levels, level_cell, periodic_axis, period_lo, period_len, max_cells, meta
+    )
     for c in range(total + 1):
         cell_start[c] = 0
     for i in range(n):
@@ -267,7 +281,9 @@ def brute_force_pairs(
     """All pairs ``i < j`` closer than ``r_i + r_j + cutoff_extra`` (O(N²), for tests)."""
     d = pos[:, None, :] - pos[None, :, :]
     if periodic_axis >= 0:
-        d[..., periodic_axis] -= period_len * np.floor(d[..., periodic_axis] / period_len + 0.5)
+        d[..., periodic_axis] -= period_len * np.floor(
+            d[..., periodic_axis] / period_len + 0.5
+        )
     dist2 = np.einsum("ijk,ijk->ij", d, d)
     cut = radius[:, None] + radius[None, :] + cutoff_extra
     ii, jj = np.nonzero(np.triu(dist2 < cut * cut, k=1))

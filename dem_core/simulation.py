@@ -12,7 +12,7 @@ import numpy as np
 from ._validate import array_field, in_range, positive, vector3
 from .contact import CohesionModel, RollingModel
 from .errors import ConfigError, NeighborOverflowError, SimulationDivergedError, Status
-from .forces import stored_energy
+from .forces import stored_energy, wall_candidates
 from .integrate import compute_forces, rebuild, run_chunk
 from .materials import P_K_COH, P_MU_R, Interaction, Material, pair_table
 from .neighbors import assign_levels
@@ -46,7 +46,13 @@ class ContactModel:
 
     @property
     def rolling_code(self) -> int:
-        return int({"none": RollingModel.NONE, "cdt": RollingModel.CDT, "epsd": RollingModel.EPSD}[self.rolling])
+        return int(
+            {
+                "none": RollingModel.NONE,
+                "cdt": RollingModel.CDT,
+                "epsd": RollingModel.EPSD,
+            }[self.rolling]
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,7 +69,9 @@ class Periodic:
         lo = float(self.lo)
         hi = float(self.hi)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ConfigError(f"`periodic` needs finite lo < hi; got lo={self.lo!r}, hi={self.hi!r}")
+            raise ConfigError(
+                f"`periodic` needs finite lo < hi; got lo={self.lo!r}, hi={self.hi!r}"
+            )
 
     @property
     def length(self) -> float:
@@ -82,7 +90,9 @@ class Shake:
     frequency: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", vector3("shake.amplitude", self.amplitude))
+        object.__setattr__(
+            self, "amplitude", vector3("shake.amplitude", self.amplitude)
+        )
         positive("shake.frequency", self.frequency)
 
 
@@ -123,7 +133,9 @@ class Particles:
             object.__setattr__(
                 self,
                 name,
-                np.zeros((n, 3)) if v is None else array_field(f"particles.{name}", v, (n, 3)),
+                np.zeros((n, 3))
+                if v is None
+                else array_field(f"particles.{name}", v, (n, 3)),
             )
         if not isinstance(self.material, str):
             mats = tuple(self.material)
@@ -213,7 +225,7 @@ class _Buffers:
     pair_i2: np.ndarray
     pair_j2: np.ndarray
     hist2: np.ndarray
-    counts: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.int64))
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
 
 
 class Simulation:
@@ -243,6 +255,9 @@ class Simulation:
     overlap_limit : float
         Largest accepted overlap as a fraction of the smaller radius.
     timestep_policy : TimestepPolicy
+    hierarchical_grid : bool
+        One neighbour grid per size level (default) or a single grid sized for
+        the largest particle (for comparison).
     """
 
     def __init__(
@@ -262,9 +277,12 @@ class Simulation:
         domain: tuple[Sequence[float], Sequence[float]] | None = None,
         overlap_limit: float = 0.5,
         timestep_policy: TimestepPolicy | None = None,
+        hierarchical_grid: bool = True,
     ) -> None:
         if not isinstance(particles, Particles):
-            raise ConfigError(f"`particles` must be a Particles; got {type(particles).__name__}")
+            raise ConfigError(
+                f"`particles` must be a Particles; got {type(particles).__name__}"
+            )
         self.model = model or ContactModel()
         self.table = pair_table(materials, interactions)
         self.policy = timestep_policy or TimestepPolicy()
@@ -278,7 +296,7 @@ class Simulation:
         self.mat_id = mat_id
         self.walls = tuple(walls)
         self._walls = pack_walls(self.walls, self.table.index)
-        used = sorted(set(int(m) for m in np.unique(mat_id)))
+        used = sorted({int(m) for m in np.unique(mat_id)})
         for a in used:
             for b in used:
                 self.table.require(a, b, "particle–particle contacts")
@@ -305,7 +323,10 @@ class Simulation:
         self._shake_acc = np.asarray(shake.amplitude) if shake else np.zeros(3)
         self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
         self.periodic = periodic
-        self.overlap_limit = in_range("overlap_limit", overlap_limit, 0.0, 1.0, lo_open=True)
+        self.hierarchical_grid = bool(hierarchical_grid)
+        self.overlap_limit = in_range(
+            "overlap_limit", overlap_limit, 0.0, 1.0, lo_open=True
+        )
         self.skin = (
             0.4 * float(self.radius.min()) if skin is None else positive("skin", skin)
         )
@@ -323,11 +344,17 @@ class Simulation:
             r = self.radius[mat_id == k]
             radii[k] = (float(r.min()), float(r.max()))
         self.timestep: TimestepReport = timestep_report(
-            self.table, radii, {int(m) for m in self._walls.material}, impact_speed, self.policy
+            self.table,
+            radii,
+            {int(m) for m in self._walls.material},
+            impact_speed,
+            self.policy,
         )
         if isinstance(dt, str):
             if dt != "auto":
-                raise ConfigError(f"`dt` must be a number of seconds or 'auto'; got {dt!r}")
+                raise ConfigError(
+                    f"`dt` must be a number of seconds or 'auto'; got {dt!r}"
+                )
             self.dt = self.timestep.auto
         else:
             self.dt = positive("dt", dt)
@@ -335,11 +362,15 @@ class Simulation:
 
         self._pp = np.ascontiguousarray(self.table.values)
         self._cohesion = int(
-            CohesionModel.SJKR if np.any(self._pp[..., P_K_COH] > 0) else CohesionModel.NONE
+            CohesionModel.SJKR
+            if np.any(self._pp[..., P_K_COH] > 0)
+            else CohesionModel.NONE
         )
         self._rolling = self.model.rolling_code
         if not np.any(self._pp[..., P_MU_R] > 0):
-            self._rolling = int(RollingModel.NONE) if self._rolling == 0 else self._rolling
+            self._rolling = (
+                int(RollingModel.NONE) if self._rolling == 0 else self._rolling
+            )
 
         self.time = 0.0
         self.step = 0
@@ -388,7 +419,9 @@ class Simulation:
             lo = np.asarray(vector3("domain[0]", domain[0]))
             hi = np.asarray(vector3("domain[1]", domain[1]))
             if not np.all(lo < hi):
-                raise ConfigError(f"`domain` must satisfy lo < hi componentwise; got {domain!r}")
+                raise ConfigError(
+                    f"`domain` must satisfy lo < hi componentwise; got {domain!r}"
+                )
             outside = np.nonzero(np.any((self.pos < lo) | (self.pos > hi), axis=1))[0]
             if outside.size:
                 raise ConfigError(f"particle {outside[0]} starts outside `domain`")
@@ -399,7 +432,9 @@ class Simulation:
         self.domain_hi = hi.astype(np.float64)
 
     def _setup_neighbors(self) -> None:
-        self.level, self.level_cell = assign_levels(self.radius, self.skin)
+        self.level, self.level_cell = assign_levels(
+            self.radius, self.skin, hierarchical=self.hierarchical_grid
+        )
         self._meta = np.zeros((len(self.level_cell), 10))
         self._cell_of = np.zeros(self.n, dtype=np.int64)
         self._cell_sorted = np.zeros(self.n, dtype=np.int64)
@@ -409,6 +444,8 @@ class Simulation:
         self._buf = self._alloc_pairs(cap)
         n_wall = len(self.walls)
         self.wall_hist = np.zeros((self.n * max(n_wall, 1), HIST_COLS))
+        self._cand_i = np.zeros(self.n * max(n_wall, 1), dtype=np.int32)
+        self._cand_w = np.zeros(self.n * max(n_wall, 1), dtype=np.int32)
         self._rebuild()
 
     @staticmethod
@@ -456,6 +493,10 @@ class Simulation:
             if n_new <= b.pair_i2.shape[0]:
                 b.counts[0] = n_new
                 b.counts[1] += 1
+                b.counts[3] = wall_candidates(
+                    self.pos, self.radius, self.skin, self._walls.kind, self._walls.geom,
+                    self._frame, self._walls.static, self._cand_i, self._cand_w,
+                )  # fmt: skip
                 return
             self._grow_pairs(n_new)
 
@@ -470,14 +511,65 @@ class Simulation:
         wall_hist = self.wall_hist.copy()
         status, bad = compute_forces(
             self.time, 0.0, self.pos, self.vel, self.omega, self.radius, self.mass,
-            self.mat_id, self.gravity, self._shake_acc, self._shake_omega, b.pair_i,
-            b.pair_j, int(b.counts[0]), hist, self._walls.kind, self._walls.geom,
-            self._walls.motion, self._frame, self._walls.material, wall_hist, self._pp,
+            self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega, b.pair_i,
+            b.pair_j, int(b.counts[0]), hist, b.pair_j2.copy(), self._walls.kind,
+            self._walls.geom, self._walls.motion, self._frame, self._walls.material,
+            self._walls.static, self._cand_i, self._cand_w, int(b.counts[3]), wall_hist,
+            self._pp,
             self._rolling, self._cohesion, self.model.tangential_damping, ax, plen,
             self.overlap_limit, self.force, self.torque, scratch_diss, scratch_work,
         )  # fmt: skip
         if status:
             self._raise_diverged(status, 0, bad)
+
+    # ------------------------------------------------------------------ state
+    def save_state(self) -> dict[str, np.ndarray]:
+        """The dynamic state (positions, velocities, contact history, energy books)."""
+        n = self.n_pairs
+        b = self._buf
+        return {
+            "pos": self.pos.copy(), "vel": self.vel.copy(), "omega": self.omega.copy(),
+            "force": self.force.copy(), "torque": self.torque.copy(),
+            "pos_build": self._pos_build.copy(), "pair_i": b.pair_i[:n].copy(),
+            "pair_j": b.pair_j[:n].copy(), "hist": b.hist[:n].copy(),
+            "wall_hist": self.wall_hist.copy(), "diss": self.diss.copy(),
+            "wall_work": self.wall_work.copy(), "step": np.array(self.step),
+            "initial_energy": np.array(self.initial_energy), "radius": self.radius.copy(),
+        }  # fmt: skip
+
+    def load_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Restore a state saved by :meth:`save_state` of an identical set-up."""
+        if not np.array_equal(np.asarray(state["radius"]), self.radius):
+            raise ConfigError("`state` belongs to a different set of particles")
+        for name in ("pos", "vel", "omega", "force", "torque"):
+            getattr(self, name)[:] = state[name]
+        self._pos_build[:] = state["pos_build"]
+        self.wall_hist[:] = state["wall_hist"]
+        self.diss[:] = state["diss"]
+        self.wall_work[:] = state["wall_work"]
+        n = len(state["pair_i"])
+        if n > self._buf.pair_i.shape[0]:
+            self._grow_pairs(n)
+        b = self._buf
+        b.pair_i[:n] = state["pair_i"]
+        b.pair_j[:n] = state["pair_j"]
+        b.hist[:n] = state["hist"]
+        b.counts[0] = n
+        self.step = int(state["step"])
+        self.time = self.step * self.dt
+        self.initial_energy = float(state["initial_energy"])
+        b.counts[3] = wall_candidates(
+            self.pos, self.radius, self.skin, self._walls.kind, self._walls.geom,
+            self.wall_frame(), self._walls.static, self._cand_i, self._cand_w,
+        )  # fmt: skip
+
+    def shake_with(self, shake: Shake | None) -> None:
+        """Start (or stop, with None) a sinusoidal frame shake from the current time."""
+        if shake is not None and not isinstance(shake, Shake):
+            raise ConfigError(f"`shake` must be a Shake or None; got {shake!r}")
+        self.shake = shake
+        self._shake_acc = np.asarray(shake.amplitude) if shake else np.zeros(3)
+        self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
 
     # ------------------------------------------------------------------ running
     def run(
@@ -497,7 +589,7 @@ class Simulation:
             raise ConfigError("give exactly one of `duration` [s] or `steps`")
         if steps is None:
             positive("duration", duration)
-            steps = int(math.ceil(duration / self.dt - 1e-9))
+            steps = math.ceil(duration / self.dt - 1e-9)
         elif not isinstance(steps, int | np.integer) or steps < 0:
             raise ConfigError(f"`steps` must be a non-negative integer; got {steps!r}")
         remaining = int(steps)
@@ -517,7 +609,8 @@ class Simulation:
                 self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
                 b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
-                self._walls.material, self.wall_hist, self._pp, self._rolling,
+                self._walls.material, self._walls.static, self._cand_i, self._cand_w,
+                self.wall_hist, self._pp, self._rolling,
                 self._cohesion, self.model.tangential_damping, self.overlap_limit,
                 self.diss, self.wall_work,
             )  # fmt: skip
@@ -552,9 +645,7 @@ class Simulation:
         if Status.NONFINITE in st:
             what = "its state became non-finite"
         elif Status.PARTICLE_ESCAPED in st:
-            what = (
-                f"it left the domain {self.domain_lo.tolist()}..{self.domain_hi.tolist()}"
-            )
+            what = f"it left the domain {self.domain_lo.tolist()}..{self.domain_hi.tolist()}"
         else:
             what = (
                 f"an overlap exceeded {self.overlap_limit:g} × its radius "
@@ -608,15 +699,22 @@ class Simulation:
             self._walls.kind, self._walls.geom, self._frame, self._walls.material,
             self.wall_hist, self._pp, self._rolling, self._cohesion, ax, plen,
         )  # fmt: skip
-        ke_t = 0.5 * float(np.sum(self.mass * np.einsum("ij,ij->i", self.vel, self.vel)))
+        ke_t = 0.5 * float(
+            np.sum(self.mass * np.einsum("ij,ij->i", self.vel, self.vel))
+        )
         inertia = 0.4 * self.mass * self.radius**2
-        ke_r = 0.5 * float(np.sum(inertia * np.einsum("ij,ij->i", self.omega, self.omega)))
+        ke_r = 0.5 * float(
+            np.sum(inertia * np.einsum("ij,ij->i", self.omega, self.omega))
+        )
         return EnergyReport(
             kinetic_translational=ke_t,
             kinetic_rotational=ke_r,
             stored_elastic=float(u_el),
             stored_cohesive=float(u_coh),
-            wall_work={name: float(w) for name, w in zip(self._walls.names, self.wall_work, strict=True)},
+            wall_work={
+                name: float(w)
+                for name, w in zip(self._walls.names, self.wall_work, strict=True)
+            },
             body_work=float(self.diss[5]),
             dissipation={
                 "normal_damping": float(self.diss[0]),
@@ -628,7 +726,9 @@ class Simulation:
             initial_total=getattr(self, "initial_energy", 0.0),
         )
 
-    def wall_velocity(self, wall: int, points: np.ndarray, t: float | None = None) -> np.ndarray:
+    def wall_velocity(
+        self, wall: int, points: np.ndarray, t: float | None = None
+    ) -> np.ndarray:
         """Velocity [m/s] of wall ``wall`` at world ``points`` (shape (K, 3)) at time ``t``."""
         from .walls import wall_velocity as _wv
 

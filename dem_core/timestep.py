@@ -110,7 +110,9 @@ def timestep_report(
     """
     positive("impact_speed", impact_speed)
     mats = table.materials
-    rayleigh = {mats[k].name: rayleigh_time(r[0], mats[k]) for k, r in particle_radii.items()}
+    rayleigh = {
+        mats[k].name: rayleigh_time(r[0], mats[k]) for k, r in particle_radii.items()
+    }
     contacts = []
     ids = sorted(particle_radii)
     for a_pos, a in enumerate(ids):
@@ -131,7 +133,10 @@ def timestep_report(
     t_r_name = min(rayleigh, key=rayleigh.__getitem__)
     t_r = rayleigh[t_r_name]
     shortest = min(contacts, key=lambda c: c.contact_time)
-    limit = min(policy.rayleigh_fraction * t_r, shortest.contact_time / policy.min_steps_per_contact)
+    limit = min(
+        policy.rayleigh_fraction * t_r,
+        shortest.contact_time / policy.min_steps_per_contact,
+    )
     auto = min(
         policy.auto_rayleigh_fraction * t_r,
         shortest.contact_time / policy.auto_steps_per_contact,
@@ -173,8 +178,8 @@ def check_timestep(dt: float, report: TimestepReport, policy: TimestepPolicy) ->
         f"this dt). Two honest ways out: (1) use dt ≤ {report.limit:.3g} s, or "
         f"dt='auto' ({report.auto:.3g} s); (2) keep dt and reduce every Young's "
         f"modulus by the factor {f:.3g} (E → {f:.3g} E), and state it with the results: "
-        f"contacts then last {f ** -0.4:.3g}× longer, peak impact forces fall to "
-        f"{f**0.4:.3g}× and overlaps grow {f ** -0.4:.3g}× at the same impact speed, "
+        f"contacts then last {f**-0.4:.3g}× longer, peak impact forces fall to "
+        f"{f**0.4:.3g}× and overlaps grow {f**-0.4:.3g}× at the same impact speed, "
         "while restitution and friction stay as set; collision frequencies, impact "
         "energy spectra and mill power can change and should be checked against a "
         "stiffer run."

@@ -61,13 +61,18 @@ class Motion:
 
     def __post_init__(self) -> None:
         for name in ("origin", "spin", "orbit_center", "orbit_omega"):
-            object.__setattr__(self, name, vector3(f"motion.{name}", getattr(self, name)))
+            object.__setattr__(
+                self, name, vector3(f"motion.{name}", getattr(self, name))
+            )
 
     @classmethod
     def rotation(cls, center, axis, omega: float) -> Motion:
         """Turn about the axis through ``center`` along ``axis`` at ``omega`` [rad/s]."""
         a = np.asarray(unit3("motion.axis", axis))
-        return cls(origin=vector3("motion.center", center), spin=tuple(finite("omega", omega) * a))
+        return cls(
+            origin=vector3("motion.center", center),
+            spin=tuple(finite("omega", omega) * a),
+        )
 
     @classmethod
     def planetary(
@@ -99,7 +104,9 @@ class Motion:
         k = np.asarray(unit3("motion.sun_axis", sun_axis))
         r = positive("orbit_radius", orbit_radius)
         # an in-plane unit vector perpendicular to the sun axis
-        helper = np.array([1.0, 0.0, 0.0]) if abs(k[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        helper = (
+            np.array([1.0, 0.0, 0.0]) if abs(k[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        )
         e1 = helper - k * np.dot(helper, k)
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(k, e1)
@@ -115,7 +122,9 @@ class Motion:
 
     def pack(self) -> np.ndarray:
         """Return the motion as a ``(MOTION_SLOTS,)`` array."""
-        return np.array([*self.origin, *self.orbit_center, *self.orbit_omega, *self.spin])
+        return np.array(
+            [*self.origin, *self.orbit_center, *self.orbit_omega, *self.spin]
+        )
 
 
 STATIC = Motion()
@@ -152,9 +161,13 @@ class Plane:
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", vector3(f"{self.name}.point", self.point))
         object.__setattr__(self, "normal", unit3(f"{self.name}.normal", self.normal))
-        object.__setattr__(self, "radius", positive(f"{self.name}.radius", self.radius, allow_inf=True))
+        object.__setattr__(
+            self, "radius", positive(f"{self.name}.radius", self.radius, allow_inf=True)
+        )
         if not isinstance(self.motion, Motion):
-            raise ConfigError(f"`{self.name}.motion` must be a Motion; got {self.motion!r}")
+            raise ConfigError(
+                f"`{self.name}.motion` must be a Motion; got {self.motion!r}"
+            )
 
     kind = WallKind.PLANE
 
@@ -201,10 +214,14 @@ class Cylinder:
         object.__setattr__(self, "radius", positive(f"{self.name}.radius", self.radius))
         lo, hi = (float(v) for v in self.z_range)
         if math.isnan(lo) or math.isnan(hi) or not lo < hi:
-            raise ConfigError(f"`{self.name}.z_range` must satisfy lo < hi; got {self.z_range!r}")
+            raise ConfigError(
+                f"`{self.name}.z_range` must satisfy lo < hi; got {self.z_range!r}"
+            )
         object.__setattr__(self, "z_range", (lo, hi))
         if not isinstance(self.motion, Motion):
-            raise ConfigError(f"`{self.name}.motion` must be a Motion; got {self.motion!r}")
+            raise ConfigError(
+                f"`{self.name}.motion` must be a Motion; got {self.motion!r}"
+            )
 
     kind = WallKind.CYLINDER
 
@@ -225,6 +242,7 @@ class WallArrays:
     geom: np.ndarray  # (W, GEOM_SLOTS)
     motion: np.ndarray  # (W, MOTION_SLOTS)
     material: np.ndarray  # (W,) int32
+    static: np.ndarray  # (W,) bool: geometry unchanged by the motion
     names: tuple[str, ...] = field(default=())
 
 
@@ -243,10 +261,35 @@ def pack_walls(walls, material_index) -> WallArrays:
         geom[k] = w.pack_geometry()
         motion[k] = w.motion.pack()
         mat[k] = material_index(w.material)
+    static = np.array([geometry_is_static(w) for w in walls], dtype=np.bool_)
     names = tuple(w.name for w in walls)
     if len(set(names)) != len(names):
         names = tuple(f"{w.name}{k}" for k, w in enumerate(walls))
-    return WallArrays(kind=kind, geom=geom, motion=motion, material=mat, names=names)
+    return WallArrays(
+        kind=kind, geom=geom, motion=motion, material=mat, static=static, names=names
+    )
+
+
+def geometry_is_static(wall: Plane | Cylinder) -> bool:
+    """Whether the wall's surface stays in place while it moves (a drum turning
+    about its own axis, an end cap turning about its normal through its centre)."""
+    m = wall.motion
+    if any(m.orbit_omega):
+        return False
+    spin = np.asarray(m.spin)
+    s = float(np.linalg.norm(spin))
+    if s == 0.0:
+        return True
+    k = spin / s
+    p = np.asarray(wall.pack_geometry()[:3])
+    axis = np.asarray(wall.normal if isinstance(wall, Plane) else wall.axis)
+    parallel = abs(abs(float(np.dot(axis, k))) - 1.0) < 1e-12
+    on_axis = float(np.linalg.norm(np.cross(p, k))) < 1e-12 * max(
+        1.0, float(np.linalg.norm(p))
+    )
+    if isinstance(wall, Plane) and not math.isfinite(wall.radius):
+        return parallel
+    return parallel and on_axis
 
 
 @njit

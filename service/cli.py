@@ -31,7 +31,9 @@ def _demo(args: argparse.Namespace) -> int:
     n = args.particles
     radius = r_p * (1.0 + 0.05 * (2.0 * rng.random(n) - 1.0))
     omega = args.rpm * 2.0 * math.pi / 60.0
-    region = CylinderRegion((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), drum_r - 2e-4, (0.0, depth))
+    region = CylinderRegion(
+        (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), drum_r - 2e-4, (0.0, depth)
+    )
     pos = insert_random(region, radius, rng=rng, periodic_axis=1, period=(0.0, depth))
     powder = Material("powder", 5e6, 0.3, 2500.0)
     steel = Material("steel", 2e11, 0.3, 7800.0)
@@ -74,7 +76,11 @@ def _demo(args: argparse.Namespace) -> int:
     )
     sim.run(args.seconds, progress=report, chunk_seconds=2.0)
     energy = sim.energy()
-    print(json.dumps({"energy": energy.as_dict(), "cpu_s": time.process_time() - cpu_start}))
+    print(
+        json.dumps(
+            {"energy": energy.as_dict(), "cpu_s": time.process_time() - cpu_start}
+        )
+    )
     return 0
 
 

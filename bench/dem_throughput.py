@@ -1,0 +1,199 @@
+"""DEM throughput on the reference shaken bed, side by side with LIGGGHTS 3.8.
+
+The bed is that of ``shared/peers/liggghts-bench`` (``in.bench``): N monodisperse
+2 mm spheres (ρ = 2500 kg/m³, E = 5e6 Pa, ν = 0.3, e = 0.5, μ = 0.5, CDT rolling
+friction μ_r = 0.1 against particles and walls) in a square box about ten
+diameters deep, Hertz–Mindlin with tangential history, dt = 1.5e-5 s, skin 0.4 mm.
+Particles are inserted at random, settle for 0.3 s, are shaken horizontally
+(1 mm, 15 Hz, in the box frame) for an untimed 0.05 s, then K steps are timed.
+A mixed bed adds 15 mm balls to 2 mm powder.
+
+Prints one JSON object per line: n, steps, particle_steps_per_s (wall),
+particle_steps_per_cpu_s (process CPU time), contacts_per_particle, and, where
+LIGGGHTS is installed, its figures on the same bed and the ratio.
+
+Usage: python bench/dem_throughput.py [--n 2000 8000 32000] [--steps K]
+       [--no-liggghts] [--no-mixed]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from dem_core import (  # noqa: E402
+    BoxRegion,
+    ContactModel,
+    Interaction,
+    Material,
+    Particles,
+    Plane,
+    Shake,
+    Simulation,
+    insert_random,
+)
+
+D = 0.002
+RHO = 2500.0
+DT = 1.5e-5
+SKIN = 0.0004
+FREQ = 15.0
+AMP_X = 0.001
+OUT = ROOT / "bench" / "out"
+PEER = ROOT.parent / "shared" / "peers" / "liggghts-bench"
+
+
+def box_walls(L: float, H: float) -> list[Plane]:
+    """Five walls and a lid of the L × L × H box (material 'bed')."""
+    return [
+        Plane((0, 0, 0), (1, 0, 0), "bed", name="x0"),
+        Plane((L, 0, 0), (-1, 0, 0), "bed", name="x1"),
+        Plane((0, 0, 0), (0, 1, 0), "bed", name="y0"),
+        Plane((0, L, 0), (0, -1, 0), "bed", name="y1"),
+        Plane((0, 0, 0), (0, 0, 1), "bed", name="z0"),
+        Plane((0, 0, H), (0, 0, -1), "bed", name="z1"),
+    ]
+
+
+def build_bed(radius: np.ndarray, *, seed: int = 32452843, hierarchical: bool = True):
+    """Geometry as in in.bench, sized for the solid volume of ``radius``."""
+    vol = float(np.sum(4.0 / 3.0 * np.pi * radius**3))
+    L = math.sqrt(vol / (0.6 * 10 * D))
+    h_ins = vol / (0.25 * (L - 2 * D) ** 2)
+    H = h_ins + 3 * D
+    region = BoxRegion((D, D, D), (L - D, L - D, D + h_ins))
+    pos = insert_random(region, radius, rng=seed)
+    mat = Material("bed", 5e6, 0.3, RHO)
+    inter = {("bed", "bed"): Interaction(0.5, 0.5, 0.1)}
+    sim = Simulation(
+        Particles(pos, radius, "bed"), [mat], inter, box_walls(L, H),
+        model=ContactModel(rolling="cdt"), dt=DT, impact_speed=0.5, skin=SKIN,
+        hierarchical_grid=hierarchical,
+    )  # fmt: skip
+    return sim
+
+
+def settled_bed(
+    radius: np.ndarray, tag: str, *, hierarchical: bool = True
+) -> Simulation:
+    """Insert and settle for 0.3 s (cached in bench/out as npz per tag)."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    cache = OUT / f"settled_{tag}.npz"
+    sim = build_bed(radius, hierarchical=hierarchical)
+    if cache.exists():
+        data = np.load(cache)
+        sim.load_state(data)
+        return sim
+    sim.run(0.30)
+    np.savez(cache, **sim.save_state())
+    return sim
+
+
+def measure(sim: Simulation, steps: int) -> dict:
+    """Shake (untimed 0.05 s), then time ``steps`` steps."""
+    sim.shake_with(Shake((AMP_X * (2 * math.pi * FREQ) ** 2, 0.0, 0.0), FREQ))
+    sim.run(0.05)
+    z = []
+    rebuilds0 = sim.n_rebuilds
+    cpu0 = time.process_time()
+    wall0 = time.perf_counter()
+    done = 0
+    for _ in range(5):
+        sim.run(steps=steps // 5)
+        done += steps // 5
+        z.append(sim.coordination_number())
+    cpu = time.process_time() - cpu0
+    wall = time.perf_counter() - wall0
+    ps = sim.n * done
+    return {
+        "n": sim.n,
+        "steps": done,
+        "particle_steps_per_s": ps / wall,
+        "particle_steps_per_cpu_s": ps / cpu,
+        "contacts_per_particle": float(np.mean(z)),
+        "neighbor_rebuilds": sim.n_rebuilds - rebuilds0,
+        "pairs_per_particle": sim.n_pairs / sim.n,
+        "wall_s": wall,
+        "cpu_s": cpu,
+    }
+
+
+def liggghts(n: int, steps: int) -> dict | None:
+    """Run the LIGGGHTS reference bed (one core) and parse its results line."""
+    if shutil.which("liggghts") is None or not PEER.exists():
+        return None
+    work = OUT / "liggghts-bench"
+    if not work.exists():
+        shutil.copytree(PEER, work)
+        for f in work.iterdir():
+            f.chmod(0o755)
+    env = dict(os.environ, CORE=os.environ.get("CORE", "0"))
+    res = subprocess.run(
+        ["./run.sh", str(n), str(steps)],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    if res.returncode != 0:
+        return {"error": res.stderr[-500:]}
+    line = res.stdout.strip().splitlines()[-1]
+    get = lambda key: float(re.search(rf"{key}=\s*([0-9.eE+-]+)", line).group(1))  # noqa: E731
+    return {
+        "particle_steps_per_s": get("particle-steps/s"),
+        "particle_steps_per_cpu_s": get("particle-steps/cpu-s"),
+        "contacts_per_particle": get("Z_mean"),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[2000, 8000, 32000])
+    ap.add_argument("--steps", type=int, default=10000)
+    ap.add_argument("--no-liggghts", action="store_true")
+    ap.add_argument("--no-mixed", action="store_true")
+    args = ap.parse_args()
+    for n in args.n:
+        sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}")
+        row = {"bed": "monodisperse", **measure(sim, args.steps)}
+        if not args.no_liggghts:
+            peer = liggghts(n, args.steps)
+            if peer is not None:
+                row["liggghts"] = peer
+                if "particle_steps_per_cpu_s" in peer:
+                    row["ratio_cpu"] = (
+                        row["particle_steps_per_cpu_s"]
+                        / peer["particle_steps_per_cpu_s"]
+                    )
+                    row["ratio_wall"] = (
+                        row["particle_steps_per_s"] / peer["particle_steps_per_s"]
+                    )
+        print(json.dumps(row), flush=True)
+    if not args.no_mixed:
+        # 8000 powder grains of 2 mm and 30 balls of 15 mm (about 40 % of the solid volume)
+        radius = np.concatenate([np.full(30, 0.0075), np.full(8000, 0.5 * D)])
+        for hier in (True, False):
+            sim = settled_bed(radius, f"mixed_h{int(hier)}", hierarchical=hier)
+            row = {
+                "bed": "mixed 15 mm + 2 mm",
+                "neighbor_grid": "hierarchical" if hier else "single level",
+                **measure(sim, args.steps),
+            }
+            print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
