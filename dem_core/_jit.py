@@ -1,8 +1,39 @@
-"""The one place for Numba flags used by every dem_core kernel."""
+"""The one place for Numba flags used by every dem_core kernel.
 
+Numba's on-disk cache is keyed by the source file of each kernel only, so a
+kernel whose callee changed in another file would be loaded stale. On import,
+the cache files of this package are therefore dropped whenever any dem_core
+source file has changed since they were written.
+"""
+
+import hashlib
 from functools import partial
+from pathlib import Path
 
 import numba
 
 #: Compile-once, cache-on-disk, IEEE-exact kernels (bit-reproducible runs).
 njit = partial(numba.njit, cache=True, fastmath=False, error_model="numpy")
+
+
+def _drop_stale_cache() -> None:
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for src in sorted(here.glob("*.py")):
+        digest.update(src.name.encode())
+        digest.update(src.read_bytes())
+    stamp_dir = here / "__pycache__"
+    stamp = stamp_dir / "numba-sources.sha256"
+    key = digest.hexdigest()
+    try:
+        if stamp.exists() and stamp.read_text() == key:
+            return
+        stamp_dir.mkdir(exist_ok=True)
+        for f in list(stamp_dir.glob("*.nbi")) + list(stamp_dir.glob("*.nbc")):
+            f.unlink(missing_ok=True)
+        stamp.write_text(key)
+    except OSError:  # read-only install: Numba falls back to its own cache rules
+        pass
+
+
+_drop_stale_cache()

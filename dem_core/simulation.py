@@ -258,6 +258,12 @@ class Simulation:
     hierarchical_grid : bool
         One neighbour grid per size level (default) or a single grid sized for
         the largest particle (for comparison).
+    sort_every : int, optional
+        Reorder the particle rows by neighbour cell every this many steps, for
+        memory locality (0: never). Default: every 2000 steps when N >= 4096,
+        never for smaller systems. Rows then no longer follow the input order:
+        ``ids[r]`` is the input index of row ``r``, and :meth:`in_input_order`
+        returns an array in the input order.
     """
 
     def __init__(
@@ -278,6 +284,7 @@ class Simulation:
         overlap_limit: float = 0.5,
         timestep_policy: TimestepPolicy | None = None,
         hierarchical_grid: bool = True,
+        sort_every: int | None = None,
     ) -> None:
         if not isinstance(particles, Particles):
             raise ConfigError(
@@ -324,6 +331,15 @@ class Simulation:
         self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
         self.periodic = periodic
         self.hierarchical_grid = bool(hierarchical_grid)
+        if sort_every is None:
+            sort_every = 2000 if n >= 4096 else 0
+        if not isinstance(sort_every, int | np.integer) or sort_every < 0:
+            raise ConfigError(
+                f"`sort_every` must be an integer >= 0; got {sort_every!r}"
+            )
+        self.sort_every = int(sort_every)
+        self._steps_since_sort = 0
+        self.ids = np.arange(n)
         self.overlap_limit = in_range(
             "overlap_limit", overlap_limit, 0.0, 1.0, lo_open=True
         )
@@ -534,13 +550,20 @@ class Simulation:
             "pair_j": b.pair_j[:n].copy(), "hist": b.hist[:n].copy(),
             "wall_hist": self.wall_hist.copy(), "diss": self.diss.copy(),
             "wall_work": self.wall_work.copy(), "step": np.array(self.step),
-            "initial_energy": np.array(self.initial_energy), "radius": self.radius.copy(),
+            "initial_energy": np.array(self.initial_energy), "ids": self.ids.copy(),
         }  # fmt: skip
 
     def load_state(self, state: Mapping[str, np.ndarray]) -> None:
         """Restore a state saved by :meth:`save_state` of an identical set-up."""
-        if not np.array_equal(np.asarray(state["radius"]), self.radius):
+        ids = np.asarray(state["ids"])
+        if ids.shape != self.ids.shape or not np.array_equal(
+            np.sort(ids), np.arange(self.n)
+        ):
             raise ConfigError("`state` belongs to a different set of particles")
+        # bring the rows into the saved order: row r holds input particle ids[r]
+        where = np.empty(self.n, dtype=np.int64)
+        where[self.ids] = np.arange(self.n)
+        self._permute_particles(where[ids])
         for name in ("pos", "vel", "omega", "force", "torque"):
             getattr(self, name)[:] = state[name]
         self._pos_build[:] = state["pos_build"]
@@ -571,6 +594,47 @@ class Simulation:
         self._shake_acc = np.asarray(shake.amplitude) if shake else np.zeros(3)
         self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
 
+    def _permute_particles(self, perm: np.ndarray) -> None:
+        """Reorder the rows: new row ``r`` is old row ``perm[r]``; history follows."""
+        n = self.n
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        for name in (
+            "pos", "vel", "omega", "force", "torque", "radius", "mass", "inv_mass",
+            "inv_inertia", "mat_id", "level", "ids", "_pos_build",
+        ):  # fmt: skip
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
+        n_w = max(len(self.walls), 1)
+        self.wall_hist = np.ascontiguousarray(
+            self.wall_hist.reshape(n, n_w, -1)[perm].reshape(n * n_w, -1)
+        )
+        b = self._buf
+        p = self.n_pairs
+        pi = inv[b.pair_i[:p]]
+        pj = inv[b.pair_j[:p]]
+        # canonical order: finer level first, else the lower index
+        swap = (self.level[pi] == self.level[pj]) & (pi > pj)
+        first = np.where(swap, pj, pi)
+        second = np.where(swap, pi, pj)
+        hist = b.hist[:p].copy()
+        hist[swap, :6] *= -1.0  # spring displacement and torque are those of `first`
+        order = np.lexsort((second, first))
+        b.pair_i[:p] = first[order]
+        b.pair_j[:p] = second[order]
+        b.hist[:p] = hist[order]
+        self._rebuild()
+        self._steps_since_sort = 0
+
+    def _sort_particles(self) -> None:
+        """Reorder rows by their neighbour cell (memory locality)."""
+        self._permute_particles(np.argsort(self._cell_of, kind="stable"))
+
+    def in_input_order(self, values: np.ndarray) -> np.ndarray:
+        """Return per-row ``values`` rearranged into the input particle order."""
+        out = np.empty_like(values)
+        out[self.ids] = values
+        return out
+
     # ------------------------------------------------------------------ running
     def run(
         self,
@@ -597,7 +661,11 @@ class Simulation:
         resume = False
         ax, plo, plen = self._periodic_args()
         while remaining > 0:
+            if self.sort_every and self._steps_since_sort >= self.sort_every:
+                self._sort_particles()
             n_now = min(chunk, remaining)
+            if self.sort_every:
+                n_now = min(n_now, max(1, self.sort_every - self._steps_since_sort))
             b = self._buf
             t_wall = time.perf_counter()
             status, done, bad = run_chunk(
@@ -618,6 +686,7 @@ class Simulation:
             self.step += done
             self.time = self.step * self.dt
             remaining -= done
+            self._steps_since_sort += done
             resume = False
             if status == Status.PAIR_OVERFLOW:
                 self._grow_pairs(int(b.counts[2]))
