@@ -163,15 +163,21 @@ def hertz_mindlin(
     ox = hist[k, 0]
     oy = hist[k, 1]
     oz = hist[k, 2]
+    s_old2 = ox * ox + oy * oy + oz * oz
     on = ox * nx + oy * ny + oz * nz
     ox -= on * nx
     oy -= on * ny
     oz -= on * nz
+    o2 = ox * ox + oy * oy + oz * oz
     sx = ox + vtx * dt
     sy = oy + vty * dt
     sz = oz + vtz * dt
     kt = 8.0 * G_eff * sqrtval
-    d_rel = hist[k, 6] - 0.5 * kt * (ox * ox + oy * oy + oz * oz)
+    # spring energy released by turning the spring into the tangent plane, and
+    # (below, trapezoidal in time) by the stiffness following the overlap
+    kt_old = 2.0 * hist[k, 6] / s_old2 if s_old2 > 0.0 else kt
+    d_rel = hist[k, 6] - 0.5 * kt_old * o2
+    kt_mid = 0.5 * (kt_old + kt)
     ftx = -kt * sx
     fty = -kt * sy
     ftz = -kt * sz
@@ -198,9 +204,7 @@ def hertz_mindlin(
             )
             * dt
         )
-        d_sl = w_in - 0.5 * kt * (
-            sx * sx + sy * sy + sz * sz - ox * ox - oy * oy - oz * oz
-        )
+        d_sl = w_in - 0.5 * kt_mid * (sx * sx + sy * sy + sz * sz - o2)
     elif tangential_damping:
         gamma_t = gamma_n * pp[ma, mb, 7]
         ftx -= gamma_t * vtx
@@ -219,7 +223,9 @@ def hertz_mindlin(
     hist[k, 0] = sx
     hist[k, 1] = sy
     hist[k, 2] = sz
-    hist[k, 6] = 0.5 * kt * (sx * sx + sy * sy + sz * sz)
+    s_new2 = sx * sx + sy * sy + sz * sz
+    d_rel += 0.25 * (kt_old - kt) * (o2 + s_new2)
+    hist[k, 6] = 0.5 * kt * s_new2
     # --- rolling resistance
     mx = 0.0
     my = 0.0

@@ -107,7 +107,7 @@ def rebuild(
 
 @njit
 def run_chunk(
-    n_steps, t0, dt, resume_after_drift,
+    n_steps, step0, dt, resume_after_drift,
     pos, vel, omega, force, torque, radius, mass, inv_mass, inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
@@ -118,7 +118,10 @@ def run_chunk(
     pp, rolling_model, cohesion_model, tangential_damping, overlap_limit,
     diss, wall_work,
 ):  # fmt: skip
-    """Advance up to ``n_steps`` velocity-Verlet steps from time ``t0``.
+    """Advance up to ``n_steps`` velocity-Verlet steps from step ``step0``.
+
+    Times are formed as ``step * dt`` so that a run split into chunks is
+    bit-identical to one long run.
 
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
@@ -136,7 +139,7 @@ def run_chunk(
     half = 0.5 * dt
     half_skin2 = 0.25 * skin * skin
     for s in range(n_steps):
-        t_start = t0 + s * dt
+        t_start = (step0 + s) * dt
         need_rebuild = True
         if not (s == 0 and resume_after_drift):
             ax, ay, az = body_acceleration(
@@ -195,7 +198,7 @@ def run_chunk(
                 cand_i, cand_w,
             )  # fmt: skip
         status, bad = compute_forces(
-            t_start + dt, dt, pos, vel, omega, radius, mass, inv_mass, inv_inertia, mat_id,
+            (step0 + s + 1) * dt, dt, pos, vel, omega, radius, mass, inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist, pair_j2,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,

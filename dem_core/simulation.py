@@ -304,17 +304,17 @@ class Simulation:
         self.walls = tuple(walls)
         self._walls = pack_walls(self.walls, self.table.index)
         used = sorted({int(m) for m in np.unique(mat_id)})
-        for a in used:
-            for b in used:
-                self.table.require(a, b, "particle–particle contacts")
-            for w, wm in zip(self.walls, self._walls.material, strict=True):
-                self.table.require(a, int(wm), f"wall {w.name!r}")
         for k in used:
             if math.isinf(self.table.materials[k].young_modulus):
                 raise ConfigError(
                     f"particle material {self.table.materials[k].name!r} has "
                     "`young_modulus` = inf; only wall materials may be rigid"
                 )
+        for a in used:
+            for b in used:
+                self.table.require(a, b, "particle–particle contacts")
+            for w, wm in zip(self.walls, self._walls.material, strict=True):
+                self.table.require(a, int(wm), f"wall {w.name!r}")
 
         self.radius = particles.radius.copy()
         self.pos = particles.position.copy()
@@ -669,7 +669,7 @@ class Simulation:
             b = self._buf
             t_wall = time.perf_counter()
             status, done, bad = run_chunk(
-                n_now, self.time, self.dt, resume,
+                n_now, self.step, self.dt, resume,
                 self.pos, self.vel, self.omega, self.force, self.torque, self.radius,
                 self.mass, self.inv_mass, self.inv_inertia, self.mat_id,
                 self.gravity, self._shake_acc, self._shake_omega, self.domain_lo, self.domain_hi,

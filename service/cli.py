@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     demo = sub.add_parser("demo", help="run a small rotating-drum simulation")
     demo.add_argument("--particles", type=int, default=1500)
     demo.add_argument("--rpm", type=float, default=10.0)
-    demo.add_argument("--seconds", type=float, default=3.0)
+    demo.add_argument("--seconds", type=float, default=2.0)
     demo.add_argument("--seed", type=int, default=1)
     demo.set_defaults(func=_demo)
     args = parser.parse_args(argv)

@@ -1,0 +1,131 @@
+"""Bit-reproducibility (forces.py: serial scatter in pair order, README).
+
+A run is a deterministic function of its inputs and of the number of steps:
+repeating it, or splitting ``run(steps=2k)`` into pieces, must give
+bit-identical states, whatever the chunking the driver picks internally.
+"""
+
+import numpy as np
+import pytest
+
+from dem_core import (
+    ContactModel,
+    Cylinder,
+    CylinderRegion,
+    Interaction,
+    Material,
+    Motion,
+    Particles,
+    Periodic,
+    Plane,
+    Simulation,
+    insert_random,
+)
+
+POWDER = Material("powder", 5e6, 0.3, 2500)
+STEEL = Material("steel", 2e11, 0.3, 7800)
+INTER = {
+    ("powder", "powder"): Interaction(0.5, 0.5, 0.1, cohesion_energy_density=1e3),
+    ("powder", "steel"): Interaction(0.5, 0.5, 0.1),
+}
+
+
+def small_drum(rolling="cdt"):
+    """README example shrunk: 80 grains in a periodic drum slice at 3 rad/s."""
+    radius = np.random.default_rng(1).uniform(0.9e-3, 1.1e-3, 80)
+    region = CylinderRegion((0, 0, 0), (0, 1, 0), 0.0115, (0.0, 0.008))
+    pos = insert_random(region, radius, rng=1, periodic_axis=1, period=(0.0, 0.008))
+    drum = Cylinder((0, 0, 0), (0, 1, 0), 0.0125, "steel",
+                    motion=Motion.rotation((0, 0, 0), (0, 1, 0), omega=3.0), name="drum")  # fmt: skip
+    return Simulation(
+        Particles(pos, radius, "powder"),
+        [POWDER, STEEL],
+        INTER,
+        [drum],
+        model=ContactModel(rolling=rolling),
+        dt="auto",
+        impact_speed=0.7,
+        periodic=Periodic(1, 0.0, 0.008),
+    )
+
+
+def small_planetary_mill():
+    """Six grains in a P7-like bowl on a 70 mm orbit at 350 rpm (ratio -2): the
+    wall geometry depends on the simulated time."""
+    radius = np.full(6, 3e-3)
+    c = (0.07, 0.0, 0.0)
+    pos = insert_random(
+        CylinderRegion(c, (0, 0, 1), 0.02, (0.004, 0.021)), radius, rng=4
+    )
+    mot = Motion.planetary((0, 0, 0), (0, 0, 1), 36.65, 0.07, ratio=-2.0)
+    walls = [
+        Cylinder(
+            c, (0, 0, 1), 0.025, "steel", z_range=(0.0, 0.025), motion=mot, name="bowl"
+        ),
+        Plane(c, (0, 0, 1), "steel", radius=0.025, motion=mot, name="bottom"),
+        Plane(
+            (0.07, 0.0, 0.025),
+            (0, 0, -1),
+            "steel",
+            radius=0.025,
+            motion=mot,
+            name="lid",
+        ),
+    ]
+    return Simulation(
+        Particles(pos, radius, "powder"),
+        [POWDER, STEEL],
+        INTER,
+        walls,
+        model=ContactModel(rolling="epsd"),
+        dt="auto",
+        impact_speed=3.0,
+    )
+
+
+SETUPS = {"drum": small_drum, "planetary": small_planetary_mill}
+
+
+def state(sim):
+    rep = sim.energy()
+    return (
+        sim.pos.copy(), sim.vel.copy(), sim.omega.copy(), sim.force.copy(),
+        np.array([rep.total, rep.dissipated, *rep.wall_work.values()]),
+    )  # fmt: skip
+
+
+def assert_bit_identical(a, b):
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("setup", sorted(SETUPS))
+def test_identical_runs_are_bit_identical(setup):
+    """Two identical runs give bit-identical positions, velocities, forces and
+    energy books."""
+    a = SETUPS[setup]()
+    b = SETUPS[setup]()
+    a.run(steps=3000)
+    b.run(steps=3000)
+    assert len(a.contacts()) > 0  # something happened
+    assert_bit_identical(state(a), state(b))
+
+
+@pytest.mark.parametrize(
+    "split",
+    [(1500, 1500), (1, 2999), (1000, 999, 1001), (64,) * 46 + (56,)],
+    ids=["halves", "1+2999", "uneven-thirds", "64-step-pieces"],
+)
+@pytest.mark.parametrize("setup", sorted(SETUPS))
+def test_split_run_equals_single_run(setup, split):
+    """run(steps=3000) == the same steps issued in several run() calls, bit for
+    bit (the driver's internal chunking must not leak into the result)."""
+    assert sum(split) == 3000
+    whole = SETUPS[setup]()
+    whole.run(steps=3000)
+    parts = SETUPS[setup]()
+    for k in split:
+        parts.run(steps=k)
+    assert parts.step == whole.step
+    assert parts.time == whole.time
+    assert_bit_identical(state(whole), state(parts))
