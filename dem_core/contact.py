@@ -7,7 +7,8 @@ rolling. Conventions (all SI):
 * ``n`` is the unit normal pointing from the partner (particle j or wall) to
   particle i; ``delta > 0`` is the overlap [m].
 * ``v`` is the velocity of i's contact point minus the partner's [m/s];
-  ``w`` is ``ω_i - ω_partner`` [rad/s] (a moving wall's own angular velocity).
+  ``w`` is ``ω_i - ω_partner`` [rad/s] (a moving wall's own angular velocity);
+  ``e`` and ``q`` are the same at the full step, for the energy books.
 * The returned force and rolling torque act on particle i; the partner gets the
   opposite. The torque of the tangential force is added by the caller, who knows
   the lever arms.
@@ -72,9 +73,17 @@ def hertz_mindlin(
     wx: float,
     wy: float,
     wz: float,
+    ex: float,
+    ey: float,
+    ez: float,
+    qx: float,
+    qy: float,
+    qz: float,
     R_eff: float,
-    m_eff: float,
+    inv_m_sum: float,
     inv_I_sum: float,
+    c2I: float,
+    cI_diff: float,
     pp: np.ndarray,
     ma: int,
     mb: int,
@@ -94,33 +103,38 @@ def hertz_mindlin(
     nx, ny, nz : float
         Unit contact normal (partner → i).
     vx, vy, vz : float
-        Relative velocity of the contact points (i minus partner) [m/s].
+        Relative velocity of the contact points (i minus partner) [m/s], from
+        the half-step velocities of velocity Verlet: it sets the damping.
     wx, wy, wz : float
-        Relative angular velocity (i minus partner) [rad/s].
-    R_eff, m_eff : float
-        Effective radius [m] and mass [kg].
+        Relative angular velocity (i minus partner) [rad/s], half-step.
+    ex, ey, ez, qx, qy, qz : float
+        The same two relative velocities estimated at the full step
+        (``v + ½ dt a`` with the last accelerations); they book the work of the
+        contact forces, so that the energy books match the integrator's kinetic
+        energy to second order in ``dt``.
+    R_eff : float
+        Effective radius [m].
+    inv_m_sum : float
+        ``1/m_i + 1/m_j`` (wall: ``1/m_i``) [1/kg] = 1/m*.
     inv_I_sum : float
-        ``1/I_i + 1/I_j`` (wall: ``1/I_i``) [1/(kg m²)]; sets the EPSD rolling
+        ``1/I_i + 1/I_j`` (wall: ``1/I_i``) [1/(kg m²)]; also sets the EPSD rolling
         inertia ``3.5 / inv_I_sum`` (= 1.4 m R² against a wall).
-
-    Notes
-    -----
-    Velocities reaching a force kernel are the half-step ones of velocity
-    Verlet. The energy a force removes is booked against the step-averaged
-    velocity ``v + ½ dt a_c``, with ``a_c`` the relative acceleration this contact
-    alone causes (``F/m*`` normal, ``3.5 F/m*`` tangential for solid spheres,
-    ``M · inv_I_sum`` rolling), which makes the balance exact for an isolated
-    contact and removes the O(dt) bias otherwise.
+    c2I, cI_diff : float
+        ``c_i²/I_i + c_j²/I_j`` [1/kg] and ``c_i/I_i - c_j/I_j`` [1/(kg m)] with the
+        lever arms ``c`` (wall: the ``i`` terms only): they give the relative
+        acceleration this contact causes, for the energy books.
     pp : ndarray, shape (M, M, N_PAIR_SLOTS)
         Mixed pair parameters (see ``materials.P_*``).
     ma, mb : int
         Material ids of i and of the partner.
     coh_area : float
         SJKR contact area [m²] (ignored when the cohesion energy density is 0).
-    hist : ndarray, shape (P, 8)
+    hist : ndarray, shape (P, 14)
         Contact history, row ``k`` read and written: the tangential spring
         displacement [m] in columns 0–2, the EPSD spring torque [N m] in 3–5,
-        and the energy [J] those two springs held after the last step in 6 and 7.
+        the energy [J] those two springs hold in 6 and 7, and the relative
+        linear [m/s²] and angular [rad/s²] accelerations the contact caused at
+        the last step in 8–13.
     rolling_model : int
         A :class:`RollingModel` code.
     tangential_damping : bool
@@ -134,10 +148,10 @@ def hertz_mindlin(
         ``(fx, fy, fz, ftx, fty, ftz, mx, my, mz, d_nd, d_td, d_sl, d_rl, d_rel)``:
         the total force on i [N], its tangential part [N], the rolling torque on
         i [N m], and the energy [J] dissipated this step by normal damping,
-        tangential damping, sliding and rolling, plus ``d_rel``, the spring
-        energy released because the tangential and rolling stiffnesses follow the
-        overlap (``S_t ∝ sqrt(δ)``) and the springs are turned with the contact
-        plane; it is lost to the particles, so it is booked as dissipation.
+        tangential damping, sliding and rolling, plus ``d_rel``: the part of
+        the work of the springs that they do not store, because their stiffness
+        follows the overlap (``S_t ∝ sqrt(δ)``) and they are turned with the
+        contact plane. It is lost to the particles and booked as dissipation.
     """
     E_eff = pp[ma, mb, 0]
     G_eff = pp[ma, mb, 1]
@@ -145,6 +159,7 @@ def hertz_mindlin(
     mu_s = pp[ma, mb, 3]
     mu_r = pp[ma, mb, 4]
     k_coh = pp[ma, mb, 5]
+    m_eff = 1.0 / inv_m_sum
     # --- normal: Hertz spring + Tsuji-type dashpot
     vn = vx * nx + vy * ny + vz * nz
     sqrtval = math.sqrt(R_eff * delta)
@@ -154,8 +169,7 @@ def hertz_mindlin(
     fn = fn_el - gamma_n * vn
     # --- cohesion (SJKR): attractive, not part of the Coulomb limit
     f_coh = k_coh * coh_area
-    vn_avg = vn + 0.5 * dt * (fn - f_coh) / m_eff
-    d_nd = gamma_n * vn * vn_avg * dt
+    fnet = fn - f_coh
     # --- tangential: Mindlin spring with history, dashpot, Coulomb cap
     vtx = vx - vn * nx
     vty = vy - vn * ny
@@ -163,75 +177,44 @@ def hertz_mindlin(
     ox = hist[k, 0]
     oy = hist[k, 1]
     oz = hist[k, 2]
-    s_old2 = ox * ox + oy * oy + oz * oz
     on = ox * nx + oy * ny + oz * nz
-    ox -= on * nx
-    oy -= on * ny
-    oz -= on * nz
-    o2 = ox * ox + oy * oy + oz * oz
-    sx = ox + vtx * dt
-    sy = oy + vty * dt
-    sz = oz + vtz * dt
+    sx = ox - on * nx + vtx * dt
+    sy = oy - on * ny + vty * dt
+    sz = oz - on * nz + vtz * dt
     kt = 8.0 * G_eff * sqrtval
-    # spring energy released by turning the spring into the tangent plane, and
-    # (below, trapezoidal in time) by the stiffness following the overlap
-    kt_old = 2.0 * hist[k, 6] / s_old2 if s_old2 > 0.0 else kt
-    d_rel = hist[k, 6] - 0.5 * kt_old * o2
-    kt_mid = 0.5 * (kt_old + kt)
     ftx = -kt * sx
     fty = -kt * sy
     ftz = -kt * sz
     ft2 = ftx * ftx + fty * fty + ftz * ftz
     ft_max = mu_s * abs(fn)
-    d_td = 0.0
-    d_sl = 0.0
-    if ft2 > ft_max * ft_max:
-        ft_mag = math.sqrt(ft2)
-        ratio = ft_max / ft_mag
+    gamma_t = 0.0
+    sliding = ft2 > ft_max * ft_max
+    if sliding:
+        ratio = ft_max / math.sqrt(ft2)
         ftx *= ratio
         fty *= ratio
         ftz *= ratio
         sx *= ratio
         sy *= ratio
         sz *= ratio
-        # work absorbed by the friction force minus the change of spring energy
-        c_t = 1.75 * dt / m_eff
-        w_in = (
-            -(
-                ftx * (vtx + c_t * ftx)
-                + fty * (vty + c_t * fty)
-                + ftz * (vtz + c_t * ftz)
-            )
-            * dt
-        )
-        d_sl = w_in - 0.5 * kt_mid * (sx * sx + sy * sy + sz * sz - o2)
     elif tangential_damping:
         gamma_t = gamma_n * pp[ma, mb, 7]
         ftx -= gamma_t * vtx
         fty -= gamma_t * vty
         ftz -= gamma_t * vtz
-        c_t = 1.75 * dt / m_eff
-        d_td = (
-            gamma_t
-            * (
-                vtx * (vtx + c_t * ftx)
-                + vty * (vty + c_t * fty)
-                + vtz * (vtz + c_t * ftz)
-            )
-            * dt
-        )
-    hist[k, 0] = sx
-    hist[k, 1] = sy
-    hist[k, 2] = sz
-    s_new2 = sx * sx + sy * sy + sz * sz
-    d_rel += 0.25 * (kt_old - kt) * (o2 + s_new2)
-    hist[k, 6] = 0.5 * kt * s_new2
+    u_t = 0.5 * kt * (sx * sx + sy * sy + sz * sz)
     # --- rolling resistance
     mx = 0.0
     my = 0.0
     mz = 0.0
-    d_rl = 0.0
-    if rolling_model != 0 and mu_r > 0.0:
+    wsx = 0.0
+    wsy = 0.0
+    wsz = 0.0
+    c_r = 0.0
+    u_r = 0.0
+    plastic = False
+    rolling = rolling_model != 0 and mu_r > 0.0
+    if rolling:
         wn = wx * nx + wy * ny + wz * nz
         wsx = wx - wn * nx
         wsy = wy - wn * ny
@@ -239,36 +222,23 @@ def hertz_mindlin(
         ws = math.sqrt(wsx * wsx + wsy * wsy + wsz * wsz)
         if rolling_model == 1:
             if ws > 0.0:
-                m_mag = mu_r * fn_el * R_eff
-                mx = -m_mag * wsx / ws
-                my = -m_mag * wsy / ws
-                mz = -m_mag * wsz / ws
-                c_w = 0.5 * dt * inv_I_sum
-                d_rl = (
-                    -(
-                        mx * (wsx + c_w * mx)
-                        + my * (wsy + c_w * my)
-                        + mz * (wsz + c_w * mz)
-                    )
-                    * dt
-                )
+                m_mag = mu_r * fn_el * R_eff / ws
+                mx = -m_mag * wsx
+                my = -m_mag * wsy
+                mz = -m_mag * wsz
         else:
             kr = 2.25 * kn * mu_r * mu_r * R_eff * R_eff
-            qx = hist[k, 3]
-            qy = hist[k, 4]
-            qz = hist[k, 5]
-            qn = qx * nx + qy * ny + qz * nz
-            qx -= qn * nx
-            qy -= qn * ny
-            qz -= qn * nz
-            rx = qx - kr * wsx * dt
-            ry = qy - kr * wsy * dt
-            rz = qz - kr * wsz * dt
-            c_w = 0.5 * dt * inv_I_sum
-            d_rel += hist[k, 7] - 0.5 * (qx * qx + qy * qy + qz * qz) / kr
+            rx = hist[k, 3]
+            ry = hist[k, 4]
+            rz = hist[k, 5]
+            rn = rx * nx + ry * ny + rz * nz
+            rx = rx - rn * nx - kr * wsx * dt
+            ry = ry - rn * ny - kr * wsy * dt
+            rz = rz - rn * nz - kr * wsz * dt
             r_mag = math.sqrt(rx * rx + ry * ry + rz * rz)
             m_max = mu_r * abs(fn) * R_eff
-            if r_mag > m_max:
+            plastic = r_mag > m_max
+            if plastic:
                 ratio = m_max / r_mag
                 rx *= ratio
                 ry *= ratio
@@ -276,43 +246,81 @@ def hertz_mindlin(
                 mx = rx
                 my = ry
                 mz = rz
-                w_in = (
-                    -(
-                        mx * (wsx + c_w * mx)
-                        + my * (wsy + c_w * my)
-                        + mz * (wsz + c_w * mz)
-                    )
-                    * dt
-                )
-                d_rl = (
-                    w_in
-                    - 0.5
-                    * (rx * rx + ry * ry + rz * rz - qx * qx - qy * qy - qz * qz)
-                    / kr
-                )
             else:
                 c_r = pp[ma, mb, 6] * 2.0 * math.sqrt(3.5 / inv_I_sum * kr)
                 mx = rx - c_r * wsx
                 my = ry - c_r * wsy
                 mz = rz - c_r * wsz
-                d_rl = (
-                    c_r
-                    * (
-                        wsx * (wsx + c_w * mx)
-                        + wsy * (wsy + c_w * my)
-                        + wsz * (wsz + c_w * mz)
-                    )
-                    * dt
-                )
+            u_r = 0.5 * (rx * rx + ry * ry + rz * rz) / kr
             hist[k, 3] = rx
             hist[k, 4] = ry
             hist[k, 5] = rz
-            hist[k, 7] = 0.5 * (rx * rx + ry * ry + rz * rz) / kr
-    fnet = fn - f_coh
+    # --- energy books. The full-step relative velocities (e, q) were estimated
+    # with last step's accelerations; swap in this contact's own new share.
+    fx = fnet * nx + ftx
+    fy = fnet * ny + fty
+    fz = fnet * nz + ftz
+    mnx = my * nz - mz * ny
+    mny = mz * nx - mx * nz
+    mnz = mx * ny - my * nx
+    nfx = ny * ftz - nz * fty
+    nfy = nz * ftx - nx * ftz
+    nfz = nx * fty - ny * ftx
+    ax = fx * inv_m_sum + c2I * ftx - cI_diff * mnx
+    ay = fy * inv_m_sum + c2I * fty - cI_diff * mny
+    az = fz * inv_m_sum + c2I * ftz - cI_diff * mnz
+    bx = inv_I_sum * mx - cI_diff * nfx
+    by = inv_I_sum * my - cI_diff * nfy
+    bz = inv_I_sum * mz - cI_diff * nfz
+    h = 0.5 * dt
+    ex += h * (ax - hist[k, 8])
+    ey += h * (ay - hist[k, 9])
+    ez += h * (az - hist[k, 10])
+    qx += h * (bx - hist[k, 11])
+    qy += h * (by - hist[k, 12])
+    qz += h * (bz - hist[k, 13])
+    hist[k, 8] = ax
+    hist[k, 9] = ay
+    hist[k, 10] = az
+    hist[k, 11] = bx
+    hist[k, 12] = by
+    hist[k, 13] = bz
+    en = ex * nx + ey * ny + ez * nz
+    etx = ex - en * nx
+    ety = ey - en * ny
+    etz = ez - en * nz
+    d_nd = gamma_n * vn * en * dt
+    d_td = gamma_t * (vtx * etx + vty * ety + vtz * etz) * dt
+    # work absorbed by the tangential force, less damping, less what the spring stores
+    rest = -(ftx * etx + fty * ety + ftz * etz) * dt - d_td - (u_t - hist[k, 6])
+    d_sl = rest if sliding else 0.0
+    d_rel = 0.0 if sliding else rest
+    hist[k, 0] = sx
+    hist[k, 1] = sy
+    hist[k, 2] = sz
+    hist[k, 6] = u_t
+    d_rl = 0.0
+    if rolling:
+        qn = qx * nx + qy * ny + qz * nz
+        qsx = qx - qn * nx
+        qsy = qy - qn * ny
+        qsz = qz - qn * nz
+        w_r = -(mx * qsx + my * qsy + mz * qsz) * dt
+        if rolling_model == 1:
+            d_rl = w_r
+        else:
+            d_rd = c_r * (wsx * qsx + wsy * qsy + wsz * qsz) * dt
+            rest = w_r - d_rd - (u_r - hist[k, 7])
+            if plastic:
+                d_rl = rest
+            else:
+                d_rl = d_rd
+                d_rel += rest
+            hist[k, 7] = u_r
     return (
-        fnet * nx + ftx,
-        fnet * ny + fty,
-        fnet * nz + ftz,
+        fx,
+        fy,
+        fz,
         ftx,
         fty,
         ftz,

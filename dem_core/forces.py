@@ -45,6 +45,8 @@ def pair_forces(
     pos,
     vel,
     omega,
+    vel_est,
+    omega_est,
     radius,
     inv_mass,
     inv_inertia,
@@ -101,7 +103,7 @@ def pair_forces(
         n_touch += 1 - apart
         if apart & (hist[k, 6] + hist[k, 7] > 0.0):
             d_rel += hist[k, 6] + hist[k, 7]  # springs released at separation
-            for c in range(8):
+            for c in range(hist.shape[1]):
                 hist[k, c] = 0.0
     # pass 2: the contact law on touching pairs only
     for q in range(n_touch):
@@ -129,9 +131,10 @@ def pair_forces(
             status |= _OVERLAP_TOO_LARGE
             bad = i
         R_eff = ri * rj / rs
-        m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
         ci = ri - 0.5 * delta
         cj = rj - 0.5 * delta
+        Ii = inv_inertia[i]
+        Ij = inv_inertia[j]
         sx = ci * omega[i, 0] + cj * omega[j, 0]
         sy = ci * omega[i, 1] + cj * omega[j, 1]
         sz = ci * omega[i, 2] + cj * omega[j, 2]
@@ -141,10 +144,20 @@ def pair_forces(
         wx = omega[i, 0] - omega[j, 0]
         wy = omega[i, 1] - omega[j, 1]
         wz = omega[i, 2] - omega[j, 2]
-        inv_I_sum = inv_inertia[i] + inv_inertia[j]
+        sx = ci * omega_est[i, 0] + cj * omega_est[j, 0]
+        sy = ci * omega_est[i, 1] + cj * omega_est[j, 1]
+        sz = ci * omega_est[i, 2] + cj * omega_est[j, 2]
+        ex = vel_est[i, 0] - vel_est[j, 0] - (sy * nz - sz * ny)
+        ey = vel_est[i, 1] - vel_est[j, 1] - (sz * nx - sx * nz)
+        ez = vel_est[i, 2] - vel_est[j, 2] - (sx * ny - sy * nx)
+        qx = omega_est[i, 0] - omega_est[j, 0]
+        qy = omega_est[i, 1] - omega_est[j, 1]
+        qz = omega_est[i, 2] - omega_est[j, 2]
         area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
         (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
-            delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, R_eff, m_eff, inv_I_sum,
+            delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
+            R_eff, inv_mass[i] + inv_mass[j], Ii + Ij, ci * ci * Ii + cj * cj * Ij,
+            ci * Ii - cj * Ij,
             pp, mat_id[i], mat_id[j], area, hist, k, rolling_model, tangential_damping, dt,
         )  # fmt: skip
         d_nd += e_nd
@@ -178,7 +191,7 @@ def pair_forces(
 
 @njit(inline="always")
 def _wall_contact(
-    i, w, pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+    i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_hist, pp, rolling_model, cohesion_model,
     tangential_damping, overlap_limit, dt, force, torque, wall_work, acc,
 ):  # fmt: skip
@@ -198,7 +211,7 @@ def _wall_contact(
             acc[4] += (
                 wall_hist[k, 6] + wall_hist[k, 7]
             )  # springs released at separation
-            for c in range(8):
+            for c in range(wall_hist.shape[1]):
                 wall_hist[k, c] = 0.0
         return 0
     status = _OVERLAP_TOO_LARGE if delta > overlap_limit * ri else 0
@@ -215,10 +228,17 @@ def _wall_contact(
     swx = wall_frame[w, 12]
     swy = wall_frame[w, 13]
     swz = wall_frame[w, 14]
+    qx = omega_est[i, 0]
+    qy = omega_est[i, 1]
+    qz = omega_est[i, 2]
+    ex = vel_est[i, 0] - c_arm * (qy * nz - qz * ny) - uwx
+    ey = vel_est[i, 1] - c_arm * (qz * nx - qx * nz) - uwy
+    ez = vel_est[i, 2] - c_arm * (qx * ny - qy * nx) - uwz
     area = sjkr_area_wall(d, ri) if cohesion_model == 1 else 0.0
     (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
-        delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ri, mass[i],
-        inv_inertia[i], pp, mat_id[i], wall_mat[w], area, wall_hist, k,
+        delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ex, ey, ez,
+        qx - swx, qy - swy, qz - swz, ri, 1.0 / mass[i], inv_inertia[i],
+        c_arm * c_arm * inv_inertia[i], c_arm * inv_inertia[i], pp, mat_id[i], wall_mat[w], area, wall_hist, k,
         rolling_model, tangential_damping, dt,
     )  # fmt: skip
     acc[0] += e_nd
@@ -263,7 +283,7 @@ def wall_candidates(
 
 @njit
 def wall_forces(
-    pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+    pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
     rolling_model, cohesion_model, tangential_damping, overlap_limit, dt,
     force, torque, diss, wall_work,
@@ -285,7 +305,7 @@ def wall_forces(
     for q in range(n_cand):
         i = cand_i[q]
         st = _wall_contact(
-            i, cand_w[q], pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind,
+            i, cand_w[q], pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
             wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
             cohesion_model, tangential_damping, overlap_limit, dt, force, torque,
             wall_work, acc,
@@ -298,7 +318,7 @@ def wall_forces(
             continue
         for i in range(pos.shape[0]):
             st = _wall_contact(
-                i, w, pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind,
+                i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
                 wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
                 cohesion_model, tangential_damping, overlap_limit, dt, force, torque,
                 wall_work, acc,

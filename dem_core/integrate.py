@@ -32,7 +32,8 @@ def body_acceleration(t, gravity, shake_acc, shake_omega):
 
 @njit
 def compute_forces(
-    t, dt, pos, vel, omega, radius, mass, inv_mass, inv_inertia, mat_id, gravity,
+    t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
+    mat_id, gravity,
     shake_acc, shake_omega,
     pair_i, pair_j, n_pairs, hist, work,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
@@ -52,13 +53,15 @@ def compute_forces(
         torque[i, 2] = 0.0
     wall_frames(t, wall_geom, wall_motion, wall_frame)
     st1, bad1 = pair_forces(
-        pos, vel, omega, radius, inv_mass, inv_inertia, mat_id, pair_i, pair_j, n_pairs,
+        pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
+        pair_i, pair_j, n_pairs,
         hist, pp,
         rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
         overlap_limit, dt, work, force, torque, diss,
     )  # fmt: skip
     st2, bad2 = wall_forces(
-        pos, vel, omega, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+        pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
+        wall_kind, wall_geom,
         wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
         rolling_model, cohesion_model, tangential_damping, overlap_limit, dt,
         force, torque, diss, wall_work,
@@ -108,7 +111,8 @@ def rebuild(
 @njit
 def run_chunk(
     n_steps, step0, dt, resume_after_drift,
-    pos, vel, omega, force, torque, radius, mass, inv_mass, inv_inertia, mat_id,
+    pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
+    inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
     meta, cell_of, cell_start, cell_sorted, pos_build,
@@ -156,9 +160,14 @@ def run_chunk(
                 vel[i, 0] = vx
                 vel[i, 1] = vy
                 vel[i, 2] = vz
-                omega[i, 0] += half * torque[i, 0] * ii
-                omega[i, 1] += half * torque[i, 1] * ii
-                omega[i, 2] += half * torque[i, 2] * ii
+                # full-step estimate with the last acceleration, for the energy books
+                vel_est[i, 0] = vx + half * force[i, 0] * im
+                vel_est[i, 1] = vy + half * force[i, 1] * im
+                vel_est[i, 2] = vz + half * force[i, 2] * im
+                for d in range(3):
+                    wh = omega[i, d] + half * torque[i, d] * ii
+                    omega[i, d] = wh
+                    omega_est[i, d] = wh + half * torque[i, d] * ii
                 x = pos[i, 0] + dt * vx
                 y = pos[i, 1] + dt * vy
                 z = pos[i, 2] + dt * vz
@@ -198,7 +207,8 @@ def run_chunk(
                 cand_i, cand_w,
             )  # fmt: skip
         status, bad = compute_forces(
-            (step0 + s + 1) * dt, dt, pos, vel, omega, radius, mass, inv_mass, inv_inertia, mat_id,
+            (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
+            inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist, pair_j2,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,

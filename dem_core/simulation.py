@@ -212,7 +212,7 @@ class EnergyReport:
         }
 
 
-HIST_COLS = 8  # contact history columns (see contact.hertz_mindlin)
+HIST_COLS = 14  # contact history columns (see contact.hertz_mindlin)
 
 ProgressFn = Callable[["Simulation"], bool | None]
 
@@ -521,12 +521,15 @@ class Simulation:
         b = self._buf
         self.force = np.zeros((self.n, 3))
         self.torque = np.zeros((self.n, 3))
+        self._vel_est = self.vel.copy()
+        self._omega_est = self.omega.copy()
         scratch_diss = np.zeros(6)
         scratch_work = np.zeros(len(self.walls))
         hist = b.hist.copy()
         wall_hist = self.wall_hist.copy()
         status, bad = compute_forces(
-            self.time, 0.0, self.pos, self.vel, self.omega, self.radius, self.mass,
+            self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
+            self.radius, self.mass,
             self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega, b.pair_i,
             b.pair_j, int(b.counts[0]), hist, b.pair_j2.copy(), self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
@@ -601,7 +604,7 @@ class Simulation:
         inv[perm] = np.arange(n)
         for name in (
             "pos", "vel", "omega", "force", "torque", "radius", "mass", "inv_mass",
-            "inv_inertia", "mat_id", "level", "ids", "_pos_build",
+            "inv_inertia", "mat_id", "level", "ids", "_pos_build", "_vel_est", "_omega_est",
         ):  # fmt: skip
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
         n_w = max(len(self.walls), 1)
@@ -618,6 +621,7 @@ class Simulation:
         second = np.where(swap, pi, pj)
         hist = b.hist[:p].copy()
         hist[swap, :6] *= -1.0  # spring displacement and torque are those of `first`
+        hist[swap, 8:14] *= -1.0  # so are the relative accelerations
         order = np.lexsort((second, first))
         b.pair_i[:p] = first[order]
         b.pair_j[:p] = second[order]
@@ -670,7 +674,8 @@ class Simulation:
             t_wall = time.perf_counter()
             status, done, bad = run_chunk(
                 n_now, self.step, self.dt, resume,
-                self.pos, self.vel, self.omega, self.force, self.torque, self.radius,
+                self.pos, self.vel, self.omega, self._vel_est, self._omega_est,
+                self.force, self.torque, self.radius,
                 self.mass, self.inv_mass, self.inv_inertia, self.mat_id,
                 self.gravity, self._shake_acc, self._shake_omega, self.domain_lo, self.domain_hi,
                 self.level, self.level_cell, self.skin, ax, plo, plen,
