@@ -10,7 +10,9 @@ A mixed bed adds 15 mm balls to 2 mm powder.
 
 Prints one JSON object per line: n, steps, particle_steps_per_s (wall),
 particle_steps_per_cpu_s (process CPU time), contacts_per_particle, and, where
-LIGGGHTS is installed, its figures on the same bed and the ratio.
+LIGGGHTS is installed, its figures on the same bed and the ratio. The headline
+figures run without the per-step dissipation books (LIGGGHTS keeps none);
+``with_energy_books`` gives the same bed with them.
 
 Usage: python bench/dem_throughput.py [--n 2000 8000 32000] [--steps K]
        [--no-liggghts] [--no-mixed]
@@ -68,7 +70,13 @@ def box_walls(L: float, H: float) -> list[Plane]:
     ]
 
 
-def build_bed(radius: np.ndarray, *, seed: int = 32452843, hierarchical: bool = True):
+def build_bed(
+    radius: np.ndarray,
+    *,
+    seed: int = 32452843,
+    hierarchical: bool = True,
+    track_energy: bool = True,
+):
     """Geometry as in in.bench, sized for the solid volume of ``radius``."""
     vol = float(np.sum(4.0 / 3.0 * np.pi * radius**3))
     L = math.sqrt(vol / (0.6 * 10 * D))
@@ -81,18 +89,22 @@ def build_bed(radius: np.ndarray, *, seed: int = 32452843, hierarchical: bool = 
     sim = Simulation(
         Particles(pos, radius, "bed"), [mat], inter, box_walls(L, H),
         model=ContactModel(rolling="cdt"), dt=DT, impact_speed=0.5, skin=SKIN,
-        hierarchical_grid=hierarchical,
+        hierarchical_grid=hierarchical, track_energy=track_energy,
     )  # fmt: skip
     return sim
 
 
 def settled_bed(
-    radius: np.ndarray, tag: str, *, hierarchical: bool = True
+    radius: np.ndarray,
+    tag: str,
+    *,
+    hierarchical: bool = True,
+    track_energy: bool = False,
 ) -> Simulation:
     """Insert and settle for 0.3 s (cached in bench/out as npz per tag)."""
     OUT.mkdir(parents=True, exist_ok=True)
     cache = OUT / f"settled_{tag}.npz"
-    sim = build_bed(radius, hierarchical=hierarchical)
+    sim = build_bed(radius, hierarchical=hierarchical, track_energy=track_energy)
     if cache.exists():
         data = np.load(cache)
         sim.load_state(data)
@@ -167,8 +179,13 @@ def main() -> None:
     ap.add_argument("--no-mixed", action="store_true")
     args = ap.parse_args()
     for n in args.n:
+        sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}", track_energy=True)
+        books = measure(sim, args.steps)
         sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}")
-        row = {"bed": "monodisperse", **measure(sim, args.steps)}
+        row = {"bed": "monodisperse", "energy_books": False, **measure(sim, args.steps)}
+        row["with_energy_books"] = {
+            k: books[k] for k in ("particle_steps_per_s", "particle_steps_per_cpu_s")
+        }
         if not args.no_liggghts:
             peer = liggghts(n, args.steps)
             if peer is not None:

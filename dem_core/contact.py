@@ -91,7 +91,7 @@ def hertz_mindlin(
     hist: np.ndarray,
     k: int,
     rolling_model: int,
-    tangential_damping: bool,
+    flags: int,
     dt: float,
 ):
     """Evaluate one Hertz–Mindlin contact and update its history in place.
@@ -137,8 +137,9 @@ def hertz_mindlin(
         the last step in 8–13.
     rolling_model : int
         A :class:`RollingModel` code.
-    tangential_damping : bool
-        Whether the sticking tangential force carries the Mindlin dashpot.
+    flags : int
+        Bit 0: the sticking tangential force carries the Mindlin dashpot.
+        Bit 1: book the energy dissipated (otherwise the ``d_*`` are 0).
     dt : float
         Time step [s].
 
@@ -197,7 +198,7 @@ def hertz_mindlin(
         sx *= ratio
         sy *= ratio
         sz *= ratio
-    elif tangential_damping:
+    elif flags & 1:
         gamma_t = gamma_n * pp[ma, mb, 7]
         ftx -= gamma_t * vtx
         fty -= gamma_t * vty
@@ -212,6 +213,7 @@ def hertz_mindlin(
     wsz = 0.0
     c_r = 0.0
     u_r = 0.0
+    u_r_old = 0.0
     plastic = False
     rolling = rolling_model != 0 and mu_r > 0.0
     if rolling:
@@ -252,71 +254,78 @@ def hertz_mindlin(
                 my = ry - c_r * wsy
                 mz = rz - c_r * wsz
             u_r = 0.5 * (rx * rx + ry * ry + rz * rz) / kr
+            u_r_old = hist[k, 7]
+            hist[k, 7] = u_r
             hist[k, 3] = rx
             hist[k, 4] = ry
             hist[k, 5] = rz
-    # --- energy books. The full-step relative velocities (e, q) were estimated
-    # with last step's accelerations; swap in this contact's own new share.
-    fx = fnet * nx + ftx
-    fy = fnet * ny + fty
-    fz = fnet * nz + ftz
-    mnx = my * nz - mz * ny
-    mny = mz * nx - mx * nz
-    mnz = mx * ny - my * nx
-    nfx = ny * ftz - nz * fty
-    nfy = nz * ftx - nx * ftz
-    nfz = nx * fty - ny * ftx
-    ax = fx * inv_m_sum + c2I * ftx - cI_diff * mnx
-    ay = fy * inv_m_sum + c2I * fty - cI_diff * mny
-    az = fz * inv_m_sum + c2I * ftz - cI_diff * mnz
-    bx = inv_I_sum * mx - cI_diff * nfx
-    by = inv_I_sum * my - cI_diff * nfy
-    bz = inv_I_sum * mz - cI_diff * nfz
-    h = 0.5 * dt
-    ex += h * (ax - hist[k, 8])
-    ey += h * (ay - hist[k, 9])
-    ez += h * (az - hist[k, 10])
-    qx += h * (bx - hist[k, 11])
-    qy += h * (by - hist[k, 12])
-    qz += h * (bz - hist[k, 13])
-    hist[k, 8] = ax
-    hist[k, 9] = ay
-    hist[k, 10] = az
-    hist[k, 11] = bx
-    hist[k, 12] = by
-    hist[k, 13] = bz
-    en = ex * nx + ey * ny + ez * nz
-    etx = ex - en * nx
-    ety = ey - en * ny
-    etz = ez - en * nz
-    d_nd = gamma_n * vn * en * dt
-    d_td = gamma_t * (vtx * etx + vty * ety + vtz * etz) * dt
-    # work absorbed by the tangential force, less damping, less what the spring stores
-    rest = -(ftx * etx + fty * ety + ftz * etz) * dt - d_td - (u_t - hist[k, 6])
-    d_sl = rest if sliding else 0.0
-    d_rel = 0.0 if sliding else rest
     hist[k, 0] = sx
     hist[k, 1] = sy
     hist[k, 2] = sz
-    hist[k, 6] = u_t
+    u_t_old = hist[k, 6]
+    hist[k, 6] = u_t  # also marks a live spring for the reset at separation
+    fx = fnet * nx + ftx
+    fy = fnet * ny + fty
+    fz = fnet * nz + ftz
+    d_nd = 0.0
+    d_td = 0.0
+    d_sl = 0.0
     d_rl = 0.0
-    if rolling:
-        qn = qx * nx + qy * ny + qz * nz
-        qsx = qx - qn * nx
-        qsy = qy - qn * ny
-        qsz = qz - qn * nz
-        w_r = -(mx * qsx + my * qsy + mz * qsz) * dt
-        if rolling_model == 1:
-            d_rl = w_r
-        else:
-            d_rd = c_r * (wsx * qsx + wsy * qsy + wsz * qsz) * dt
-            rest = w_r - d_rd - (u_r - hist[k, 7])
-            if plastic:
-                d_rl = rest
+    d_rel = 0.0
+    if flags & 2:
+        # --- energy books. The full-step relative velocities (e, q) were estimated
+        # with last step's accelerations; swap in this contact's own new share.
+        mnx = my * nz - mz * ny
+        mny = mz * nx - mx * nz
+        mnz = mx * ny - my * nx
+        nfx = ny * ftz - nz * fty
+        nfy = nz * ftx - nx * ftz
+        nfz = nx * fty - ny * ftx
+        ax = fx * inv_m_sum + c2I * ftx - cI_diff * mnx
+        ay = fy * inv_m_sum + c2I * fty - cI_diff * mny
+        az = fz * inv_m_sum + c2I * ftz - cI_diff * mnz
+        bx = inv_I_sum * mx - cI_diff * nfx
+        by = inv_I_sum * my - cI_diff * nfy
+        bz = inv_I_sum * mz - cI_diff * nfz
+        h = 0.5 * dt
+        ex += h * (ax - hist[k, 8])
+        ey += h * (ay - hist[k, 9])
+        ez += h * (az - hist[k, 10])
+        qx += h * (bx - hist[k, 11])
+        qy += h * (by - hist[k, 12])
+        qz += h * (bz - hist[k, 13])
+        hist[k, 8] = ax
+        hist[k, 9] = ay
+        hist[k, 10] = az
+        hist[k, 11] = bx
+        hist[k, 12] = by
+        hist[k, 13] = bz
+        en = ex * nx + ey * ny + ez * nz
+        etx = ex - en * nx
+        ety = ey - en * ny
+        etz = ez - en * nz
+        d_nd = gamma_n * vn * en * dt
+        d_td = gamma_t * (vtx * etx + vty * ety + vtz * etz) * dt
+        # work absorbed by the tangential force, less damping, less what the spring stores
+        rest = -(ftx * etx + fty * ety + ftz * etz) * dt - d_td - (u_t - u_t_old)
+        d_sl = rest if sliding else 0.0
+        d_rel = 0.0 if sliding else rest
+        if rolling:
+            qn = qx * nx + qy * ny + qz * nz
+            qsx = qx - qn * nx
+            qsy = qy - qn * ny
+            qsz = qz - qn * nz
+            w_r = -(mx * qsx + my * qsy + mz * qsz) * dt
+            if rolling_model == 1:
+                d_rl = w_r
             else:
-                d_rl = d_rd
-                d_rel += rest
-            hist[k, 7] = u_r
+                d_rd = c_r * (wsx * qsx + wsy * qsy + wsz * qsz) * dt
+                rest = w_r - d_rd - (u_r - u_r_old)
+                if plastic:
+                    d_rl = rest
+                else:
+                    d_rl = d_rd
+                    d_rel += rest
     return (
         fx,
         fy,

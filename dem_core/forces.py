@@ -58,7 +58,7 @@ def pair_forces(
     pp,
     rolling_model,
     cohesion_model,
-    tangential_damping,
+    flags,
     periodic_axis,
     period_len,
     overlap_limit,
@@ -158,7 +158,7 @@ def pair_forces(
             delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
             R_eff, inv_mass[i] + inv_mass[j], Ii + Ij, ci * ci * Ii + cj * cj * Ij,
             ci * Ii - cj * Ij,
-            pp, mat_id[i], mat_id[j], area, hist, k, rolling_model, tangential_damping, dt,
+            pp, mat_id[i], mat_id[j], area, hist, k, rolling_model, flags, dt,
         )  # fmt: skip
         d_nd += e_nd
         d_td += e_td
@@ -193,7 +193,7 @@ def pair_forces(
 def _wall_contact(
     i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_hist, pp, rolling_model, cohesion_model,
-    tangential_damping, overlap_limit, dt, force, torque, wall_work, acc,
+    flags, overlap_limit, dt, force, torque, wall_work, acc,
 ):  # fmt: skip
     """One particle–wall contact; returns the OVERLAP_TOO_LARGE bit or 0."""
     xi = pos[i, 0]
@@ -239,7 +239,7 @@ def _wall_contact(
         delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ex, ey, ez,
         qx - swx, qy - swy, qz - swz, ri, 1.0 / mass[i], inv_inertia[i],
         c_arm * c_arm * inv_inertia[i], c_arm * inv_inertia[i], pp, mat_id[i], wall_mat[w], area, wall_hist, k,
-        rolling_model, tangential_damping, dt,
+        rolling_model, flags, dt,
     )  # fmt: skip
     acc[0] += e_nd
     acc[1] += e_td
@@ -285,7 +285,7 @@ def wall_candidates(
 def wall_forces(
     pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
-    rolling_model, cohesion_model, tangential_damping, overlap_limit, dt,
+    rolling_model, cohesion_model, flags, overlap_limit, dt,
     force, torque, diss, wall_work,
 ):  # fmt: skip
     """Add all particle–wall contact forces (out: force, torque, wall_hist, diss, wall_work).
@@ -307,7 +307,7 @@ def wall_forces(
         st = _wall_contact(
             i, cand_w[q], pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
             wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
-            cohesion_model, tangential_damping, overlap_limit, dt, force, torque,
+            cohesion_model, flags, overlap_limit, dt, force, torque,
             wall_work, acc,
         )  # fmt: skip
         if st:
@@ -320,7 +320,7 @@ def wall_forces(
             st = _wall_contact(
                 i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
                 wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
-                cohesion_model, tangential_damping, overlap_limit, dt, force, torque,
+                cohesion_model, flags, overlap_limit, dt, force, torque,
                 wall_work, acc,
             )  # fmt: skip
             if st:

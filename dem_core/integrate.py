@@ -37,7 +37,7 @@ def compute_forces(
     shake_acc, shake_omega,
     pair_i, pair_j, n_pairs, hist, work,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
-    cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
+    cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, flags, periodic_axis, period_len,
     overlap_limit, force, torque, diss, wall_work,
 ):  # fmt: skip
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...)."""
@@ -56,14 +56,14 @@ def compute_forces(
         pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
         pair_i, pair_j, n_pairs,
         hist, pp,
-        rolling_model, cohesion_model, tangential_damping, periodic_axis, period_len,
+        rolling_model, cohesion_model, flags, periodic_axis, period_len,
         overlap_limit, dt, work, force, torque, diss,
     )  # fmt: skip
     st2, bad2 = wall_forces(
         pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
         wall_kind, wall_geom,
         wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
-        rolling_model, cohesion_model, tangential_damping, overlap_limit, dt,
+        rolling_model, cohesion_model, flags, overlap_limit, dt,
         force, torque, diss, wall_work,
     )  # fmt: skip
     if st1 != 0:
@@ -119,7 +119,7 @@ def run_chunk(
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, wall_hist,
-    pp, rolling_model, cohesion_model, tangential_damping, overlap_limit,
+    pp, rolling_model, cohesion_model, flags, overlap_limit,
     diss, wall_work,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps from step ``step0``.
@@ -212,7 +212,7 @@ def run_chunk(
             gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist, pair_j2,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,
-            cohesion_model, tangential_damping, periodic_axis, period_len,
+            cohesion_model, flags, periodic_axis, period_len,
             overlap_limit, force, torque, diss, wall_work,
         )  # fmt: skip
         if status != 0:

@@ -167,6 +167,7 @@ class EnergyReport:
     body_work: float
     dissipation: dict[str, float]
     initial_total: float
+    tracked: bool = True
 
     @property
     def kinetic(self) -> float:
@@ -183,6 +184,9 @@ class EnergyReport:
 
     @property
     def residual(self) -> float:
+        """Unbooked energy [J]; NaN when the run did not book dissipation."""
+        if not self.tracked:
+            return math.nan
         inflow = sum(self.wall_work.values()) + self.body_work
         return self.total - self.initial_total - inflow + self.dissipated
 
@@ -264,6 +268,10 @@ class Simulation:
         never for smaller systems. Rows then no longer follow the input order:
         ``ids[r]`` is the input index of row ``r``, and :meth:`in_input_order`
         returns an array in the input order.
+    track_energy : bool
+        Book the dissipation channels every step (default). Without it the
+        run is faster; ``energy()`` then reports kinetic, stored and wall or
+        body work, with the dissipation channels at zero.
     """
 
     def __init__(
@@ -285,6 +293,7 @@ class Simulation:
         timestep_policy: TimestepPolicy | None = None,
         hierarchical_grid: bool = True,
         sort_every: int | None = None,
+        track_energy: bool = True,
     ) -> None:
         if not isinstance(particles, Particles):
             raise ConfigError(
@@ -331,6 +340,10 @@ class Simulation:
         self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
         self.periodic = periodic
         self.hierarchical_grid = bool(hierarchical_grid)
+        self.track_energy = bool(track_energy)
+        self._flags = int(self.model.tangential_damping) | (
+            2 if self.track_energy else 0
+        )
         if sort_every is None:
             sort_every = 2000 if n >= 4096 else 0
         if not isinstance(sort_every, int | np.integer) or sort_every < 0:
@@ -535,7 +548,7 @@ class Simulation:
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
             self._walls.static, self._cand_i, self._cand_w, int(b.counts[3]), wall_hist,
             self._pp,
-            self._rolling, self._cohesion, self.model.tangential_damping, ax, plen,
+            self._rolling, self._cohesion, self._flags, ax, plen,
             self.overlap_limit, self.force, self.torque, scratch_diss, scratch_work,
         )  # fmt: skip
         if status:
@@ -684,7 +697,7 @@ class Simulation:
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,
                 self.wall_hist, self._pp, self._rolling,
-                self._cohesion, self.model.tangential_damping, self.overlap_limit,
+                self._cohesion, self._flags, self.overlap_limit,
                 self.diss, self.wall_work,
             )  # fmt: skip
             elapsed = time.perf_counter() - t_wall
@@ -798,6 +811,7 @@ class Simulation:
                 "spring_release": float(self.diss[4]),
             },
             initial_total=getattr(self, "initial_energy", 0.0),
+            tracked=self.track_energy,
         )
 
     def wall_velocity(
