@@ -138,6 +138,7 @@ def measure(sim: Simulation, steps: int) -> dict:
         "contacts_per_particle": float(np.mean(z)),
         "neighbor_rebuilds": sim.n_rebuilds - rebuilds0,
         "pairs_per_particle": sim.n_pairs / sim.n,
+        "bytes_per_particle": sim.memory_bytes() / sim.n,
         "wall_s": wall,
         "cpu_s": cpu,
     }

@@ -646,6 +646,12 @@ class Simulation:
         """Reorder rows by their neighbour cell (memory locality)."""
         self._permute_particles(np.argsort(self._cell_of, kind="stable"))
 
+    def memory_bytes(self) -> int:
+        """Bytes held in the simulation's arrays (state, neighbour and history buffers)."""
+        arrays = [v for v in vars(self).values() if isinstance(v, np.ndarray)]
+        arrays += [v for v in vars(self._buf).values() if isinstance(v, np.ndarray)]
+        return int(sum(a.nbytes for a in arrays))
+
     def in_input_order(self, values: np.ndarray) -> np.ndarray:
         """Return per-row ``values`` rearranged into the input particle order."""
         out = np.empty_like(values)
