@@ -260,10 +260,12 @@ def _wall_contact(
 
 @njit
 def wall_candidates(
-    pos, radius, skin, wall_kind, wall_geom, wall_frame, wall_static, cand_i, cand_w
-):
+    pos, radius, skin, wall_kind, wall_geom, wall_frame, wall_static, wall_hist,
+    cand_i, cand_w,
+):  # fmt: skip
     """List (out: cand_i, cand_w) the particles within ``radius + skin`` of each wall
-    whose geometry does not change as it moves; return how many."""
+    whose geometry does not change as it moves, and those whose contact with it
+    still holds history (so that it is reset when they part); return how many."""
     n_walls = wall_kind.shape[0]
     count = 0
     for i in range(pos.shape[0]):
@@ -274,7 +276,9 @@ def wall_candidates(
             d, _, _, _, _ = wall_distance(
                 wall_kind, wall_geom, wall_frame, w, pos[i, 0], pos[i, 1], pos[i, 2]
             )
-            if -reach < d < reach:
+            k = i * n_walls + w
+            live = wall_hist[k, 6] + wall_hist[k, 7] > 0.0 or wall_hist[k, 0] != 0.0
+            if -reach < d < reach or live:
                 cand_i[count] = i
                 cand_w[count] = w
                 count += 1

@@ -204,7 +204,7 @@ def run_chunk(
             counts[1] += 1
             counts[3] = wall_candidates(
                 pos, radius, skin, wall_kind, wall_geom, wall_frame, wall_static,
-                cand_i, cand_w,
+                wall_hist, cand_i, cand_w,
             )  # fmt: skip
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,

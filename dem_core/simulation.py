@@ -524,7 +524,7 @@ class Simulation:
                 b.counts[1] += 1
                 b.counts[3] = wall_candidates(
                     self.pos, self.radius, self.skin, self._walls.kind, self._walls.geom,
-                    self._frame, self._walls.static, self._cand_i, self._cand_w,
+                    self._frame, self._walls.static, self.wall_hist, self._cand_i, self._cand_w,
                 )  # fmt: skip
                 return
             self._grow_pairs(n_new)
@@ -599,7 +599,8 @@ class Simulation:
         self.initial_energy = float(state["initial_energy"])
         b.counts[3] = wall_candidates(
             self.pos, self.radius, self.skin, self._walls.kind, self._walls.geom,
-            self.wall_frame(), self._walls.static, self._cand_i, self._cand_w,
+            self.wall_frame(), self._walls.static, self.wall_hist, self._cand_i,
+            self._cand_w,
         )  # fmt: skip
 
     def shake_with(self, shake: Shake | None) -> None:

@@ -1,0 +1,54 @@
+"""Contact history (tangential and rolling springs) survives neighbour rebuilds."""
+
+import numpy as np
+import pytest
+
+from dem_core import (
+    BoxRegion,
+    ContactModel,
+    Interaction,
+    Material,
+    Particles,
+    Plane,
+    Shake,
+    Simulation,
+    insert_random,
+)
+
+
+def _shaken_bed(skin: float, rolling: str) -> Simulation:
+    radius = np.full(300, 0.001)
+    pos = insert_random(BoxRegion((0, 0, 0), (0.012, 0.012, 0.045)), radius, rng=11)
+    mat = Material("bed", 5e6, 0.3, 2500)
+    walls = [
+        Plane((0, 0, 0), (0, 0, 1), "bed", name="floor"),
+        Plane((0, 0, 0), (1, 0, 0), "bed", name="x0"),
+        Plane((0.012, 0, 0), (-1, 0, 0), "bed", name="x1"),
+        Plane((0, 0, 0), (0, 1, 0), "bed", name="y0"),
+        Plane((0, 0.012, 0), (0, -1, 0), "bed", name="y1"),
+    ]
+    sim = Simulation(
+        Particles(pos, radius, "bed"), [mat], {("bed", "bed"): Interaction(0.5, 0.5, 0.1)},
+        walls, model=ContactModel(rolling=rolling), dt=1.5e-5, impact_speed=0.5,
+        skin=skin, sort_every=0,
+    )  # fmt: skip
+    return sim
+
+
+@pytest.mark.parametrize("rolling", ["cdt", "epsd"])
+def test_frequent_rebuilds_give_the_same_trajectory(rolling):
+    """A 50 µm skin rebuilds the lists every few steps, a 0.6 mm skin rarely (both
+    exceed the travel per step). If springs were lost or mismatched on a rebuild
+    the runs would part at once; they agree bit for bit while contacts stick
+    and slide."""
+    rare = _shaken_bed(6e-4, rolling)
+    often = _shaken_bed(5e-5, rolling)
+    for sim in (rare, often):
+        sim.run(steps=4000)  # fall and settle
+        sim.shake_with(Shake((8.9, 0.0, 0.0), 15.0))
+        sim.run(steps=600)
+    assert often.n_rebuilds > 5 * rare.n_rebuilds
+    assert rare.coordination_number() > 2.0
+    # the sorted pair list keeps the force summation order: bit-identical
+    np.testing.assert_array_equal(often.pos, rare.pos)
+    np.testing.assert_array_equal(often.omega, rare.omega)
