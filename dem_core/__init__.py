@@ -3,6 +3,7 @@
 from .contact import CohesionModel, RollingModel
 from .errors import (
     ConfigError,
+    DangerousStepWarning,
     NeighborOverflowError,
     SimulationDivergedError,
     SimulationError,
@@ -28,6 +29,7 @@ __all__ = [
     "ContactModel",
     "Cylinder",
     "CylinderRegion",
+    "DangerousStepWarning",
     "EnergyReport",
     "Interaction",
     "Material",

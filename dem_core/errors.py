@@ -39,6 +39,10 @@ class NeighborOverflowError(SimulationError):
     """The neighbour buffers could not be grown enough."""
 
 
+class DangerousStepWarning(RuntimeWarning):
+    """A particle moved more than half the Verlet skin in one step."""
+
+
 class Status(IntFlag):
     """Bitmask returned by kernels (kernels use the plain int values)."""
 

@@ -129,7 +129,8 @@ def run_chunk(
 
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
-    after an overflow, ``counts[3]`` the number of wall candidates. ``diss[5]`` accumulates the work of the body force [J].
+    after an overflow, ``counts[3]`` the number of wall candidates, ``counts[4]``
+    the number of dangerous steps (a particle moved more than half the skin). ``diss[5]`` accumulates the work of the body force [J].
 
     Returns
     -------
@@ -151,6 +152,7 @@ def run_chunk(
             )
             w_body = 0.0
             max_d2 = 0.0
+            max_v2 = 0.0
             for i in range(n):
                 im = inv_mass[i]
                 ii = inv_inertia[i]
@@ -175,6 +177,9 @@ def run_chunk(
                 pos[i, 1] = y
                 pos[i, 2] = z
                 w_body += mass[i] * (ax * vx + ay * vy + az * vz) * dt
+                v2 = vx * vx + vy * vy + vz * vz
+                if v2 > max_v2:
+                    max_v2 = v2
                 ex = x - pos_build[i, 0]
                 ey = y - pos_build[i, 1]
                 ez = z - pos_build[i, 2]
@@ -191,6 +196,8 @@ def run_chunk(
                     return _ESCAPED, s, i
             diss[5] += w_body
             need_rebuild = max_d2 > half_skin2
+            if max_v2 * dt * dt > half_skin2:
+                counts[4] += 1  # two particles could close the skin in one step
         if need_rebuild:
             n_new = rebuild(
                 pos, radius, level, level_cell, skin, periodic_axis, period_lo,

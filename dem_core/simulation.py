@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -11,7 +12,13 @@ import numpy as np
 
 from ._validate import array_field, in_range, positive, vector3
 from .contact import CohesionModel, RollingModel
-from .errors import ConfigError, NeighborOverflowError, SimulationDivergedError, Status
+from .errors import (
+    ConfigError,
+    DangerousStepWarning,
+    NeighborOverflowError,
+    SimulationDivergedError,
+    Status,
+)
 from .forces import stored_energy, wall_candidates
 from .integrate import compute_forces, rebuild, run_chunk
 from .materials import P_K_COH, P_MU_R, Interaction, Material, pair_table
@@ -229,7 +236,7 @@ class _Buffers:
     pair_i2: np.ndarray
     pair_j2: np.ndarray
     hist2: np.ndarray
-    counts: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(5, dtype=np.int64))
 
 
 class Simulation:
@@ -680,6 +687,7 @@ class Simulation:
             steps = math.ceil(duration / self.dt - 1e-9)
         elif not isinstance(steps, int | np.integer) or steps < 0:
             raise ConfigError(f"`steps` must be a non-negative integer; got {steps!r}")
+        dangerous0 = self.dangerous_steps
         remaining = int(steps)
         chunk = 64
         resume = False
@@ -724,7 +732,15 @@ class Simulation:
             elif elapsed > 2.0 * chunk_seconds and chunk > 1:
                 chunk //= 2
             if progress is not None and progress(self):
-                return
+                break
+        if self.dangerous_steps > dangerous0:
+            warnings.warn(
+                f"{self.dangerous_steps - dangerous0} steps moved a particle more than "
+                f"half the skin ({self.skin:.3g} m): contacts may have been missed; "
+                "raise `skin` or lower `dt`",
+                DangerousStepWarning,
+                stacklevel=2,
+            )
 
     def _raise_diverged(self, status: int, step: int, particle: int) -> None:
         st = Status(status)
@@ -759,6 +775,12 @@ class Simulation:
     @property
     def n_pairs(self) -> int:
         return int(self._buf.counts[0])
+
+    @property
+    def dangerous_steps(self) -> int:
+        """Steps in which a particle moved more than half the skin, so that a
+        contact could have been missed; raise ``skin`` or lower ``dt`` if > 0."""
+        return int(self._buf.counts[4])
 
     @property
     def n_rebuilds(self) -> int:
