@@ -62,38 +62,161 @@ def sjkr_area_wall(dist: float, r_i: float) -> float:
 
 
 @njit(inline="always")
+def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_area,
+                rolling_model, flags, dt):  # fmt: skip
+    """The Hertz–Mindlin contact law as a pure function of scalars.
+
+    Written without data-dependent branches (selects only), so that a loop
+    over a block of contacts can run in SIMD lanes. The arguments are those of
+    :func:`hertz_mindlin` grouped in tuples: ``geo = (delta, nx, ny, nz, R_eff)``,
+    the half-step and full-step relative velocities ``vel``, ``ang``,
+    ``vel_full``, ``ang_full`` (3-tuples), ``inertia = (1/m*, inv_I_sum, c2I,
+    cI_diff)``, the pair parameters ``par`` (``materials.P_*`` order) and the
+    history row ``hist_row`` (14 values). Returns the forces, the new history
+    row (14 values) and the dissipated energies.
+    """
+    delta, nx, ny, nz, R_eff = geo
+    vx, vy, vz = vel
+    wx, wy, wz = ang
+    ex, ey, ez = vel_full
+    qx, qy, qz = ang_full
+    inv_m_sum, inv_I_sum, c2I, cI_diff = inertia
+    E_eff, G_eff, damp, mu_s, mu_r, k_coh, eta_r, t_ratio = par
+    s0, s1, s2, r0, r1, r2, u_t_old, u_r_old, a0, a1, a2, a3, a4, a5 = hist_row
+    m_eff = 1.0 / inv_m_sum
+    # --- normal: Hertz spring + Tsuji-type dashpot
+    vn = vx * nx + vy * ny + vz * nz
+    sqrtval = math.sqrt(R_eff * delta)
+    kn = (4.0 / 3.0) * E_eff * sqrtval
+    fn_el = kn * delta
+    gamma_n = damp * math.sqrt(2.0 * E_eff * sqrtval * m_eff)
+    fn = fn_el - gamma_n * vn
+    # --- cohesion (SJKR): attractive, not part of the Coulomb limit
+    fnet = fn - k_coh * coh_area
+    # --- tangential: Mindlin spring with history, dashpot, Coulomb cap
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    on = s0 * nx + s1 * ny + s2 * nz
+    sx = s0 - on * nx + vtx * dt
+    sy = s1 - on * ny + vty * dt
+    sz = s2 - on * nz + vtz * dt
+    kt = 8.0 * G_eff * sqrtval
+    ft2 = kt * kt * (sx * sx + sy * sy + sz * sz)
+    ft_max = mu_s * abs(fn)
+    sliding = ft2 > ft_max * ft_max
+    ratio = ft_max / math.sqrt(ft2) if sliding else 1.0
+    sx *= ratio
+    sy *= ratio
+    sz *= ratio
+    gamma_t = gamma_n * t_ratio if (flags & 1) != 0 and not sliding else 0.0
+    ftx = -kt * sx - gamma_t * vtx
+    fty = -kt * sy - gamma_t * vty
+    ftz = -kt * sz - gamma_t * vtz
+    u_t = 0.5 * kt * (sx * sx + sy * sy + sz * sz)
+    # --- rolling resistance (torsion removed)
+    wn = wx * nx + wy * ny + wz * nz
+    wsx = wx - wn * nx
+    wsy = wy - wn * ny
+    wsz = wz - wn * nz
+    ws = math.sqrt(wsx * wsx + wsy * wsy + wsz * wsz)
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    c_r = 0.0
+    u_r = 0.0
+    plastic = False
+    if rolling_model == 1:
+        m_mag = mu_r * fn_el * R_eff / ws if ws > 0.0 else 0.0
+        mx = -m_mag * wsx
+        my = -m_mag * wsy
+        mz = -m_mag * wsz
+    elif rolling_model == 2:
+        kr = 2.25 * kn * mu_r * mu_r * R_eff * R_eff
+        kr_safe = kr if kr > 0.0 else 1.0
+        rn = r0 * nx + r1 * ny + r2 * nz
+        r0 = r0 - rn * nx - kr * wsx * dt
+        r1 = r1 - rn * ny - kr * wsy * dt
+        r2 = r2 - rn * nz - kr * wsz * dt
+        r_mag = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        m_max = mu_r * abs(fn) * R_eff
+        plastic = r_mag > m_max
+        ratio = m_max / r_mag if plastic else 1.0
+        r0 *= ratio
+        r1 *= ratio
+        r2 *= ratio
+        c_r = 0.0 if plastic else eta_r * 2.0 * math.sqrt(3.5 / inv_I_sum * kr)
+        mx = r0 - c_r * wsx
+        my = r1 - c_r * wsy
+        mz = r2 - c_r * wsz
+        u_r = 0.5 * (r0 * r0 + r1 * r1 + r2 * r2) / kr_safe
+    fx = fnet * nx + ftx
+    fy = fnet * ny + fty
+    fz = fnet * nz + ftz
+    d_nd = 0.0
+    d_td = 0.0
+    d_sl = 0.0
+    d_rl = 0.0
+    d_rel = 0.0
+    if (flags & 2) != 0:
+        # energy books: the full-step relative velocities (e, q) were estimated
+        # with last step's accelerations; swap in this contact's own new share
+        mnx = my * nz - mz * ny
+        mny = mz * nx - mx * nz
+        mnz = mx * ny - my * nx
+        nfx = ny * ftz - nz * fty
+        nfy = nz * ftx - nx * ftz
+        nfz = nx * fty - ny * ftx
+        b0 = fx * inv_m_sum + c2I * ftx - cI_diff * mnx
+        b1 = fy * inv_m_sum + c2I * fty - cI_diff * mny
+        b2 = fz * inv_m_sum + c2I * ftz - cI_diff * mnz
+        b3 = inv_I_sum * mx - cI_diff * nfx
+        b4 = inv_I_sum * my - cI_diff * nfy
+        b5 = inv_I_sum * mz - cI_diff * nfz
+        h = 0.5 * dt
+        ex += h * (b0 - a0)
+        ey += h * (b1 - a1)
+        ez += h * (b2 - a2)
+        qx += h * (b3 - a3)
+        qy += h * (b4 - a4)
+        qz += h * (b5 - a5)
+        a0, a1, a2, a3, a4, a5 = b0, b1, b2, b3, b4, b5
+        en = ex * nx + ey * ny + ez * nz
+        etx = ex - en * nx
+        ety = ey - en * ny
+        etz = ez - en * nz
+        d_nd = gamma_n * vn * en * dt
+        d_td = gamma_t * (vtx * etx + vty * ety + vtz * etz) * dt
+        # work of the tangential force, less damping, less what the spring stores
+        rest = -(ftx * etx + fty * ety + ftz * etz) * dt - d_td - (u_t - u_t_old)
+        d_sl = rest if sliding else 0.0
+        d_rel = 0.0 if sliding else rest
+        qn = qx * nx + qy * ny + qz * nz
+        w_r = -(mx * (qx - qn * nx) + my * (qy - qn * ny) + mz * (qz - qn * nz)) * dt
+        if rolling_model == 1:
+            d_rl = w_r
+        elif rolling_model == 2:
+            d_rd = (
+                c_r
+                * (wsx * (qx - qn * nx) + wsy * (qy - qn * ny) + wsz * (qz - qn * nz))
+                * dt
+            )
+            rest_r = w_r - d_rd - (u_r - u_r_old)
+            d_rl = rest_r if plastic else d_rd
+            d_rel += 0.0 if plastic else rest_r
+    return (
+        fx, fy, fz, ftx, fty, ftz, mx, my, mz,
+        sx, sy, sz, r0, r1, r2, u_t, u_r, a0, a1, a2, a3, a4, a5,
+        d_nd, d_td, d_sl, d_rl, d_rel,
+    )  # fmt: skip
+
+
+@njit(inline="always")
 def hertz_mindlin(
-    delta: float,
-    nx: float,
-    ny: float,
-    nz: float,
-    vx: float,
-    vy: float,
-    vz: float,
-    wx: float,
-    wy: float,
-    wz: float,
-    ex: float,
-    ey: float,
-    ez: float,
-    qx: float,
-    qy: float,
-    qz: float,
-    R_eff: float,
-    inv_m_sum: float,
-    inv_I_sum: float,
-    c2I: float,
-    cI_diff: float,
-    pp: np.ndarray,
-    ma: int,
-    mb: int,
-    coh_area: float,
-    hist: np.ndarray,
-    k: int,
-    rolling_model: int,
-    flags: int,
-    dt: float,
-):
+    delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
+    R_eff, inv_m_sum, inv_I_sum, c2I, cI_diff, pp, ma, mb, coh_area, hist, k,
+    rolling_model, flags, dt,
+):  # fmt: skip
     """Evaluate one Hertz–Mindlin contact and update its history in place.
 
     Parameters
@@ -154,194 +277,33 @@ def hertz_mindlin(
         follows the overlap (``S_t ∝ sqrt(δ)``) and they are turned with the
         contact plane. It is lost to the particles and booked as dissipation.
     """
-    E_eff = pp[ma, mb, 0]
-    G_eff = pp[ma, mb, 1]
-    damp = pp[ma, mb, 2]
-    mu_s = pp[ma, mb, 3]
-    mu_r = pp[ma, mb, 4]
-    k_coh = pp[ma, mb, 5]
-    m_eff = 1.0 / inv_m_sum
-    # --- normal: Hertz spring + Tsuji-type dashpot
-    vn = vx * nx + vy * ny + vz * nz
-    sqrtval = math.sqrt(R_eff * delta)
-    kn = (4.0 / 3.0) * E_eff * sqrtval
-    fn_el = kn * delta
-    gamma_n = damp * math.sqrt(2.0 * E_eff * sqrtval * m_eff)
-    fn = fn_el - gamma_n * vn
-    # --- cohesion (SJKR): attractive, not part of the Coulomb limit
-    f_coh = k_coh * coh_area
-    fnet = fn - f_coh
-    # --- tangential: Mindlin spring with history, dashpot, Coulomb cap
-    vtx = vx - vn * nx
-    vty = vy - vn * ny
-    vtz = vz - vn * nz
-    ox = hist[k, 0]
-    oy = hist[k, 1]
-    oz = hist[k, 2]
-    on = ox * nx + oy * ny + oz * nz
-    sx = ox - on * nx + vtx * dt
-    sy = oy - on * ny + vty * dt
-    sz = oz - on * nz + vtz * dt
-    kt = 8.0 * G_eff * sqrtval
-    ftx = -kt * sx
-    fty = -kt * sy
-    ftz = -kt * sz
-    ft2 = ftx * ftx + fty * fty + ftz * ftz
-    ft_max = mu_s * abs(fn)
-    gamma_t = 0.0
-    sliding = ft2 > ft_max * ft_max
-    if sliding:
-        ratio = ft_max / math.sqrt(ft2)
-        ftx *= ratio
-        fty *= ratio
-        ftz *= ratio
-        sx *= ratio
-        sy *= ratio
-        sz *= ratio
-    elif flags & 1:
-        gamma_t = gamma_n * pp[ma, mb, 7]
-        ftx -= gamma_t * vtx
-        fty -= gamma_t * vty
-        ftz -= gamma_t * vtz
-    u_t = 0.5 * kt * (sx * sx + sy * sy + sz * sz)
-    # --- rolling resistance
-    mx = 0.0
-    my = 0.0
-    mz = 0.0
-    wsx = 0.0
-    wsy = 0.0
-    wsz = 0.0
-    c_r = 0.0
-    u_r = 0.0
-    u_r_old = 0.0
-    plastic = False
-    rolling = rolling_model != 0 and mu_r > 0.0
-    if rolling:
-        wn = wx * nx + wy * ny + wz * nz
-        wsx = wx - wn * nx
-        wsy = wy - wn * ny
-        wsz = wz - wn * nz
-        ws = math.sqrt(wsx * wsx + wsy * wsy + wsz * wsz)
-        if rolling_model == 1:
-            if ws > 0.0:
-                m_mag = mu_r * fn_el * R_eff / ws
-                mx = -m_mag * wsx
-                my = -m_mag * wsy
-                mz = -m_mag * wsz
-        else:
-            kr = 2.25 * kn * mu_r * mu_r * R_eff * R_eff
-            rx = hist[k, 3]
-            ry = hist[k, 4]
-            rz = hist[k, 5]
-            rn = rx * nx + ry * ny + rz * nz
-            rx = rx - rn * nx - kr * wsx * dt
-            ry = ry - rn * ny - kr * wsy * dt
-            rz = rz - rn * nz - kr * wsz * dt
-            r_mag = math.sqrt(rx * rx + ry * ry + rz * rz)
-            m_max = mu_r * abs(fn) * R_eff
-            plastic = r_mag > m_max
-            if plastic:
-                ratio = m_max / r_mag
-                rx *= ratio
-                ry *= ratio
-                rz *= ratio
-                mx = rx
-                my = ry
-                mz = rz
-            else:
-                c_r = pp[ma, mb, 6] * 2.0 * math.sqrt(3.5 / inv_I_sum * kr)
-                mx = rx - c_r * wsx
-                my = ry - c_r * wsy
-                mz = rz - c_r * wsz
-            u_r = 0.5 * (rx * rx + ry * ry + rz * rz) / kr
-            u_r_old = hist[k, 7]
-            hist[k, 7] = u_r
-            hist[k, 3] = rx
-            hist[k, 4] = ry
-            hist[k, 5] = rz
-    hist[k, 0] = sx
-    hist[k, 1] = sy
-    hist[k, 2] = sz
-    u_t_old = hist[k, 6]
-    hist[k, 6] = u_t  # also marks a live spring for the reset at separation
-    fx = fnet * nx + ftx
-    fy = fnet * ny + fty
-    fz = fnet * nz + ftz
-    d_nd = 0.0
-    d_td = 0.0
-    d_sl = 0.0
-    d_rl = 0.0
-    d_rel = 0.0
-    if flags & 2:
-        # --- energy books. The full-step relative velocities (e, q) were estimated
-        # with last step's accelerations; swap in this contact's own new share.
-        mnx = my * nz - mz * ny
-        mny = mz * nx - mx * nz
-        mnz = mx * ny - my * nx
-        nfx = ny * ftz - nz * fty
-        nfy = nz * ftx - nx * ftz
-        nfz = nx * fty - ny * ftx
-        ax = fx * inv_m_sum + c2I * ftx - cI_diff * mnx
-        ay = fy * inv_m_sum + c2I * fty - cI_diff * mny
-        az = fz * inv_m_sum + c2I * ftz - cI_diff * mnz
-        bx = inv_I_sum * mx - cI_diff * nfx
-        by = inv_I_sum * my - cI_diff * nfy
-        bz = inv_I_sum * mz - cI_diff * nfz
-        h = 0.5 * dt
-        ex += h * (ax - hist[k, 8])
-        ey += h * (ay - hist[k, 9])
-        ez += h * (az - hist[k, 10])
-        qx += h * (bx - hist[k, 11])
-        qy += h * (by - hist[k, 12])
-        qz += h * (bz - hist[k, 13])
-        hist[k, 8] = ax
-        hist[k, 9] = ay
-        hist[k, 10] = az
-        hist[k, 11] = bx
-        hist[k, 12] = by
-        hist[k, 13] = bz
-        en = ex * nx + ey * ny + ez * nz
-        etx = ex - en * nx
-        ety = ey - en * ny
-        etz = ez - en * nz
-        d_nd = gamma_n * vn * en * dt
-        d_td = gamma_t * (vtx * etx + vty * ety + vtz * etz) * dt
-        # work absorbed by the tangential force, less damping, less what the spring stores
-        rest = -(ftx * etx + fty * ety + ftz * etz) * dt - d_td - (u_t - u_t_old)
-        d_sl = rest if sliding else 0.0
-        d_rel = 0.0 if sliding else rest
-        if rolling:
-            qn = qx * nx + qy * ny + qz * nz
-            qsx = qx - qn * nx
-            qsy = qy - qn * ny
-            qsz = qz - qn * nz
-            w_r = -(mx * qsx + my * qsy + mz * qsz) * dt
-            if rolling_model == 1:
-                d_rl = w_r
-            else:
-                d_rd = c_r * (wsx * qsx + wsy * qsy + wsz * qsz) * dt
-                rest = w_r - d_rd - (u_r - u_r_old)
-                if plastic:
-                    d_rl = rest
-                else:
-                    d_rl = d_rd
-                    d_rel += rest
-    return (
-        fx,
-        fy,
-        fz,
-        ftx,
-        fty,
-        ftz,
-        mx,
-        my,
-        mz,
-        d_nd,
-        d_td,
-        d_sl,
-        d_rl,
-        d_rel,
-    )
+    rolling = rolling_model if pp[ma, mb, 4] > 0.0 else 0
+    par = (pp[ma, mb, 0], pp[ma, mb, 1], pp[ma, mb, 2], pp[ma, mb, 3], pp[ma, mb, 4],
+           pp[ma, mb, 5], pp[ma, mb, 6], pp[ma, mb, 7])  # fmt: skip
+    row = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
+           hist[k, 6], hist[k, 7], hist[k, 8], hist[k, 9], hist[k, 10], hist[k, 11],
+           hist[k, 12], hist[k, 13])  # fmt: skip
+    (fx, fy, fz, ftx, fty, ftz, mx, my, mz, s0, s1, s2, r0, r1, r2, u_t, u_r,
+     a0, a1, a2, a3, a4, a5, d_nd, d_td, d_sl, d_rl, d_rel) = contact_law(
+        (delta, nx, ny, nz, R_eff), (vx, vy, vz), (wx, wy, wz), (ex, ey, ez),
+        (qx, qy, qz), (inv_m_sum, inv_I_sum, c2I, cI_diff), par, row, coh_area,
+        rolling, flags, dt,
+    )  # fmt: skip
+    hist[k, 0] = s0
+    hist[k, 1] = s1
+    hist[k, 2] = s2
+    hist[k, 3] = r0
+    hist[k, 4] = r1
+    hist[k, 5] = r2
+    hist[k, 6] = u_t
+    hist[k, 7] = u_r
+    hist[k, 8] = a0
+    hist[k, 9] = a1
+    hist[k, 10] = a2
+    hist[k, 11] = a3
+    hist[k, 12] = a4
+    hist[k, 13] = a5
+    return (fx, fy, fz, ftx, fty, ftz, mx, my, mz, d_nd, d_td, d_sl, d_rl, d_rel)
 
 
 @njit
