@@ -63,14 +63,11 @@ def pair_forces(
     period_len,
     overlap_limit,
     dt,
-    work,
     force,
     torque,
     diss,
 ):
     """Add all particle–particle contact forces (out: force, torque, hist, diss).
-
-    ``work`` is an int array of at least ``n_pairs`` entries (scratch).
 
     Returns
     -------
@@ -85,8 +82,6 @@ def pair_forces(
     d_sl = 0.0
     d_rl = 0.0
     d_rel = 0.0
-    # pass 1: find the touching pairs without a data-dependent branch
-    n_touch = 0
     for k in range(n_pairs):
         i = pair_i[k]
         j = pair_j[k]
@@ -97,26 +92,14 @@ def pair_forces(
             periodic_axis,
             period_len,
         )
+        r2 = dx * dx + dy * dy + dz * dz
         rs = radius[i] + radius[j]
-        apart = dx * dx + dy * dy + dz * dz >= rs * rs
-        work[n_touch] = k
-        n_touch += 1 - apart
-        if apart & (hist[k, 6] + hist[k, 7] > 0.0):
-            d_rel += hist[k, 6] + hist[k, 7]  # springs released at separation
-            for c in range(hist.shape[1]):
-                hist[k, c] = 0.0
-    # pass 2: the contact law on touching pairs only
-    for q in range(n_touch):
-        k = work[q]
-        i = pair_i[k]
-        j = pair_j[k]
-        dx, dy, dz = _min_image(
-            pos[i, 0] - pos[j, 0],
-            pos[i, 1] - pos[j, 1],
-            pos[i, 2] - pos[j, 2],
-            periodic_axis,
-            period_len,
-        )
+        if r2 >= rs * rs:
+            if hist[k, 6] + hist[k, 7] > 0.0:
+                d_rel += hist[k, 6] + hist[k, 7]
+                for c in range(hist.shape[1]):
+                    hist[k, c] = 0.0
+            continue
         r2 = dx * dx + dy * dy + dz * dz
         ri = radius[i]
         rj = radius[j]

@@ -35,7 +35,7 @@ def compute_forces(
     t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
     mat_id, gravity,
     shake_acc, shake_omega,
-    pair_i, pair_j, n_pairs, hist, work,
+    pair_i, pair_j, n_pairs, hist,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, flags, periodic_axis, period_len,
     overlap_limit, force, torque, diss, wall_work,
@@ -57,7 +57,7 @@ def compute_forces(
         pair_i, pair_j, n_pairs,
         hist, pp,
         rolling_model, cohesion_model, flags, periodic_axis, period_len,
-        overlap_limit, dt, work, force, torque, diss,
+        overlap_limit, dt, force, torque, diss,
     )  # fmt: skip
     st2, bad2 = wall_forces(
         pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
@@ -216,7 +216,7 @@ def run_chunk(
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
-            gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist, pair_j2,
+            gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,

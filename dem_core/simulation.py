@@ -551,7 +551,7 @@ class Simulation:
             self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
             self.radius, self.mass,
             self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega, b.pair_i,
-            b.pair_j, int(b.counts[0]), hist, b.pair_j2.copy(), self._walls.kind,
+            b.pair_j, int(b.counts[0]), hist, self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
             self._walls.static, self._cand_i, self._cand_w, int(b.counts[3]), wall_hist,
             self._pp,
