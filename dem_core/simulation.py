@@ -21,10 +21,18 @@ from .errors import (
 )
 from .forces import stored_energy, wall_candidates
 from .integrate import compute_forces, rebuild, run_chunk
-from .materials import P_K_COH, P_MU_R, Interaction, Material, pair_table
+from .materials import P_K_COH, Interaction, Material, pair_table
 from .neighbors import assign_levels
 from .timestep import TimestepPolicy, TimestepReport, check_timestep, timestep_report
-from .walls import FRAME_SLOTS, Cylinder, Plane, pack_walls, wall_distance, wall_frames
+from .walls import (
+    FRAME_SLOTS,
+    Cylinder,
+    Plane,
+    pack_walls,
+    wall_distance,
+    wall_frames,
+)
+from .walls import wall_velocity as wall_point_velocity
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,8 +97,9 @@ class Periodic:
 class Shake:
     """Sinusoidal frame acceleration ``amplitude · sin(2π f t)`` [m/s²] added to gravity.
 
-    Shaking a rigid box ``x = A sin(ωt)`` is, in the box frame, this extra uniform
-    acceleration with ``amplitude = -A ω²`` ... up to the sign convention of the phase.
+    Shaking a rigid box ``x_box = A sin(ωt)`` is the same, in the box frame, as
+    an extra uniform acceleration ``A ω² sin(ωt)`` on every particle, with the
+    walls at rest: give ``amplitude = A ω²`` (the phase is measured from t = 0).
     """
 
     amplitude: tuple[float, float, float]
@@ -403,10 +412,6 @@ class Simulation:
             else CohesionModel.NONE
         )
         self._rolling = self.model.rolling_code
-        if not np.any(self._pp[..., P_MU_R] > 0):
-            self._rolling = (
-                int(RollingModel.NONE) if self._rolling == 0 else self._rolling
-            )
 
         self.time = 0.0
         self.step = 0
@@ -611,7 +616,7 @@ class Simulation:
         )  # fmt: skip
 
     def shake_with(self, shake: Shake | None) -> None:
-        """Start (or stop, with None) a sinusoidal frame shake from the current time."""
+        """Start (or stop, with None) a sinusoidal frame shake (phase from t = 0)."""
         if shake is not None and not isinstance(shake, Shake):
             raise ConfigError(f"`shake` must be a Shake or None; got {shake!r}")
         self.shake = shake
@@ -847,13 +852,11 @@ class Simulation:
         self, wall: int, points: np.ndarray, t: float | None = None
     ) -> np.ndarray:
         """Velocity [m/s] of wall ``wall`` at world ``points`` (shape (K, 3)) at time ``t``."""
-        from .walls import wall_velocity as _wv
-
         t = self.time if t is None else float(t)
         frame = np.zeros_like(self._frame)
         wall_frames(t, self._walls.geom, self._walls.motion, frame)
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.array([_wv(frame, wall, *p) for p in pts])
+        return np.array([wall_point_velocity(frame, wall, *p) for p in pts])
 
     def wall_frame(self, t: float | None = None) -> np.ndarray:
         """World-frame wall geometry at time ``t`` (see ``walls.FRAME_SLOTS``)."""
