@@ -42,9 +42,9 @@ from dem_core import (  # noqa: E402
     Interaction,
     Material,
     Particles,
-    Plane,
     Shake,
     Simulation,
+    box_walls,
     insert_random,
 )
 
@@ -56,18 +56,6 @@ FREQ = 15.0
 AMP_X = 0.001
 OUT = ROOT / "bench" / "out"
 PEER = ROOT.parent / "shared" / "peers" / "liggghts-bench"
-
-
-def box_walls(L: float, H: float) -> list[Plane]:
-    """Five walls and a lid of the L × L × H box (material 'bed')."""
-    return [
-        Plane((0, 0, 0), (1, 0, 0), "bed", name="x0"),
-        Plane((L, 0, 0), (-1, 0, 0), "bed", name="x1"),
-        Plane((0, 0, 0), (0, 1, 0), "bed", name="y0"),
-        Plane((0, L, 0), (0, -1, 0), "bed", name="y1"),
-        Plane((0, 0, 0), (0, 0, 1), "bed", name="z0"),
-        Plane((0, 0, H), (0, 0, -1), "bed", name="z1"),
-    ]
 
 
 def build_bed(
@@ -87,7 +75,7 @@ def build_bed(
     mat = Material("bed", 5e6, 0.3, RHO)
     inter = {("bed", "bed"): Interaction(0.5, 0.5, 0.1)}
     sim = Simulation(
-        Particles(pos, radius, "bed"), [mat], inter, box_walls(L, H),
+        Particles(pos, radius, "bed"), [mat], inter, box_walls((0, 0, 0), (L, L, H), "bed"),
         model=ContactModel(rolling="cdt"), dt=DT, impact_speed=0.5, skin=SKIN,
         hierarchical_grid=hierarchical, track_energy=track_energy,
     )  # fmt: skip

@@ -20,7 +20,7 @@ from .simulation import (
     Simulation,
 )
 from .timestep import TimestepPolicy, hertz_contact_time, rayleigh_time
-from .walls import Cylinder, Motion, Plane, WallKind
+from .walls import Cylinder, Motion, Plane, WallKind, box_walls
 
 __all__ = [
     "BoxRegion",
@@ -46,6 +46,7 @@ __all__ = [
     "TimeStepError",
     "TimestepPolicy",
     "WallKind",
+    "box_walls",
     "hertz_contact_time",
     "insert_random",
     "pair_table",

@@ -385,3 +385,22 @@ def wall_distance(kind, geom, frame, w, x, y, z):
     if rho > 0.0:
         return geom[w, 6] - rho, -qx / rho, -qy / rho, -qz / rho, inside
     return geom[w, 6], 0.0, 0.0, 0.0, False
+
+
+def box_walls(lo, hi, material: str, *, lid: bool = True) -> list[Plane]:
+    """The six planes (five without ``lid``) bounding the box ``[lo, hi]`` [m],
+    normals pointing inwards, named x0, x1, y0, y1, z0 (floor) and z1 (lid)."""
+    lo = np.asarray(vector3("lo", lo))
+    hi = np.asarray(vector3("hi", hi))
+    if not np.all(lo < hi):
+        raise ConfigError(
+            f"box needs lo < hi componentwise; got {lo.tolist()}, {hi.tolist()}"
+        )
+    walls = []
+    for axis, name in enumerate("xyz"):
+        n = np.zeros(3)
+        n[axis] = 1.0
+        walls.append(Plane(tuple(lo), tuple(n), material, name=f"{name}0"))
+        if axis < 2 or lid:
+            walls.append(Plane(tuple(hi), tuple(-n), material, name=f"{name}1"))
+    return walls

@@ -9,9 +9,9 @@ from dem_core import (
     Interaction,
     Material,
     Particles,
-    Plane,
     Shake,
     Simulation,
+    box_walls,
     insert_random,
 )
 
@@ -20,13 +20,7 @@ def _shaken_bed(skin: float, rolling: str) -> Simulation:
     radius = np.full(300, 0.001)
     pos = insert_random(BoxRegion((0, 0, 0), (0.012, 0.012, 0.045)), radius, rng=11)
     mat = Material("bed", 5e6, 0.3, 2500)
-    walls = [
-        Plane((0, 0, 0), (0, 0, 1), "bed", name="floor"),
-        Plane((0, 0, 0), (1, 0, 0), "bed", name="x0"),
-        Plane((0.012, 0, 0), (-1, 0, 0), "bed", name="x1"),
-        Plane((0, 0, 0), (0, 1, 0), "bed", name="y0"),
-        Plane((0, 0.012, 0), (0, -1, 0), "bed", name="y1"),
-    ]
+    walls = box_walls((0, 0, 0), (0.012, 0.012, 0.045), "bed", lid=False)
     sim = Simulation(
         Particles(pos, radius, "bed"), [mat], {("bed", "bed"): Interaction(0.5, 0.5, 0.1)},
         walls, model=ContactModel(rolling=rolling), dt=1.5e-5, impact_speed=0.5,

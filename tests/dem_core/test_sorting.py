@@ -8,8 +8,8 @@ from dem_core import (
     Interaction,
     Material,
     Particles,
-    Plane,
     Simulation,
+    box_walls,
     insert_random,
 )
 
@@ -18,13 +18,7 @@ def _bed(sort_every: int) -> Simulation:
     radius = np.r_[np.full(4, 0.003), np.full(1200, 0.001)]
     pos = insert_random(BoxRegion((0, 0, 0), (0.02, 0.02, 0.05)), radius, rng=5)
     mat = Material("bed", 5e6, 0.3, 2500)
-    walls = [
-        Plane((0, 0, 0), (0, 0, 1), "bed", name="floor"),
-        Plane((0, 0, 0), (1, 0, 0), "bed", name="x0"),
-        Plane((0.02, 0, 0), (-1, 0, 0), "bed", name="x1"),
-        Plane((0, 0, 0), (0, 1, 0), "bed", name="y0"),
-        Plane((0, 0.02, 0), (0, -1, 0), "bed", name="y1"),
-    ]
+    walls = box_walls((0, 0, 0), (0.02, 0.02, 0.05), "bed", lid=False)
     return Simulation(
         Particles(pos, radius, "bed"),
         [mat],
