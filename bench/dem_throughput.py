@@ -10,12 +10,14 @@ A mixed bed adds 15 mm balls to 2 mm powder.
 
 Prints one JSON object per line: n, steps, particle_steps_per_s (wall),
 particle_steps_per_cpu_s (process CPU time), contacts_per_particle, and, where
-LIGGGHTS is installed, its figures on the same bed and the ratio. The headline
+LIGGGHTS is installed, its figures on the same bed and the ratio. The two codes
+take turns on the same core, ``--rounds`` times each (the shared machine's
+speed drifts too much for single runs minutes apart), and both report medians. The headline
 figures run without the per-step dissipation books (LIGGGHTS keeps none);
 ``with_energy_books`` gives the same bed with them.
 
 Usage: python bench/dem_throughput.py [--n 2000 8000 32000] [--steps K]
-       [--no-liggghts] [--no-mixed]
+       [--rounds R] [--no-liggghts] [--no-mixed]
 """
 
 from __future__ import annotations
@@ -102,10 +104,14 @@ def settled_bed(
     return sim
 
 
-def measure(sim: Simulation, steps: int) -> dict:
-    """Shake (untimed 0.05 s), then time ``steps`` steps."""
+def shake(sim: Simulation) -> None:
+    """Start the horizontal shaking and run the untimed 0.05 s warm-up."""
     sim.shake_with(Shake((AMP_X * (2 * math.pi * FREQ) ** 2, 0.0, 0.0), FREQ))
     sim.run(0.05)
+
+
+def timed(sim: Simulation, steps: int) -> dict:
+    """Time ``steps`` steps of a shaking bed (CPU time of this process)."""
     z = []
     rebuilds0 = sim.n_rebuilds
     cpu0 = time.process_time()
@@ -132,8 +138,14 @@ def measure(sim: Simulation, steps: int) -> dict:
     }
 
 
-def liggghts(n: int, steps: int) -> dict | None:
-    """Run the LIGGGHTS reference bed (one core) and parse its results line."""
+def measure(sim: Simulation, steps: int) -> dict:
+    """Shake (untimed 0.05 s), then time ``steps`` steps."""
+    shake(sim)
+    return timed(sim, steps)
+
+
+def liggghts_dir() -> Path | None:
+    """A writable copy of the LIGGGHTS reference bed, or None without LIGGGHTS."""
     if shutil.which("liggghts") is None or not PEER.exists():
         return None
     work = OUT / "liggghts-bench"
@@ -141,17 +153,35 @@ def liggghts(n: int, steps: int) -> dict | None:
         shutil.copytree(PEER, work)
         for f in work.iterdir():
             f.chmod(0o755)
-    env = dict(os.environ, CORE=os.environ.get("CORE", "0"))
-    res = subprocess.run(
+    return work
+
+
+def liggghts_start(n: int, steps: int, core: int) -> subprocess.Popen | None:
+    """Start the LIGGGHTS bed on ``core`` (its settled restart made first)."""
+    work = liggghts_dir()
+    if work is None:
+        return None
+    env = dict(os.environ, CORE=str(core))
+    if not (work / "restart" / f"settled_N{n}.restart").exists():
+        subprocess.run(
+            ["./run.sh", str(n), "100"], cwd=work, env=env, capture_output=True
+        )
+    return subprocess.Popen(
         ["./run.sh", str(n), str(steps)],
         cwd=work,
         env=env,
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
     )
-    if res.returncode != 0:
-        return {"error": res.stderr[-500:]}
-    line = res.stdout.strip().splitlines()[-1]
+
+
+def liggghts_result(proc: subprocess.Popen) -> dict:
+    """Parse the results line of a finished LIGGGHTS run."""
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        return {"error": err[-500:]}
+    line = out.strip().splitlines()[-1]
     get = lambda key: float(re.search(rf"{key}=\s*([0-9.eE+-]+)", line).group(1))  # noqa: E731
     return {
         "particle_steps_per_s": get("particle-steps/s"),
@@ -160,10 +190,46 @@ def liggghts(n: int, steps: int) -> dict | None:
     }
 
 
+def alternating(
+    sim: Simulation, n: int, steps: int, rounds: int
+) -> tuple[dict, dict | None]:
+    """Time millcal and LIGGGHTS in turns on the same core, ``rounds`` times each.
+
+    The shared machine's speed drifts, so single runs minutes apart do not
+    compare; taking turns and reporting medians (and the median of the
+    per-round ratios) does. The two codes never run at the same time: running
+    them together slows LIGGGHTS far more than millcal on these machines.
+    """
+    core = sorted(os.sched_getaffinity(0))[0]
+    cores = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {core})
+    try:
+        shake(sim)
+        ours, peers = [], []
+        for _ in range(rounds):
+            proc = liggghts_start(n, steps, core)
+            if proc is not None:
+                peers.append(liggghts_result(proc))
+            ours.append(timed(sim, steps))
+    finally:
+        os.sched_setaffinity(0, cores)
+    key = "particle_steps_per_cpu_s"
+    mid = sorted(ours, key=lambda r: r[key])[len(ours) // 2]
+    row = {**mid, "rounds": rounds}
+    good = [p for p in peers if key in p]
+    if not good:
+        return row, (peers[0] if peers else None)
+    peer = sorted(good, key=lambda r: r[key])[len(good) // 2]
+    ratios = [o[key] / p[key] for o, p in zip(ours, peers, strict=False) if key in p]
+    row["ratio_cpu_rounds"] = ratios
+    return row, peer
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[2000, 8000, 32000])
     ap.add_argument("--steps", type=int, default=10000)
+    ap.add_argument("--rounds", type=int, default=3, help="turns of each code per N")
     ap.add_argument("--no-liggghts", action="store_true")
     ap.add_argument("--no-mixed", action="store_true")
     args = ap.parse_args()
@@ -171,22 +237,26 @@ def main() -> None:
         sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}", track_energy=True)
         books = measure(sim, args.steps)
         sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}")
-        row = {"bed": "monodisperse", "energy_books": False, **measure(sim, args.steps)}
+        if args.no_liggghts:
+            row, peer = measure(sim, args.steps), None
+        else:
+            row, peer = alternating(sim, n, args.steps, args.rounds)
+        row = {"bed": "monodisperse", "energy_books": False, **row}
         row["with_energy_books"] = {
             k: books[k] for k in ("particle_steps_per_s", "particle_steps_per_cpu_s")
         }
-        if not args.no_liggghts:
-            peer = liggghts(n, args.steps)
-            if peer is not None:
-                row["liggghts"] = peer
-                if "particle_steps_per_cpu_s" in peer:
-                    row["ratio_cpu"] = (
-                        row["particle_steps_per_cpu_s"]
-                        / peer["particle_steps_per_cpu_s"]
-                    )
-                    row["ratio_wall"] = (
-                        row["particle_steps_per_s"] / peer["particle_steps_per_s"]
-                    )
+        if peer is not None:
+            row["liggghts"] = peer
+            if "particle_steps_per_cpu_s" in peer:
+                row["ratio_cpu"] = (
+                    float(np.median(row["ratio_cpu_rounds"]))
+                    if row.get("ratio_cpu_rounds")
+                    else row["particle_steps_per_cpu_s"]
+                    / peer["particle_steps_per_cpu_s"]
+                )
+                row["ratio_wall"] = (
+                    row["particle_steps_per_s"] / peer["particle_steps_per_s"]
+                )
         print(json.dumps(row), flush=True)
     if not args.no_mixed:
         # 8000 powder grains of 2 mm and 30 balls of 15 mm (about 40 % of the solid volume)
