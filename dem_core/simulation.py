@@ -698,7 +698,11 @@ class Simulation:
         resume = False
         ax, plo, plen = self._periodic_args()
         while remaining > 0:
-            if self.sort_every and self._steps_since_sort >= self.sort_every:
+            if (
+                not resume
+                and self.sort_every
+                and self._steps_since_sort >= self.sort_every
+            ):
                 self._sort_particles()
             n_now = min(chunk, remaining)
             if self.sort_every:
