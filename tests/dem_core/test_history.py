@@ -46,3 +46,26 @@ def test_frequent_rebuilds_give_the_same_trajectory(rolling):
     # the sorted pair list keeps the force summation order: bit-identical
     np.testing.assert_array_equal(often.pos, rare.pos)
     np.testing.assert_array_equal(often.omega, rare.omega)
+
+
+def test_pair_buffer_regrowth_mid_run_changes_nothing():
+    """Start one run with pair buffers far too small: the kernel stops mid-step,
+    the driver grows the buffers and resumes; the trajectory is bit-identical
+    to a run that never ran out (white-box: the buffers are swapped directly)."""
+    roomy = _shaken_bed(4e-4, "epsd")
+    tight = _shaken_bed(4e-4, "epsd")
+    tight.run(steps=1500)
+    roomy.run(steps=1500)
+    buf = tight._buf
+    n = tight.n_pairs
+    small = tight._alloc_pairs(n + 1)  # the next rebuild cannot fit
+    small.pair_i[:n] = buf.pair_i[:n]
+    small.pair_j[:n] = buf.pair_j[:n]
+    small.hist[:n] = buf.hist[:n]
+    small.counts[:] = buf.counts
+    tight._buf = small
+    tight.run(steps=2500)
+    roomy.run(steps=2500)
+    assert tight._buf.pair_i.shape[0] > n + 1  # it grew
+    np.testing.assert_array_equal(tight.pos, roomy.pos)
+    np.testing.assert_array_equal(tight.omega, roomy.omega)
