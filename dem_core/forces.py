@@ -40,6 +40,23 @@ def _min_image(dx, dy, dz, periodic_axis, period_len):
     return dx, dy, dz
 
 
+@njit(inline="always")
+def _relative_velocity(vel, omega, i, j, ci, cj, nx, ny, nz):
+    """Velocity of i's contact point minus j's [m/s] and ``ω_i - ω_j`` [rad/s];
+    ``c`` are the lever arms [m] and ``n`` the unit normal from j to i."""
+    sx = ci * omega[i, 0] + cj * omega[j, 0]
+    sy = ci * omega[i, 1] + cj * omega[j, 1]
+    sz = ci * omega[i, 2] + cj * omega[j, 2]
+    return (
+        vel[i, 0] - vel[j, 0] - (sy * nz - sz * ny),
+        vel[i, 1] - vel[j, 1] - (sz * nx - sx * nz),
+        vel[i, 2] - vel[j, 2] - (sx * ny - sy * nx),
+        omega[i, 0] - omega[j, 0],
+        omega[i, 1] - omega[j, 1],
+        omega[i, 2] - omega[j, 2],
+    )
+
+
 @njit
 def pair_forces(
     pos,
@@ -118,24 +135,12 @@ def pair_forces(
         cj = rj - 0.5 * delta
         Ii = inv_inertia[i]
         Ij = inv_inertia[j]
-        sx = ci * omega[i, 0] + cj * omega[j, 0]
-        sy = ci * omega[i, 1] + cj * omega[j, 1]
-        sz = ci * omega[i, 2] + cj * omega[j, 2]
-        vx = vel[i, 0] - vel[j, 0] - (sy * nz - sz * ny)
-        vy = vel[i, 1] - vel[j, 1] - (sz * nx - sx * nz)
-        vz = vel[i, 2] - vel[j, 2] - (sx * ny - sy * nx)
-        wx = omega[i, 0] - omega[j, 0]
-        wy = omega[i, 1] - omega[j, 1]
-        wz = omega[i, 2] - omega[j, 2]
-        sx = ci * omega_est[i, 0] + cj * omega_est[j, 0]
-        sy = ci * omega_est[i, 1] + cj * omega_est[j, 1]
-        sz = ci * omega_est[i, 2] + cj * omega_est[j, 2]
-        ex = vel_est[i, 0] - vel_est[j, 0] - (sy * nz - sz * ny)
-        ey = vel_est[i, 1] - vel_est[j, 1] - (sz * nx - sx * nz)
-        ez = vel_est[i, 2] - vel_est[j, 2] - (sx * ny - sy * nx)
-        qx = omega_est[i, 0] - omega_est[j, 0]
-        qy = omega_est[i, 1] - omega_est[j, 1]
-        qz = omega_est[i, 2] - omega_est[j, 2]
+        vx, vy, vz, wx, wy, wz = _relative_velocity(
+            vel, omega, i, j, ci, cj, nx, ny, nz
+        )
+        ex, ey, ez, qx, qy, qz = _relative_velocity(
+            vel_est, omega_est, i, j, ci, cj, nx, ny, nz
+        )
         area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
         (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
             delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
