@@ -10,6 +10,8 @@ import time
 
 import numpy as np
 
+from dem_core import ConfigError
+
 
 def _demo(args: argparse.Namespace) -> int:
     """Run a small rotating-drum slice and print progress and the energy balance."""
@@ -95,7 +97,17 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=1)
     demo.set_defaults(func=_demo)
     args = parser.parse_args(argv)
-    return int(args.func(args))
+    if args.command == "demo":
+        if not 1 <= args.particles <= 200_000:
+            parser.error(f"--particles must be in [1, 200000]; got {args.particles}")
+        if not 0.0 <= args.rpm <= 120.0:
+            parser.error(f"--rpm must be in [0, 120]; got {args.rpm}")
+        if not 0.0 < args.seconds <= 3600.0:
+            parser.error(f"--seconds must be in (0, 3600]; got {args.seconds}")
+    try:
+        return int(args.func(args))
+    except ConfigError as exc:
+        parser.exit(2, f"millcal: error: {exc}\n")
 
 
 if __name__ == "__main__":
