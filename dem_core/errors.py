@@ -51,4 +51,3 @@ class Status(IntFlag):
     NONFINITE = 2
     PARTICLE_ESCAPED = 4
     OVERLAP_TOO_LARGE = 8
-    REBUILD_PENDING = 16
