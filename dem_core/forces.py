@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ._jit import njit
 from .contact import (
     contact_stored_energy,
@@ -181,7 +179,7 @@ def pair_forces(
 def _wall_contact(
     i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_hist, pp, rolling_model, cohesion_model,
-    flags, overlap_limit, dt, force, torque, wall_work, acc,
+    flags, overlap_limit, dt, force, torque, wall_work, diss,
 ):  # fmt: skip
     """One particle–wall contact; returns the OVERLAP_TOO_LARGE bit or 0."""
     xi = pos[i, 0]
@@ -196,7 +194,7 @@ def _wall_contact(
     delta = ri - d
     if not inside or delta <= 0.0 or d <= -ri:
         if wall_hist[k, 6] + wall_hist[k, 7] > 0.0:
-            acc[4] += (
+            diss[4] += (
                 wall_hist[k, 6] + wall_hist[k, 7]
             )  # springs released at separation
             for c in range(wall_hist.shape[1]):
@@ -229,11 +227,11 @@ def _wall_contact(
         c_arm * c_arm * inv_inertia[i], c_arm * inv_inertia[i], pp, mat_id[i], wall_mat[w], area, wall_hist, k,
         rolling_model, flags, dt,
     )  # fmt: skip
-    acc[0] += e_nd
-    acc[1] += e_td
-    acc[2] += e_sl
-    acc[3] += e_rl
-    acc[4] += e_rel
+    diss[0] += e_nd
+    diss[1] += e_td
+    diss[2] += e_sl
+    diss[3] += e_rl
+    diss[4] += e_rel
     force[i, 0] += fx
     force[i, 1] += fy
     force[i, 2] += fz
@@ -293,14 +291,13 @@ def wall_forces(
     """
     status = 0
     bad = -1
-    acc = np.zeros(5)
     for q in range(n_cand):
         i = cand_i[q]
         st = _wall_contact(
             i, cand_w[q], pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
             wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
             cohesion_model, flags, overlap_limit, dt, force, torque,
-            wall_work, acc,
+            wall_work, diss,
         )  # fmt: skip
         if st:
             status |= st
@@ -313,13 +310,11 @@ def wall_forces(
                 i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
                 wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
                 cohesion_model, flags, overlap_limit, dt, force, torque,
-                wall_work, acc,
+                wall_work, diss,
             )  # fmt: skip
             if st:
                 status |= st
                 bad = i
-    for c in range(5):
-        diss[c] += acc[c]
     return status, bad
 
 
