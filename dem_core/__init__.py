@@ -9,6 +9,7 @@ from .errors import (
     SimulationError,
     TimeStepError,
 )
+from .impacts import ImpactStats, impact_bin_edges
 from .insertion import BoxRegion, CylinderRegion, insert_random, poured_fill
 from .materials import Interaction, Material, pair_table
 from .simulation import (
@@ -31,6 +32,7 @@ __all__ = [
     "CylinderRegion",
     "DangerousStepWarning",
     "EnergyReport",
+    "ImpactStats",
     "Interaction",
     "Material",
     "Motion",
@@ -48,6 +50,7 @@ __all__ = [
     "WallKind",
     "box_walls",
     "hertz_contact_time",
+    "impact_bin_edges",
     "insert_random",
     "pair_table",
     "poured_fill",

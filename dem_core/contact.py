@@ -252,12 +252,13 @@ def hertz_mindlin(
         Material ids of i and of the partner.
     coh_area : float
         SJKR contact area [m²] (ignored when the cohesion energy density is 0).
-    hist : ndarray, shape (P, 14)
+    hist : ndarray, shape (P, 15)
         Contact history, row ``k`` read and written: the tangential spring
         displacement [m] in columns 0–2, the EPSD spring torque [N m] in 3–5,
         the energy [J] those two springs hold in 6 and 7, and the relative
         linear [m/s²] and angular [rad/s²] accelerations the contact caused at
-        the last step in 8–13.
+        the last step in 8–13. Column 14 (1 while the contact lasts) belongs
+        to the caller.
     rolling_model : int
         A :class:`RollingModel` code.
     flags : int

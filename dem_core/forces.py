@@ -26,6 +26,18 @@ from .walls import wall_distance, wall_velocity
 # status bits (see errors.Status)
 _OVERLAP_TOO_LARGE = 8
 
+#: history column that is 1 while a contact lasts (0: no contact yet / parted)
+LIVE = 14
+
+#: impact statistics: columns of one class row (count, summed normal impact
+#: energy [J], summed approach speed [m/s], then a histogram of the energy in
+#: IMPACT_BINS_PER_DECADE bins per decade from IMPACT_E_MIN; the first and last
+#: bins also take the impacts below and above the range)
+IMPACT_E_MIN = 1e-12
+IMPACT_BINS_PER_DECADE = 4
+IMPACT_N_BINS = 13 * IMPACT_BINS_PER_DECADE
+IMPACT_COLS = 3 + IMPACT_N_BINS
+
 
 @njit
 def _min_image(dx, dy, dz, periodic_axis, period_len):
@@ -36,6 +48,23 @@ def _min_image(dx, dy, dz, periodic_axis, period_len):
     elif periodic_axis == 2:
         dz -= period_len * math.floor(dz / period_len + 0.5)
     return dx, dy, dz
+
+
+@njit(inline="always")
+def log_impact(stats, c, approach, m_eff):
+    """Book the start of a contact of class ``c`` (approach speed [m/s], m* [kg])."""
+    if approach < 0.0:
+        approach = 0.0
+    e = 0.5 * m_eff * approach * approach
+    stats[c, 0] += 1.0
+    stats[c, 1] += e
+    stats[c, 2] += approach
+    b = 0
+    if e > IMPACT_E_MIN:
+        b = int(math.log10(e / IMPACT_E_MIN) * IMPACT_BINS_PER_DECADE)  # >= 0
+        if b >= IMPACT_N_BINS:
+            b = IMPACT_N_BINS - 1
+    stats[c, 3 + b] += 1.0
 
 
 @njit(inline="always")
@@ -81,8 +110,13 @@ def pair_forces(
     force,
     torque,
     diss,
+    impact_class,
+    impact_stats,
 ):
     """Add all particle–particle contact forces (out: force, torque, hist, diss).
+
+    A contact that starts this step is booked in ``impact_stats`` (see
+    :func:`log_impact`) under class ``impact_class[mat_i, mat_j]`` when that is >= 0.
 
     Returns
     -------
@@ -110,7 +144,7 @@ def pair_forces(
         r2 = dx * dx + dy * dy + dz * dz
         rs = radius[i] + radius[j]
         if r2 >= rs * rs:
-            if hist[k, 6] + hist[k, 7] > 0.0:
+            if hist[k, LIVE] != 0.0:
                 d_rel += hist[k, 6] + hist[k, 7]
                 for c in range(hist.shape[1]):
                     hist[k, c] = 0.0
@@ -139,6 +173,14 @@ def pair_forces(
         ex, ey, ez, qx, qy, qz = _relative_velocity(
             vel_est, omega_est, i, j, ci, cj, nx, ny, nz
         )
+        if hist[k, LIVE] == 0.0:
+            hist[k, LIVE] = 1.0
+            c = impact_class[mat_id[i], mat_id[j]]
+            if c >= 0:
+                log_impact(
+                    impact_stats, c, -(ex * nx + ey * ny + ez * nz),
+                    1.0 / (inv_mass[i] + inv_mass[j]),
+                )  # fmt: skip
         area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
         (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
             delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
@@ -179,7 +221,7 @@ def pair_forces(
 def _wall_contact(
     i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_hist, pp, rolling_model, cohesion_model,
-    flags, overlap_limit, dt, force, torque, wall_work, diss,
+    flags, overlap_limit, dt, force, torque, wall_work, diss, impact_class, impact_stats,
 ):  # fmt: skip
     """One particle–wall contact; returns the OVERLAP_TOO_LARGE bit or 0."""
     xi = pos[i, 0]
@@ -193,7 +235,7 @@ def _wall_contact(
     k = i * n_walls + w
     delta = ri - d
     if not inside or delta <= 0.0 or d <= -ri:
-        if wall_hist[k, 6] + wall_hist[k, 7] > 0.0:
+        if wall_hist[k, LIVE] != 0.0:
             diss[4] += (
                 wall_hist[k, 6] + wall_hist[k, 7]
             )  # springs released at separation
@@ -220,6 +262,11 @@ def _wall_contact(
     ex = vel_est[i, 0] - c_arm * (qy * nz - qz * ny) - uwx
     ey = vel_est[i, 1] - c_arm * (qz * nx - qx * nz) - uwy
     ez = vel_est[i, 2] - c_arm * (qx * ny - qy * nx) - uwz
+    if wall_hist[k, LIVE] == 0.0:
+        wall_hist[k, LIVE] = 1.0
+        c = impact_class[mat_id[i], wall_mat[w]]
+        if c >= 0:
+            log_impact(impact_stats, c, -(ex * nx + ey * ny + ez * nz), mass[i])
     area = sjkr_area_wall(d, ri) if cohesion_model == 1 else 0.0
     (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
         delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ex, ey, ez,
@@ -263,8 +310,7 @@ def wall_candidates(
                 wall_kind, wall_geom, wall_frame, w, pos[i, 0], pos[i, 1], pos[i, 2]
             )
             k = i * n_walls + w
-            live = wall_hist[k, 6] + wall_hist[k, 7] > 0.0 or wall_hist[k, 0] != 0.0
-            if -reach < d < reach or live:
+            if -reach < d < reach or wall_hist[k, LIVE] != 0.0:
                 cand_i[count] = i
                 cand_w[count] = w
                 count += 1
@@ -276,7 +322,7 @@ def wall_forces(
     pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
     rolling_model, cohesion_model, flags, overlap_limit, dt,
-    force, torque, diss, wall_work,
+    force, torque, diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
     """Add all particle–wall contact forces (out: force, torque, wall_hist, diss, wall_work).
 
@@ -284,7 +330,7 @@ def wall_forces(
     walls, a drum turning about its own axis) are checked only for the
     candidates ``cand_i, cand_w`` listed at the last neighbour rebuild; the other
     walls (a revolving planetary bowl) against every particle. ``wall_hist`` has
-    shape (N * W, 8): row ``i * W + w`` is the history of particle ``i`` against
+    shape (N * W, HIST_COLS): row ``i * W + w`` is the history of particle ``i`` against
     wall ``w``. Rolling friction uses ``ω_i - ω_wall``.
 
     Returns (status, particle) as :func:`pair_forces`.
@@ -297,7 +343,7 @@ def wall_forces(
             i, cand_w[q], pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
             wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
             cohesion_model, flags, overlap_limit, dt, force, torque,
-            wall_work, diss,
+            wall_work, diss, impact_class, impact_stats,
         )  # fmt: skip
         if st:
             status |= st
@@ -310,7 +356,7 @@ def wall_forces(
                 i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
                 wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
                 cohesion_model, flags, overlap_limit, dt, force, torque,
-                wall_work, diss,
+                wall_work, diss, impact_class, impact_stats,
             )  # fmt: skip
             if st:
                 status |= st

@@ -38,7 +38,7 @@ def compute_forces(
     pair_i, pair_j, n_pairs, hist,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, flags, periodic_axis, period_len,
-    overlap_limit, force, torque, diss, wall_work,
+    overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...)."""
     n = pos.shape[0]
@@ -57,14 +57,14 @@ def compute_forces(
         pair_i, pair_j, n_pairs,
         hist, pp,
         rolling_model, cohesion_model, flags, periodic_axis, period_len,
-        overlap_limit, dt, force, torque, diss,
+        overlap_limit, dt, force, torque, diss, impact_class, impact_stats,
     )  # fmt: skip
     st2, bad2 = wall_forces(
         pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
         wall_kind, wall_geom,
         wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
         rolling_model, cohesion_model, flags, overlap_limit, dt,
-        force, torque, diss, wall_work,
+        force, torque, diss, wall_work, impact_class, impact_stats,
     )  # fmt: skip
     if st1 != 0:
         return st1, bad1
@@ -120,7 +120,7 @@ def run_chunk(
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, wall_hist,
     pp, rolling_model, cohesion_model, flags, overlap_limit,
-    diss, wall_work,
+    diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps from step ``step0``.
 
@@ -220,7 +220,7 @@ def run_chunk(
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,
-            overlap_limit, force, torque, diss, wall_work,
+            overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
         )  # fmt: skip
         if status != 0:
             return status, s, bad

@@ -19,7 +19,8 @@ from .errors import (
     SimulationDivergedError,
     Status,
 )
-from .forces import stored_energy, wall_candidates
+from .forces import LIVE, stored_energy, wall_candidates
+from .impacts import ImpactStats, impact_class_table, impact_stats_buffer, read_impacts
 from .integrate import compute_forces, rebuild, run_chunk
 from .materials import P_K_COH, Interaction, Material, pair_table
 from .neighbors import assign_levels
@@ -232,7 +233,7 @@ class EnergyReport:
         }
 
 
-HIST_COLS = 14  # contact history columns (see contact.hertz_mindlin)
+HIST_COLS = 15  # contact history columns (see contact.hertz_mindlin; 14: contact live)
 
 ProgressFn = Callable[["Simulation"], bool | None]
 
@@ -288,6 +289,9 @@ class Simulation:
         Book the dissipation channels every step (default). Without it the
         run is faster; ``energy()`` then reports kinetic, stored and wall or
         body work, with the dissipation channels at zero.
+    impact_classes : mapping (material, material) -> label, optional
+        Book the start of every contact between these materials (a wall's
+        material for wall contacts) under the label: see :meth:`impacts`.
     """
 
     def __init__(
@@ -310,6 +314,7 @@ class Simulation:
         hierarchical_grid: bool = True,
         sort_every: int | None = None,
         track_energy: bool = True,
+        impact_classes: Mapping[tuple[str, str], str] | None = None,
     ) -> None:
         if not isinstance(particles, Particles):
             raise ConfigError(
@@ -412,6 +417,10 @@ class Simulation:
             else CohesionModel.NONE
         )
         self._rolling = self.model.rolling_code
+        self._impact_class, self.impact_labels = impact_class_table(
+            impact_classes, self.table.index, len(self.table.materials)
+        )
+        self._impact_stats = impact_stats_buffer(len(self.impact_labels))
 
         self.time = 0.0
         self.step = 0
@@ -562,9 +571,13 @@ class Simulation:
             self._pp,
             self._rolling, self._cohesion, self._flags, ax, plen,
             self.overlap_limit, self.force, self.torque, scratch_diss, scratch_work,
+            self._impact_class, impact_stats_buffer(len(self.impact_labels)),
         )  # fmt: skip
         if status:
             self._raise_diverged(status, 0, bad)
+        # contacts present at the start are not impacts
+        b.hist[:, LIVE] = hist[:, LIVE]
+        self.wall_hist[:, LIVE] = wall_hist[:, LIVE]
 
     # ------------------------------------------------------------------ state
     def save_state(self) -> dict[str, np.ndarray]:
@@ -722,7 +735,7 @@ class Simulation:
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,
                 self.wall_hist, self._pp, self._rolling,
                 self._cohesion, self._flags, self.overlap_limit,
-                self.diss, self.wall_work,
+                self.diss, self.wall_work, self._impact_class, self._impact_stats,
             )  # fmt: skip
             elapsed = time.perf_counter() - t_wall
             self.step += done
@@ -851,6 +864,15 @@ class Simulation:
             initial_total=getattr(self, "initial_energy", 0.0),
             tracked=self.track_energy,
         )
+
+    def impacts(self) -> dict[str, ImpactStats]:
+        """Contacts started since the start or the last :meth:`reset_impacts`,
+        per impact class (see ``impact_classes``)."""
+        return read_impacts(self._impact_stats, self.impact_labels)
+
+    def reset_impacts(self) -> None:
+        """Zero the impact statistics."""
+        self._impact_stats[:] = 0.0
 
     def wall_velocity(
         self, wall: int, points: np.ndarray, t: float | None = None
