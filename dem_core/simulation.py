@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -28,7 +29,9 @@ from .timestep import TimestepPolicy, TimestepReport, check_timestep, timestep_r
 from .walls import (
     FRAME_SLOTS,
     Cylinder,
+    Motion,
     Plane,
+    geometry_is_static,
     pack_walls,
     wall_distance,
     wall_frames,
@@ -635,6 +638,30 @@ class Simulation:
         self.shake = shake
         self._shake_acc = np.asarray(shake.amplitude) if shake else np.zeros(3)
         self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
+
+    def set_wall_motion(self, name: str, motion: Motion) -> None:
+        """Give wall ``name`` a new motion from now on (e.g. start a drum after settling).
+
+        Only for walls whose surface stays in place under both motions (a drum
+        turning about its axis, an end cap about its normal), so that contacts
+        and neighbour candidates stay valid. The motion's phase is measured
+        from t = 0, which such walls do not see.
+        """
+        if not isinstance(motion, Motion):
+            raise ConfigError(f"`motion` must be a Motion; got {motion!r}")
+        names = list(self._walls.names)
+        if name not in names:
+            raise ConfigError(f"unknown wall {name!r}; walls are {names}")
+        k = names.index(name)
+        moved = dataclasses.replace(self.walls[k], motion=motion)
+        if not (self._walls.static[k] and geometry_is_static(moved)):
+            raise ConfigError(
+                f"wall {name!r} would change place under the new motion; only walls "
+                "turning about their own axis can change motion during a run"
+            )
+        self.walls = (*self.walls[:k], moved, *self.walls[k + 1 :])
+        self._walls.motion[k] = motion.pack()
+        wall_frames(self.time, self._walls.geom, self._walls.motion, self._frame)
 
     def _permute_particles(self, perm: np.ndarray) -> None:
         """Reorder the rows: new row ``r`` is old row ``perm[r]``; history follows."""
