@@ -13,11 +13,12 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..errors import ConfigError
-from . import drum_aor
+from . import bulk_density, drum_aor
+from .bulk_density import BulkDensityConfig, BulkDensityResult
 from .config import apply_overrides, from_dict, to_dict
 from .drum_aor import DrumAoRConfig, DrumAoRResult
 
-SCENARIOS = {"drum_aor": drum_aor}
+SCENARIOS = {"drum_aor": drum_aor, "bulk_density": bulk_density}
 
 
 def load_config(data: Mapping[str, Any], overrides: tuple[str, ...] | list[str] = ()):
@@ -46,6 +47,8 @@ def run_scenario(config, progress=None):
 
 __all__ = [
     "SCENARIOS",
+    "BulkDensityConfig",
+    "BulkDensityResult",
     "DrumAoRConfig",
     "DrumAoRResult",
     "apply_overrides",
