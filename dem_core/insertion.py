@@ -75,8 +75,12 @@ def _region_arrays(region: Region) -> tuple[int, np.ndarray]:
 
 @njit
 def _insert(kind, geom, radius, order, periodic_axis, period_lo, period_len, seeds,
-            max_attempts, pos, placed):  # fmt: skip
-    """Place spheres one by one (out: pos, placed); return the number placed."""
+            max_attempts, pos, placed, n_fixed):  # fmt: skip
+    """Place spheres one by one (out: pos, placed); return the number placed.
+
+    Spheres ``0 .. n_fixed - 1`` are obstacles already at ``pos``; ``order``
+    lists the others in placement order.
+    """
     n = radius.shape[0]
     r_max = radius.max()
     # bounding box of the region
@@ -104,8 +108,23 @@ def _insert(kind, geom, radius, order, periodic_axis, period_lo, period_len, see
     big = np.empty(n, dtype=np.int64)  # particles much larger than a cell
     n_big = 0
     count = 0
+    for i in range(n_fixed):
+        placed[i] = True
+        count += 1
+        if radius[i] > 2.0 * cs:
+            big[n_big] = i
+            n_big += 1
+        else:
+            c = np.empty(3, dtype=np.int64)
+            for d in range(3):
+                c[d] = min(max(int((pos[i, d] - lo[d]) / cs), 0), nc[d] - 1)
+                if d == periodic_axis:
+                    c[d] = int((pos[i, d] - period_lo) / cs) % nc[d]
+            cell = (c[0] * nc[1] + c[1]) * nc[2] + c[2]
+            nxt[i] = head[cell]
+            head[cell] = i
     np.random.seed(seeds)
-    for q in range(n):
+    for q in range(order.shape[0]):
         i = order[q]
         r = radius[i]
         ok = False
@@ -246,10 +265,13 @@ def insert_random(
     max_attempts: int = 10_000,
     periodic_axis: int = -1,
     period: tuple[float, float] | None = None,
+    obstacles: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Place spheres at random, without overlaps, fully inside ``region``.
 
-    Larger spheres are placed first. Along ``periodic_axis`` the region is
+    Larger spheres are placed first. ``obstacles = (positions, radii)`` are
+    spheres already in place (e.g. milling balls) that the new ones must not
+    overlap. Along ``periodic_axis`` the region is
     replaced by the periodic interval ``period = (lo, hi)`` and overlaps are
     checked with the minimum image.
 
@@ -287,12 +309,24 @@ def insert_random(
         if period is None:
             raise ConfigError("`period` (lo, hi) is required with `periodic_axis`")
         plo, plen = float(period[0]), float(period[1]) - float(period[0])
-    order = np.argsort(-radius, kind="stable")
-    pos = np.zeros((radius.size, 3))
-    placed = np.zeros(radius.size, dtype=np.bool_)
-    count = _insert(kind, geom, radius, order, periodic_axis, plo, plen, seed,
-                    int(max_attempts), pos, placed)  # fmt: skip
-    if count < radius.size:
+    n_new = radius.size
+    obs_pos = np.zeros((0, 3))
+    obs_r = np.zeros(0)
+    if obstacles is not None:
+        obs_pos = np.ascontiguousarray(obstacles[0], dtype=np.float64).reshape(-1, 3)
+        obs_r = np.ascontiguousarray(obstacles[1], dtype=np.float64).reshape(-1)
+        if obs_r.shape[0] != obs_pos.shape[0] or not np.all(obs_r > 0):
+            raise ConfigError("`obstacles` must be (positions (F, 3), radii (F,) > 0)")
+    n_fixed = obs_r.size
+    order = n_fixed + np.argsort(-radius, kind="stable")
+    all_r = np.concatenate([obs_r, radius])
+    pos = np.zeros((all_r.size, 3))
+    pos[:n_fixed] = obs_pos
+    placed = np.zeros(all_r.size, dtype=np.bool_)
+    count = _insert(kind, geom, all_r, order, periodic_axis, plo, plen, seed,
+                    int(max_attempts), pos, placed, n_fixed) - n_fixed  # fmt: skip
+    pos = pos[n_fixed:]
+    if count < n_new:
         vol = float(np.sum(4.0 / 3.0 * np.pi * radius**3))
         raise ConfigError(
             f"could place only {count} of {radius.size} spheres in the region "

@@ -13,12 +13,17 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..errors import ConfigError
-from . import bulk_density, drum_aor
+from . import bulk_density, drum_aor, planetary_mill
 from .bulk_density import BulkDensityConfig, BulkDensityResult
 from .config import apply_overrides, from_dict, to_dict
 from .drum_aor import DrumAoRConfig, DrumAoRResult
+from .planetary_mill import PlanetaryMillConfig, PlanetaryMillResult
 
-SCENARIOS = {"drum_aor": drum_aor, "bulk_density": bulk_density}
+SCENARIOS = {
+    "drum_aor": drum_aor,
+    "bulk_density": bulk_density,
+    "planetary_mill": planetary_mill,
+}
 
 
 def load_config(data: Mapping[str, Any], overrides: tuple[str, ...] | list[str] = ()):
@@ -51,6 +56,8 @@ __all__ = [
     "BulkDensityResult",
     "DrumAoRConfig",
     "DrumAoRResult",
+    "PlanetaryMillConfig",
+    "PlanetaryMillResult",
     "apply_overrides",
     "from_dict",
     "load_config",
