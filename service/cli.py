@@ -86,6 +86,74 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Progress:
+    """Progress of a scenario run: a one-line bar on a terminal, JSON lines otherwise."""
+
+    def __init__(self, stream, tty: bool, every_s: float) -> None:
+        self.stream = stream
+        self.tty = tty
+        self.every_s = every_s
+        self.last = -math.inf
+
+    def __call__(self, info: dict) -> None:
+        now = time.monotonic()
+        if now - self.last < self.every_s:
+            return
+        self.last = now
+        eta = info.get("eta_s")
+        if self.tty:
+            frac = min(1.0, info["t"] / info["t_end"]) if info["t_end"] > 0 else 0.0
+            bar = "#" * int(24 * frac)
+            self.stream.write(
+                f"\r{info['phase']:>8} [{bar:<24}] t = {info['t']:.3f}/{info['t_end']:.3f} s"
+                f"  {info['steps_per_s']:,.0f} steps/s  ETA "
+                + (f"{eta:.0f} s" if eta is not None else "?")
+                + "   "
+            )
+        else:
+            self.stream.write(json.dumps({"progress": info}) + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty and self.last > -math.inf:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    """Run one scenario config and write its result as JSON."""
+    from dem_core.scenarios import SCENARIOS, load_config, run_scenario
+    from dem_core.scenarios.common import to_json
+
+    if args.scenario in SCENARIOS:
+        data = {"scenario": args.scenario}
+    else:
+        try:
+            with open(args.scenario, encoding="utf-8") as f:
+                data = json.load(f)
+        except FileNotFoundError:
+            raise ConfigError(
+                f"no such scenario file {args.scenario!r} (or give a scenario name: "
+                f"{', '.join(SCENARIOS)})"
+            ) from None
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{args.scenario}: not valid JSON ({exc})") from None
+    config = load_config(data, args.set or [])
+    tty = sys.stderr.isatty() and not args.json_progress
+    progress = _Progress(sys.stderr, tty, 0.25 if tty else 2.0)
+    try:
+        result = run_scenario(config, progress=None if args.quiet else progress)
+    finally:
+        progress.close()
+    text = to_json(result)
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as f:
+            f.write(text + "\n")
+    else:
+        sys.stdout.write(text + "\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``millcal`` console script."""
     parser = argparse.ArgumentParser(prog="millcal", description=__doc__)
@@ -96,6 +164,25 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seconds", type=float, default=2.0)
     demo.add_argument("--seed", type=int, default=1)
     demo.set_defaults(func=_demo)
+    simulate = sub.add_parser(
+        "simulate",
+        help="run a scenario (drum_aor, bulk_density, planetary_mill) from a JSON config",
+    )
+    simulate.add_argument(
+        "scenario", help="SCENARIO.json, or a scenario name to run its defaults"
+    )
+    simulate.add_argument(
+        "--set", action="append", metavar="NAME=VALUE",
+        help="override a config field by its dotted name (repeatable), e.g. rpm=20",
+    )  # fmt: skip
+    simulate.add_argument("-o", "--output", help="write the result JSON here")
+    simulate.add_argument(
+        "--json-progress",
+        action="store_true",
+        help="JSON-lines progress even on a terminal",
+    )
+    simulate.add_argument("--quiet", action="store_true", help="no progress output")
+    simulate.set_defaults(func=_simulate)
     args = parser.parse_args(argv)
     if args.command == "demo":
         if not 1 <= args.particles <= 200_000:

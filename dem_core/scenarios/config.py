@@ -109,8 +109,31 @@ def _convert(value: Any, hint: Any, path: str) -> Any:
     return value
 
 
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def _deep_merge(base: Mapping[str, Any], patch: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in patch.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
 def from_dict(cls: type[T], data: Any, path: str = "") -> T:
-    """Build the dataclass ``cls`` from the mapping ``data`` (missing keys: defaults)."""
+    """Build the dataclass ``cls`` from the mapping ``data``.
+
+    Missing keys take their defaults; an object given in part is merged into
+    the field's default object (``{"particle_drum": {"restitution": 0.6}}``
+    keeps the default frictions).
+    """
     if isinstance(data, cls):
         return data
     if not isinstance(data, Mapping):
@@ -127,6 +150,11 @@ def from_dict(cls: type[T], data: Any, path: str = "") -> T:
         )
     kwargs = {}
     for name, value in data.items():
+        default = _default(fields[name])
+        if isinstance(value, Mapping) and dataclasses.is_dataclass(default):
+            value = _deep_merge(
+                to_dict(default), value
+            )  # a partial object keeps defaults
         kwargs[name] = _convert(value, hints[name], f"{path}.{name}" if path else name)
     missing = [
         n

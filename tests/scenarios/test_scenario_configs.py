@@ -1,0 +1,103 @@
+"""Scenario configs: JSON round trip, overrides, and errors that name the field."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dem_core import ConfigError
+from dem_core.scenarios import SCENARIOS, load_config, to_dict
+from dem_core.scenarios.common import SizeDistribution
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_defaults_round_trip_through_json(name):
+    cfg = load_config({"scenario": name})
+    text = json.dumps(to_dict(cfg))
+    again = load_config(json.loads(text))
+    assert again == cfg
+
+
+@pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.json")), ids=lambda p: p.stem)
+def test_shipped_examples_load(path):
+    cfg = load_config(json.loads(path.read_text()))
+    assert to_dict(cfg) == json.loads(path.read_text())
+
+
+def test_overrides_set_nested_fields():
+    cfg = load_config(
+        {"scenario": "drum_aor"},
+        ["rpm=12.5", "particle_particle.sliding_friction=0.4", "particle.size.kind=uniform",
+         "particle.size.spread=0.1", "end_walls=true"],
+    )  # fmt: skip
+    assert cfg.rpm == 12.5
+    assert cfg.particle_particle.sliding_friction == 0.4
+    assert cfg.particle.size.kind == "uniform" and cfg.end_walls is True
+
+
+BAD = [
+    ("drum_aor", {"fill_fraction": 0.0}, "`fill_fraction` must be in (0, 0.7]"),
+    ("drum_aor", {"fill_fraction": 0.75}, "`fill_fraction` must be in (0, 0.7]"),
+    ("drum_aor", {"rpm": 0}, "`rpm` must be in (0, 1000]"),
+    ("drum_aor", {"rpm": -3}, "`rpm` must be in (0, 1000]"),
+    ("drum_aor", {"drum_diameter": 0.015}, "`drum_diameter` must be at least 10 particle diameters"),
+    ("drum_aor", {"rpm": "fast"}, "`rpm` must be a number"),
+    ("drum_aor", {"rpm": math.nan}, "`rpm` must be a number, not NaN"),
+    ("drum_aor", {"colour": "red"}, "unknown field 'colour'"),
+    ("drum_aor", {"particle": {"size": {"diameter": -1}}}, "`particle.size.diameter` must be in (0, inf)"),
+    ("drum_aor", {"particle": {"material": {"name": "p", "young_modulus": 1e7, "poisson_ratio": 0.6}}},
+     "`particle.material.poisson_ratio` must be in (-1, 0.5)"),
+    ("drum_aor", {"particle_drum": {"restitution": 1.5, "sliding_friction": 0.5}},
+     "`particle_drum.restitution` must be in (0, 1]"),
+    ("drum_aor", {"particle_particle": {"restitution": 0.5, "sliding_friction": -0.1}},
+     "`particle_particle.sliding_friction` must be in [0, inf)"),
+    ("drum_aor", {"rolling_model": "magic"}, "`rolling_model` must be one of"),
+    ("drum_aor", {"time_step": {"steps_per_contact": 3}}, "`time_step.steps_per_contact` must be in [10, 1000]"),
+    ("bulk_density", {"cylinder_diameter": 0.01}, "`cylinder_diameter` must be at least 8 particle diameters"),
+    ("bulk_density", {"target_bulk_density": 0}, "`target_bulk_density` must be in (0, inf)"),
+    ("planetary_mill", {"n_balls": 11}, "`n_balls` must be in [0, 10]"),
+    ("planetary_mill", {"ball_diameter": 0.04}, "`ball_diameter` must be smaller than the bowl"),
+    ("planetary_mill", {"bowls": 3}, "`bowls` must be 1 or 2"),
+    ("planetary_mill", {"disk_rpm": 0}, "`disk_rpm` must be in (0, 1500]"),
+    ("planetary_mill", {"time_step": {"young_modulus_scale": 2}}, "`time_step.young_modulus_scale` must be in (0, 1]"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "patch", "message"), BAD, ids=[b[2][:40] for b in BAD])
+def test_invalid_configs_name_the_field(name, patch, message):
+    with pytest.raises(ConfigError) as info:
+        load_config({"scenario": name, **patch})
+    assert message in str(info.value)
+
+
+def test_unknown_scenario_is_refused():
+    with pytest.raises(ConfigError, match="`scenario` must be one of"):
+        load_config({"scenario": "hopper"})
+
+
+def test_bad_override_syntax():
+    with pytest.raises(ConfigError, match="name=value"):
+        load_config({"scenario": "drum_aor"}, ["rpm"])
+
+
+def test_size_distributions():
+    rng = np.random.default_rng(7)
+    logn = SizeDistribution(kind="lognormal", diameter=0.002, sigma=0.2)
+    d = logn.sample(20000, rng)
+    assert np.median(d) == pytest.approx(0.002, rel=0.02)
+    assert d.min() >= logn.d_min and d.max() <= logn.d_max
+    uni = SizeDistribution(kind="uniform", diameter=0.002, spread=0.1)
+    d = uni.sample(1000, rng)
+    assert d.min() >= 0.0018 and d.max() <= 0.0022
+    # by mass, equal fractions of 1 mm and 2 mm mean 8× as many 1 mm particles
+    tab = SizeDistribution(kind="table", table=((0.001, 0.5), (0.002, 0.5)), table_basis="mass")
+    d = tab.sample(18000, rng)
+    assert np.mean(d == 0.001) == pytest.approx(8 / 9, abs=0.01)
+    vol = tab.sample_volume(1e-6, rng)
+    assert np.sum(np.pi / 6 * vol**3) == pytest.approx(1e-6, rel=0.01)
+    with pytest.raises(ConfigError, match="`table`"):
+        SizeDistribution(kind="table")

@@ -1,0 +1,110 @@
+"""Physics trends of the calibration tests on small, fast set-ups."""
+
+import pytest
+
+from dem_core import TimeStepError
+from dem_core.scenarios import load_config, run_scenario
+
+SMALL_DRUM = {
+    "scenario": "drum_aor", "drum_diameter": 0.04, "drum_depth": 0.006, "fill_fraction": 0.35,
+    "rpm": 40.0, "checks_per_revolution": 8, "steady_window_revolutions": 0.5,
+    "steady_tolerance_deg": 2.0, "max_revolutions": 1.5, "sample_revolutions": 0.5,
+    "frames_per_revolution": 16, "central_fraction": 0.6, "seed": 3,
+}  # fmt: skip
+
+
+def drum_angle(mu_s: float, mu_r: float) -> float:
+    cfg = load_config(
+        SMALL_DRUM,
+        [f"particle_particle.sliding_friction={mu_s}", f"particle_particle.rolling_friction={mu_r}",
+         f"particle_drum.sliding_friction={max(mu_s, 0.5)}", f"particle_drum.rolling_friction={mu_r}"],
+    )  # fmt: skip
+    result = run_scenario(cfg)
+    assert result.n_particles > 300
+    return result.angle_of_repose_deg
+
+
+@pytest.fixture(scope="module")
+def angles() -> dict[str, float]:
+    return {
+        "low_sliding": drum_angle(0.1, 0.3),
+        "base": drum_angle(0.6, 0.3),
+        "low_rolling": drum_angle(0.6, 0.01),
+    }
+
+
+def test_angle_of_repose_rises_with_sliding_friction(angles):
+    assert angles["base"] > angles["low_sliding"] + 3.0
+
+
+def test_angle_of_repose_rises_with_rolling_friction(angles):
+    assert angles["base"] > angles["low_rolling"] + 3.0
+
+
+SMALL_CUP = {
+    "scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
+    "pour_height": 0.0, "seed": 5,
+}  # fmt: skip
+
+
+def bulk(mu_s: float) -> float:
+    cfg = load_config(SMALL_CUP, [f"particle_particle.sliding_friction={mu_s}"])
+    result = run_scenario(cfg)
+    assert result.settled
+    return result.bulk_density
+
+
+def test_bulk_density_falls_as_friction_rises():
+    assert bulk(0.05) > 1.02 * bulk(0.8)
+
+
+def test_particle_density_is_calibrated_to_a_measured_bulk_density():
+    cfg = load_config(SMALL_CUP, ["target_bulk_density=2000", "density_tolerance=0.01"])
+    result = run_scenario(cfg)
+    assert result.bulk_density == pytest.approx(2000.0, rel=0.01)
+    assert result.calibrated_particle_density == result.particle_density
+    assert result.bulk_density == pytest.approx(result.particle_density * result.packing_fraction)
+
+
+def mill(rpm: float):
+    cfg = load_config(
+        {"scenario": "planetary_mill", "disk_rpm": rpm, "warmup_revolutions": 1.0,
+         "measure_revolutions": 2.0, "seed": 2},
+    )  # fmt: skip
+    return run_scenario(cfg)
+
+
+def test_mill_power_rises_with_disk_speed_and_energy_balance_closes():
+    slow, fast = mill(200.0), mill(400.0)
+    assert fast.power_w > 1.5 * slow.power_w > 0.0
+    for r in (slow, fast):
+        assert r.energy_balance["relative_residual"] < 0.01
+        assert r.impacts["ball-ball"]["count"] > 0 and r.impacts["ball-wall"]["count"] > 0
+        assert sum(r.ball_speed_histogram) == r.n_balls * 40
+        assert r.dt_source == "auto"
+
+
+def test_mill_with_the_seed_step_is_refused_or_runs_with_a_stated_stiffness_reduction():
+    with pytest.raises(TimeStepError, match="Two honest ways out"):
+        run_scenario(load_config({"scenario": "planetary_mill", "time_step": {"dt": 1.01e-4}}))
+    cfg = load_config(
+        {"scenario": "planetary_mill", "time_step": {"dt": 1.01e-4, "young_modulus_scale": 1e-4},
+         "warmup_revolutions": 0.5, "measure_revolutions": 1.0},
+    )  # fmt: skip
+    result = run_scenario(cfg)
+    assert result.dt == 1.01e-4 and result.dt_source == "given"
+    assert result.young_modulus_scale == 1e-4
+    assert result.power_w > 0.0
+
+
+def test_mill_with_a_powder_charge_books_every_contact_type():
+    cfg = load_config(
+        {"scenario": "planetary_mill", "n_balls": 3, "disk_rpm": 200.0,
+         "powder": {"particle": {"size": {"diameter": 0.004}}, "bulk_volume": 4e-6},
+         "warmup_revolutions": 0.3, "measure_revolutions": 0.5},
+    )  # fmt: skip
+    result = run_scenario(cfg)
+    assert result.n_powder > 50
+    assert set(result.impacts) == {"ball-ball", "ball-wall", "ball-powder", "powder-powder", "powder-wall"}
+    assert result.impacts["ball-powder"]["count"] > 0
+    assert result.energy_balance["relative_residual"] < 0.01
