@@ -43,20 +43,21 @@ def test_fit_recovers_the_angle_of_a_tilted_bed(angle):
 
 
 def test_empty_drum_has_no_angle():
-    surface = drum_free_surface(np.zeros(0), np.zeros(0), np.zeros(0), 0.04, 0.006, 0.005, 0.002)
+    surface = drum_free_surface(
+        np.zeros(0), np.zeros(0), np.zeros(0), 0.04, 0.006, 0.005, 0.002
+    )
     assert math.isnan(fit_angle_of_repose(surface).angle_deg)
 
 
-@given(
-    zc=st.floats(-1.0, 1.0), r=st.floats(0.01, 1.0), cut=st.floats(-1.5, 1.5)
-)
+@given(zc=st.floats(-1.0, 1.0), r=st.floats(0.01, 1.0), cut=st.floats(-1.5, 1.5))
 def test_slab_volumes_add_up_to_the_sphere(zc, r, cut):
     zc_a, r_a = np.array([zc]), np.array([r])
     full = 4.0 / 3.0 * math.pi * r**3
     below = sphere_slab_volume(zc_a, r_a, -10.0, cut)[0]
     above = sphere_slab_volume(zc_a, r_a, cut, 10.0)[0]
     assert below + above == pytest.approx(full, rel=1e-9)
-    assert below >= -1e-12 * full and above >= -1e-12 * full
+    assert below >= -1e-12 * full
+    assert above >= -1e-12 * full
 
 
 def test_froude_and_regimes():
@@ -69,7 +70,8 @@ def test_froude_and_regimes():
 def test_linear_trend_of_a_line_and_of_noise():
     t = np.linspace(0, 1, 20)
     slope, se = linear_trend(t, 3.0 * t + 1.0)
-    assert slope == pytest.approx(3.0) and se == pytest.approx(0.0, abs=1e-9)
+    assert slope == pytest.approx(3.0)
+    assert se == pytest.approx(0.0, abs=1e-9)
     assert math.isnan(linear_trend(t[:2], t[:2])[0])
 
 

@@ -36,7 +36,8 @@ def test_overrides_set_nested_fields():
     )  # fmt: skip
     assert cfg.rpm == 12.5
     assert cfg.particle_particle.sliding_friction == 0.4
-    assert cfg.particle.size.kind == "uniform" and cfg.end_walls is True
+    assert cfg.particle.size.kind == "uniform"
+    assert cfg.end_walls is True
 
 
 BAD = [
@@ -67,7 +68,9 @@ BAD = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("name", "patch", "message"), BAD, ids=[b[2][:40] for b in BAD])
+@pytest.mark.parametrize(
+    ("name", "patch", "message"), BAD, ids=[b[2][:40] for b in BAD]
+)
 def test_invalid_configs_name_the_field(name, patch, message):
     with pytest.raises(ConfigError) as info:
         load_config({"scenario": name, **patch})
@@ -89,12 +92,16 @@ def test_size_distributions():
     logn = SizeDistribution(kind="lognormal", diameter=0.002, sigma=0.2)
     d = logn.sample(20000, rng)
     assert np.median(d) == pytest.approx(0.002, rel=0.02)
-    assert d.min() >= logn.d_min and d.max() <= logn.d_max
+    assert d.min() >= logn.d_min
+    assert d.max() <= logn.d_max
     uni = SizeDistribution(kind="uniform", diameter=0.002, spread=0.1)
     d = uni.sample(1000, rng)
-    assert d.min() >= 0.0018 and d.max() <= 0.0022
+    assert d.min() >= 0.0018
+    assert d.max() <= 0.0022
     # by mass, equal fractions of 1 mm and 2 mm mean 8× as many 1 mm particles
-    tab = SizeDistribution(kind="table", table=((0.001, 0.5), (0.002, 0.5)), table_basis="mass")
+    tab = SizeDistribution(
+        kind="table", table=((0.001, 0.5), (0.002, 0.5)), table_basis="mass"
+    )
     d = tab.sample(18000, rng)
     assert np.mean(d == 0.001) == pytest.approx(8 / 9, abs=0.01)
     vol = tab.sample_volume(1e-6, rng)

@@ -63,7 +63,9 @@ def test_particle_density_is_calibrated_to_a_measured_bulk_density():
     result = run_scenario(cfg)
     assert result.bulk_density == pytest.approx(2000.0, rel=0.01)
     assert result.calibrated_particle_density == result.particle_density
-    assert result.bulk_density == pytest.approx(result.particle_density * result.packing_fraction)
+    assert result.bulk_density == pytest.approx(
+        result.particle_density * result.packing_fraction
+    )
 
 
 def mill(rpm: float):
@@ -79,20 +81,24 @@ def test_mill_power_rises_with_disk_speed_and_energy_balance_closes():
     assert fast.power_w > 1.5 * slow.power_w > 0.0
     for r in (slow, fast):
         assert r.energy_balance["relative_residual"] < 0.01
-        assert r.impacts["ball-ball"]["count"] > 0 and r.impacts["ball-wall"]["count"] > 0
+        assert r.impacts["ball-ball"]["count"] > 0
+        assert r.impacts["ball-wall"]["count"] > 0
         assert sum(r.ball_speed_histogram) == r.n_balls * 40
         assert r.dt_source == "auto"
 
 
 def test_mill_with_the_seed_step_is_refused_or_runs_with_a_stated_stiffness_reduction():
     with pytest.raises(TimeStepError, match="Two honest ways out"):
-        run_scenario(load_config({"scenario": "planetary_mill", "time_step": {"dt": 1.01e-4}}))
+        run_scenario(
+            load_config({"scenario": "planetary_mill", "time_step": {"dt": 1.01e-4}})
+        )
     cfg = load_config(
         {"scenario": "planetary_mill", "time_step": {"dt": 1.01e-4, "young_modulus_scale": 1e-4},
          "warmup_revolutions": 0.5, "measure_revolutions": 1.0},
     )  # fmt: skip
     result = run_scenario(cfg)
-    assert result.dt == 1.01e-4 and result.dt_source == "given"
+    assert result.dt == 1.01e-4
+    assert result.dt_source == "given"
     assert result.young_modulus_scale == 1e-4
     assert result.power_w > 0.0
 
@@ -105,6 +111,12 @@ def test_mill_with_a_powder_charge_books_every_contact_type():
     )  # fmt: skip
     result = run_scenario(cfg)
     assert result.n_powder > 50
-    assert set(result.impacts) == {"ball-ball", "ball-wall", "ball-powder", "powder-powder", "powder-wall"}
+    assert set(result.impacts) == {
+        "ball-ball",
+        "ball-wall",
+        "ball-powder",
+        "powder-powder",
+        "powder-wall",
+    }
     assert result.impacts["ball-powder"]["count"] > 0
     assert result.energy_balance["relative_residual"] < 0.01
