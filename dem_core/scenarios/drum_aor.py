@@ -164,6 +164,7 @@ class DrumAoRResult:
     froude_number: float
     flow_regime: str
     steady: bool
+    settle_s: float
     steady_after_s: float
     trend_deg_per_revolution: float
     n_particles: int
@@ -261,7 +262,7 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
     clock = PhaseClock(
         progress, 0.4 + (c.steady_window_revolutions + c.sample_revolutions) * T
     )
-    _, settled = settle(sim, clock, c.settle_speed, c.settle_max_time)
+    settle_s, settled = settle(sim, clock, c.settle_speed, c.settle_max_time)
     if not settled:
         notes.append(
             f"the charge did not settle below {c.settle_speed} m/s within {c.settle_max_time} s"
@@ -345,6 +346,7 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
         froude_number=fr,
         flow_regime=flow_regime(fr),
         steady=steady,
+        settle_s=settle_s,
         steady_after_s=steady_after,
         trend_deg_per_revolution=float(trend),
         n_particles=n,

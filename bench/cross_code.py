@@ -1,0 +1,301 @@
+"""Cross-code agreement: millcal and LIGGGHTS 3.8 on the same drum and the same fill.
+
+Both codes start from the same particles (millcal's seeded insertion, written
+to a LIGGGHTS data file), use the same Hertz–Mindlin model with tangential
+history and CDT rolling friction, the same materials, pair parameters and time
+step, and follow the same schedule:
+
+- drum_aor (end walls, so that both codes see the same closed drum; a
+  triangulated STL cylinder with caps turned by ``fix move/mesh`` in
+  LIGGGHTS): settle for the time millcal needed, spin for the time millcal
+  needed to reach its steady state, then sample the same number of frames
+  over the same revolutions. The angle of repose of every frame is computed
+  by the same millcal observable (half-bulk-fraction free surface, central
+  chord fit) from each code's particle positions.
+- bulk_density: the same rained column falls into the same cup (a
+  ``zcylinder`` primitive and a floor) for the time millcal took to settle;
+  particles with centres above the rim are struck off in both.
+
+Prints one JSON object per test with both results and their difference.
+Needs ``liggghts`` on the PATH (Debian: ``apt-get install liggghts``).
+
+Usage: python bench/cross_code.py [--only drum|fill] [--rpm 30] [--drum-depth 0.012]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from dem_core.observables import drum_free_surface, fit_angle_of_repose  # noqa: E402
+from dem_core.scenarios import bulk_density as bulk_mod  # noqa: E402
+from dem_core.scenarios import drum_aor as drum_mod  # noqa: E402
+from dem_core.scenarios import load_config, run_scenario  # noqa: E402
+
+OUT = ROOT / "bench" / "out" / "cross_code"
+
+
+def write_drum_stl(
+    path: Path, radius: float, depth: float, segments: int = 120
+) -> None:
+    """A closed drum (side and both end caps) along y from 0 to ``depth`` [m]."""
+    a = np.linspace(0.0, 2.0 * np.pi, segments + 1)
+    ring = np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1)
+    tris = []
+    for k in range(segments):
+        (x0, z0), (x1, z1) = ring[k], ring[k + 1]
+        p00, p01 = (x0, 0.0, z0), (x1, 0.0, z1)
+        p10, p11 = (x0, depth, z0), (x1, depth, z1)
+        tris += [(p00, p01, p11), (p00, p11, p10)]
+        tris += [((0.0, 0.0, 0.0), p01, p00), ((0.0, depth, 0.0), p10, p11)]
+    with path.open("w") as f:
+        f.write("solid drum\n")
+        for t in tris:
+            v = np.array(t)
+            n = np.cross(v[1] - v[0], v[2] - v[0])
+            n /= np.linalg.norm(n) or 1.0
+            f.write(f"facet normal {n[0]:.9e} {n[1]:.9e} {n[2]:.9e}\n outer loop\n")
+            for p in v:
+                f.write(f"  vertex {p[0]:.9e} {p[1]:.9e} {p[2]:.9e}\n")
+            f.write(" endloop\nendfacet\n")
+        f.write("endsolid drum\n")
+
+
+def write_data(
+    path: Path, pos: np.ndarray, radius: np.ndarray, density: float, lo, hi
+) -> None:
+    """A LIGGGHTS ``atom_style granular`` data file (id type diameter density x y z)."""
+    with path.open("w") as f:
+        f.write("millcal particles\n\n")
+        f.write(f"{len(pos)} atoms\n2 atom types\n\n")
+        for k, name in enumerate("xyz"):
+            f.write(f"{lo[k]:.9e} {hi[k]:.9e} {name}lo {name}hi\n")
+        f.write("\nAtoms\n\n")
+        for i, (p, r) in enumerate(zip(pos, radius, strict=True)):
+            f.write(
+                f"{i + 1} 1 {2 * r:.12e} {density:.9e} {p[0]:.12e} {p[1]:.12e} {p[2]:.12e}\n"
+            )
+
+
+def material_block(pmat, wmat, pp, pw) -> str:
+    """LIGGGHTS property/global fixes for particle type 1 and wall type 2."""
+    return f"""
+hard_particles yes
+fix m1 all property/global youngsModulus peratomtype {pmat.young_modulus} {wmat.young_modulus}
+fix m2 all property/global poissonsRatio peratomtype {pmat.poisson_ratio} {wmat.poisson_ratio}
+fix m3 all property/global coefficientRestitution peratomtypepair 2 {pp.restitution} {pw.restitution} {pw.restitution} {pw.restitution}
+fix m4 all property/global coefficientFriction peratomtypepair 2 {pp.sliding_friction} {pw.sliding_friction} {pw.sliding_friction} {pw.sliding_friction}
+fix m5 all property/global coefficientRollingFriction peratomtypepair 2 {pp.rolling_friction} {pw.rolling_friction} {pw.rolling_friction} {pw.rolling_friction}
+pair_style gran model hertz tangential history rolling_friction cdt
+pair_coeff * *
+"""
+
+
+def run_liggghts(workdir: Path, script: str) -> tuple[str, float]:
+    (workdir / "in.run").write_text(script)
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        ["liggghts", "-in", "in.run", "-log", "log.run", "-screen", "none"],
+        cwd=workdir, capture_output=True, text=True,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    log = (
+        (workdir / "log.run").read_text(errors="replace")
+        if (workdir / "log.run").exists()
+        else ""
+    )
+    if proc.returncode != 0 or "ERROR" in log:
+        tail = "\n".join(log.splitlines()[-15:])
+        raise RuntimeError(
+            f"LIGGGHTS failed in {workdir}:\n{tail}\n{proc.stderr[-2000:]}"
+        )
+    return log, wall
+
+
+def read_dumps(workdir: Path) -> list[np.ndarray]:
+    """Frames of ``dump custom id x y z radius`` files, in step order."""
+    frames = []
+    for f in sorted(
+        workdir.glob("dump.*.txt"), key=lambda p: int(p.stem.split(".")[1])
+    ):
+        lines = f.read_text().splitlines()
+        start = (
+            next(k for k, line in enumerate(lines) if line.startswith("ITEM: ATOMS"))
+            + 1
+        )
+        frames.append(np.loadtxt(lines[start:], ndmin=2))
+    return frames
+
+
+def cross_drum(args) -> dict:
+    cfg = load_config(
+        {"scenario": "drum_aor", "end_walls": True, "drum_depth": args.drum_depth,
+         "rpm": args.rpm, "sample_revolutions": args.sample_revolutions, "seed": args.seed},
+    )  # fmt: skip
+    ours = run_scenario(cfg)
+    sim, _ = drum_mod.build(cfg)  # the same seeded start as the run above
+    R = 0.5 * cfg.drum_diameter
+    work = OUT / "drum"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    write_drum_stl(work / "drum.stl", R, cfg.drum_depth)
+    m = 0.1 * R
+    write_data(work / "particles.data", sim.pos, sim.radius, cfg.particle.material.density,
+               (-R - m, -m, -R - m), (R + m, cfg.drum_depth + m, R + m))  # fmt: skip
+    dt = ours.dt
+    n_settle = round(ours.settle_s / dt)
+    n_spin = round(ours.steady_after_s / dt)
+    n_frames = len(ours.frame_times)
+    gap = round(cfg.sample_revolutions * cfg.revolution_time / n_frames / dt)
+    period = cfg.revolution_time
+    script = f"""
+atom_style granular
+atom_modify map array
+boundary f f f
+newton off
+communicate single vel yes
+units si
+read_data particles.data
+neighbor {sim.skin} bin
+neigh_modify delay 0
+{material_block(cfg.particle.material, cfg.drum_material, cfg.particle_particle, cfg.particle_drum)}
+timestep {dt}
+fix drum all mesh/surface file drum.stl type 2
+fix walls all wall/gran model hertz tangential history rolling_friction cdt mesh n_meshes 1 meshes drum
+fix integr all nve/sphere
+fix grav all gravity 9.81 vector 0.0 0.0 -1.0
+thermo 5000
+thermo_modify lost error norm no
+run {n_settle}
+fix spin all move/mesh mesh drum rotate origin 0. 0. 0. axis 0. 1. 0. period {period}
+run {n_spin}
+dump frames all custom {gap} dump.*.txt id x y z radius
+dump_modify frames sort id
+run {gap * n_frames}
+"""
+    _, wall = run_liggghts(work, script)
+    frames = read_dumps(work)[
+        1:
+    ]  # the first dump is the frame at the start of sampling
+    d_mean = float(np.mean(2.0 * sim.radius))
+    angles = []
+    for fr in frames:
+        surface = drum_free_surface(fr[:, 1], fr[:, 3], fr[:, 4], R, cfg.drum_depth,
+                                    column_width=2.5 * d_mean, layer_height=d_mean)  # fmt: skip
+        angles.append(fit_angle_of_repose(surface, cfg.central_fraction).angle_deg)
+    angles = np.array(angles)
+    lig = float(np.nanmean(angles))
+    return {
+        "test": "drum_aor", "n": ours.n_particles, "rpm": cfg.rpm, "dt": dt,
+        "frames": n_frames, "millcal_aor_deg": ours.angle_of_repose_deg,
+        "millcal_aor_std_deg": ours.angle_std_deg, "liggghts_aor_deg": lig,
+        "liggghts_aor_std_deg": float(np.nanstd(angles)),
+        "difference_deg": ours.angle_of_repose_deg - lig,
+        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": wall,
+    }  # fmt: skip
+
+
+def cross_fill_once(args, seed: int) -> dict:
+    cfg = load_config({"scenario": "bulk_density", "seed": seed})
+    ours = run_scenario(cfg)
+    sim = bulk_mod.build(cfg)
+    R = 0.5 * cfg.cylinder_diameter
+    work = OUT / "fill"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    top = float(np.max(sim.pos[:, 2] + sim.radius))
+    write_data(work / "particles.data", sim.pos, sim.radius, cfg.particle.material.density,
+               (-1.1 * R, -1.1 * R, -0.1 * R), (1.1 * R, 1.1 * R, top + R))  # fmt: skip
+    dt = ours.dt
+    n_settle = round(ours.fills[0]["simulated_s"] / dt)
+    H = cfg.cylinder_height
+    script = f"""
+atom_style granular
+atom_modify map array
+boundary f f f
+newton off
+communicate single vel yes
+units si
+read_data particles.data
+neighbor {sim.skin} bin
+neigh_modify delay 0
+{material_block(cfg.particle.material, cfg.wall_material, cfg.particle_particle, cfg.particle_wall)}
+timestep {dt}
+fix cup all wall/gran model hertz tangential history rolling_friction cdt primitive type 2 zcylinder {R} 0. 0.
+fix floor all wall/gran model hertz tangential history rolling_friction cdt primitive type 2 zplane 0.0
+fix integr all nve/sphere
+fix grav all gravity 9.81 vector 0.0 0.0 -1.0
+thermo 5000
+thermo_modify lost error norm no
+run {n_settle}
+region inside block INF INF INF INF INF {H} units box
+variable nin equal count(all,inside)
+variable min equal mass(all,inside)
+print "FILL ${{nin}} ${{min}}"
+"""
+    log, wall = run_liggghts(work, script)
+    line = next(x for x in log.splitlines() if x.startswith("FILL "))
+    n_in, mass = int(float(line.split()[1])), float(line.split()[2])
+    lig = mass / cfg.cup_volume
+    return {
+        "test": "bulk_density", "n": ours.n_particles, "dt": dt,
+        "millcal_bulk_density": ours.bulk_density, "liggghts_bulk_density": lig,
+        "millcal_inside": ours.n_inside, "liggghts_inside": n_in,
+        "relative_difference": ours.bulk_density / lig - 1.0,
+        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": wall,
+    }  # fmt: skip
+
+
+def cross_fill(args) -> dict:
+    """Fills at ``args.seeds`` seeds: both codes' mean bulk density and its standard error."""
+    runs = [cross_fill_once(args, args.seed + k) for k in range(args.seeds)]
+    ours = np.array([r["millcal_bulk_density"] for r in runs])
+    lig = np.array([r["liggghts_bulk_density"] for r in runs])
+    se = (
+        math.sqrt(ours.var(ddof=1) / len(ours) + lig.var(ddof=1) / len(lig))
+        if len(runs) > 1
+        else math.nan
+    )
+    return {
+        "test": "bulk_density", "seeds": len(runs), "n": runs[0]["n"], "dt": runs[0]["dt"],
+        "millcal_bulk_density": float(ours.mean()), "liggghts_bulk_density": float(lig.mean()),
+        "millcal_per_seed": ours.tolist(), "liggghts_per_seed": lig.tolist(),
+        "relative_difference": float(ours.mean() / lig.mean() - 1.0),
+        "relative_standard_error": se / float(lig.mean()),
+        "millcal_wall_s": sum(r["millcal_wall_s"] for r in runs),
+        "liggghts_wall_s": sum(r["liggghts_wall_s"] for r in runs),
+    }  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=["drum", "fill"])
+    ap.add_argument("--rpm", type=float, default=30.0)
+    ap.add_argument("--drum-depth", type=float, default=0.012)
+    ap.add_argument("--sample-revolutions", type=float, default=1.0)
+    ap.add_argument("--seed", type=int, default=1, help="first seed")
+    ap.add_argument(
+        "--seeds", type=int, default=4, help="fills per code (different seeds)"
+    )
+    args = ap.parse_args()
+    if shutil.which("liggghts") is None:
+        sys.exit("liggghts is not installed (apt-get install liggghts)")
+    if args.only in (None, "fill"):
+        print(json.dumps(cross_fill(args)), flush=True)
+    if args.only in (None, "drum"):
+        print(json.dumps(cross_drum(args)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
