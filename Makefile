@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/millcal demo
+	$(BIN)/millcal simulate drum_aor
 
 test: $(STAMP)
 	$(BIN)/ruff check .

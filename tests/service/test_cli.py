@@ -39,3 +39,46 @@ def test_demo_prints_progress_and_an_energy_balance(capsys):
         "rolling",
     }
     assert json.loads(lines[1])["steps"] > 0
+
+
+def test_simulate_writes_the_result_and_json_progress(tmp_path, capsys):
+    cfg = tmp_path / "mill.json"
+    cfg.write_text(
+        json.dumps({"scenario": "planetary_mill", "warmup_revolutions": 0.2})
+    )
+    out = tmp_path / "result.json"
+    code = main(
+        ["simulate", str(cfg), "--set", "measure_revolutions=0.3", "-o", str(out)]
+    )
+    assert code == 0
+    result = json.loads(out.read_text())
+    assert result["scenario"] == "planetary_mill"
+    assert result["config"]["measure_revolutions"] == 0.3
+    assert result["power_w"] > 0.0
+    progress = [json.loads(x) for x in capsys.readouterr().err.strip().splitlines()]
+    assert progress[0]["progress"]["phase"] == "warmup"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["simulate", "drum_aor", "--set", "fill_fraction=0.9"],
+            "`fill_fraction` must be in (0, 0.7]",
+        ),
+        (
+            ["simulate", "drum_aor", "--set", "particle.size.diamter=1"],
+            "unknown field 'diamter'",
+        ),
+        (["simulate", "nosuch.json"], "no such scenario file"),
+        (
+            ["simulate", "planetary_mill", "--set", "time_step.dt=1.01e-4"],
+            "Two honest ways out",
+        ),
+    ],
+)
+def test_simulate_refuses_bad_configs_naming_the_field(args, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
