@@ -106,7 +106,7 @@ def run_liggghts(workdir: Path, script: str) -> tuple[str, float]:
     (workdir / "in.run").write_text(script)
     t0 = time.perf_counter()
     proc = subprocess.run(
-        ["liggghts", "-in", "in.run", "-log", "log.run", "-screen", "none"],
+        ["liggghts", "-in", "in.run", "-log", "log.run"],
         cwd=workdir, capture_output=True, text=True,
     )  # fmt: skip
     wall = time.perf_counter() - t0

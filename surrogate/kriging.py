@@ -1,0 +1,160 @@
+"""Kriging (Gaussian-process) surrogates with leave-one-out diagnostics.
+
+One model per observable: scikit-learn's GaussianProcessRegressor with an
+anisotropic Matérn 5/2 kernel times a constant, plus a white-noise term that
+absorbs the seed-to-seed scatter of DEM runs; outputs are normalised and the
+hyperparameters are fitted by maximum likelihood with restarts.
+
+Every fit carries its leave-one-out (LOO) diagnostics, computed in closed form
+for the fitted hyperparameters (Dubrule 1983): the LOO prediction error of
+point i is ``[K⁻¹y]_i / [K⁻¹]_ii`` with variance ``1 / [K⁻¹]_ii``. From them:
+Q² = 1 - Σ e_i² / Σ (y_i - ȳ)², and the standardised residuals e_i / σ_i,
+which should look like N(0, 1). A model is flagged as not good enough to
+calibrate on when Q² < ``q2_min`` or more than 15 % of the standardised
+residuals exceed 2.5 in magnitude.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+
+@dataclass(frozen=True)
+class FitQuality:
+    """Leave-one-out diagnostics of one kriging model."""
+
+    q2: float
+    rmse_loo: float
+    standardized_residuals: np.ndarray
+    noise_std: float
+    length_scales: np.ndarray
+    ok: bool
+    warnings: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {
+            "q2": self.q2,
+            "rmse_loo": self.rmse_loo,
+            "standardized_residuals": self.standardized_residuals.tolist(),
+            "noise_std": self.noise_std,
+            "length_scales": self.length_scales.tolist(),
+            "ok": self.ok,
+            "warnings": list(self.warnings),
+        }
+
+
+class KrigingModel:
+    """A Gaussian-process model of one observable over the unit cube."""
+
+    def __init__(
+        self,
+        noise: bool = True,
+        restarts: int = 5,
+        seed: int = 0,
+        nu: float = 2.5,
+        q2_min: float = 0.8,
+        name: str = "observable",
+    ) -> None:
+        self.noise = noise
+        self.restarts = restarts
+        self.seed = seed
+        self.nu = nu
+        self.q2_min = q2_min
+        self.name = name
+        self.gp: GaussianProcessRegressor | None = None
+        self.quality: FitQuality | None = None
+
+    def fit(self, unit: np.ndarray, y: np.ndarray) -> KrigingModel:
+        """Fit to inputs ``unit`` (n, d) in [0, 1] and outputs ``y`` (n,)."""
+        X = np.atleast_2d(np.asarray(unit, dtype=float))
+        y = np.asarray(y, dtype=float).ravel()
+        if X.shape[0] != y.shape[0]:
+            raise ValueError(
+                f"`{self.name}`: {X.shape[0]} inputs but {y.shape[0]} outputs"
+            )
+        ok = np.isfinite(y) & np.all(np.isfinite(X), axis=1)
+        if np.count_nonzero(ok) < 3:
+            raise ValueError(
+                f"`{self.name}`: at least 3 finite runs are needed to fit; got {np.count_nonzero(ok)}"
+            )
+        X, y = X[ok], y[ok]
+        d = X.shape[1]
+        kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+            length_scale=np.full(d, 0.5), length_scale_bounds=(1e-2, 1e2), nu=self.nu
+        )
+        if self.noise:
+            kernel = kernel + WhiteKernel(1e-2, (1e-8, 1.0))
+        self.gp = GaussianProcessRegressor(
+            kernel=kernel, normalize_y=True, n_restarts_optimizer=self.restarts,
+            random_state=self.seed, alpha=1e-10,
+        )  # fmt: skip
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self.gp.fit(X, y)
+        self.X, self.y = X, y
+        self.quality = self._loo()
+        return self
+
+    @property
+    def _y_scale(self) -> float:
+        return float(np.atleast_1d(self.gp._y_train_std)[0])
+
+    def noise_variance(self) -> float:
+        """Variance of the white-noise term in output units² (the seed scatter)."""
+        if not self.noise:
+            return 0.0
+        white = self.gp.kernel_.k2
+        return float(white.noise_level) * self._y_scale**2
+
+    def predict(
+        self, unit: np.ndarray, include_noise: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation at ``unit`` (m, d); the standard deviation is
+        that of the mean response unless ``include_noise`` (then of one new run)."""
+        if self.gp is None:
+            raise RuntimeError(f"`{self.name}` is not fitted")
+        X = np.atleast_2d(np.asarray(unit, dtype=float))
+        mean, std = self.gp.predict(X, return_std=True)
+        var = std**2
+        if not include_noise:
+            var = np.maximum(var - self.noise_variance(), 1e-12 * self._y_scale**2)
+        return mean, np.sqrt(var)
+
+    def _loo(self) -> FitQuality:
+        K = self.gp.kernel_(self.X)
+        K[np.diag_indices_from(K)] += self.gp.alpha
+        yn = (self.y - self.gp._y_train_mean) / self._y_scale
+        c = cho_factor(K, lower=True)
+        Kinv = cho_solve(c, np.eye(len(K)))
+        alpha = Kinv @ yn
+        diag = np.diag(Kinv)
+        err = alpha / diag * self._y_scale
+        sd = np.sqrt(1.0 / diag) * self._y_scale
+        ss = float(np.sum((self.y - self.y.mean()) ** 2))
+        q2 = 1.0 - float(np.sum(err**2)) / ss if ss > 0 else float("nan")
+        z = err / sd
+        notes = []
+        if not q2 >= self.q2_min:
+            notes.append(
+                f"{self.name}: leave-one-out Q² = {q2:.3f} < {self.q2_min}: the surrogate is "
+                "not good enough to calibrate on (add runs or narrow the bounds)"
+            )
+        if np.mean(np.abs(z) > 2.5) > 0.15:
+            notes.append(
+                f"{self.name}: {np.mean(np.abs(z) > 2.5):.0%} of the standardised LOO residuals "
+                "exceed 2.5: the model's uncertainty is overconfident"
+            )
+        base = self.gp.kernel_.k1 if self.noise else self.gp.kernel_
+        ls = np.atleast_1d(base.k2.length_scale).astype(float)
+        return FitQuality(
+            q2=q2, rmse_loo=float(np.sqrt(np.mean(err**2))), standardized_residuals=z,
+            noise_std=float(np.sqrt(self.noise_variance())), length_scales=ls,
+            ok=not notes, warnings=notes,
+        )  # fmt: skip
