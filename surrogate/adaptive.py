@@ -1,0 +1,328 @@
+"""The adaptive calibration loop: design → runs → surrogate → posterior → infill → verification.
+
+The simulator is seen only through ``evaluate(requests) -> outputs``: each
+request is a run *kind* (one test at fixed conditions, e.g. the drum at
+20 rpm) and a parameter set (physical values of the free parameters); each
+output maps observable names to numbers. The loop is deterministic given the
+outputs, so an interrupted campaign resumes by replaying: runs already done
+(same kind, same parameters) are taken from ``cache`` instead of re-run.
+
+Budget accounting (every DEM run counts): an initial Latin hypercube of
+parameter sets run in every kind; infill batches of parameter sets where the
+posterior has mass and the surrogate is least sure relative to the measurement
+σ (``max_t s_t(θ) / σ_t`` over posterior samples); a stop when the posterior
+stops moving and the surrogate is sure at the best set; and verification runs
+at the best set in every kind. The best set passes when every verification
+run lies within ``tolerance`` × σ of its target. A failed verification adds
+its runs to the data and the loop goes on while the budget lasts.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .calibrate import Calibration, SurrogateSet, Target, calibrate
+from .design import latin_hypercube, select_infill, space_filling
+from .kriging import KrigingModel
+from .space import Parameter, ParameterSpace, SpaceError
+
+
+@dataclass(frozen=True)
+class RunKind:
+    """One test at fixed conditions, producing ``observables``."""
+
+    name: str
+    observables: tuple[str, ...]
+    conditions: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Run:
+    """A requested or finished run."""
+
+    kind: str
+    params: dict[str, float]
+    role: str  # "design", "infill" or "verification"
+    outputs: dict[str, float] | None = None
+
+    def key(self) -> tuple:
+        return (
+            self.kind,
+            tuple(sorted((k, round(v, 12)) for k, v in self.params.items())),
+        )
+
+    def as_dict(self) -> dict:
+        return {
+            "kind": self.kind,
+            "params": self.params,
+            "role": self.role,
+            "outputs": self.outputs,
+        }
+
+
+Evaluate = Callable[[list[Run]], list[dict[str, float]]]
+
+
+@dataclass
+class CampaignResult:
+    calibration: Calibration
+    runs: list[Run]
+    verification: list[dict]
+    passed: bool
+    iterations: int
+    surrogate_quality: dict[str, dict]
+    design: dict
+    history: list[dict]
+    stopped_because: str
+
+    def as_dict(self) -> dict:
+        return {
+            "calibration": self.calibration.as_dict(),
+            "runs": [r.as_dict() for r in self.runs],
+            "n_runs": len(self.runs),
+            "verification": self.verification,
+            "passed": self.passed,
+            "iterations": self.iterations,
+            "surrogate_quality": self.surrogate_quality,
+            "design": self.design,
+            "history": self.history,
+            "stopped_because": self.stopped_because,
+        }
+
+
+def observable_spaces(
+    space: ParameterSpace, kinds: Sequence[RunKind]
+) -> dict[str, ParameterSpace]:
+    """Per observable: the free parameters plus the conditions that vary among its kinds."""
+    out = {}
+    for obs in sorted({o for k in kinds for o in k.observables}):
+        ks = [k for k in kinds if obs in k.observables]
+        conds = []
+        for name in sorted({c for k in ks for c in k.conditions}):
+            vals = [float(k.conditions[name]) for k in ks if name in k.conditions]
+            if len(vals) != len(ks):
+                raise SpaceError(
+                    f"condition {name!r} of {obs!r} is missing in some run kinds"
+                )
+            lo, hi = min(vals), max(vals)
+            if hi > lo:
+                pad = 0.05 * (hi - lo)
+                conds.append(Parameter(name, lo - pad, hi + pad))
+        out[obs] = ParameterSpace(space.parameters, tuple(conds))
+    return out
+
+
+class AdaptiveCampaign:
+    """Drive a calibration campaign within a budget of runs."""
+
+    def __init__(
+        self,
+        space: ParameterSpace,
+        kinds: Sequence[RunKind],
+        targets: Sequence[Target],
+        budget: int,
+        n_initial: int | None = None,
+        batch: int = 2,
+        seed: int = 0,
+        tolerance: float = 1.0,
+        n_particles: int = 1500,
+        move_tol: float = 0.02,
+        sure_ratio: float = 0.3,
+    ) -> None:
+        self.space = space
+        self.kinds = list(kinds)
+        self.targets = list(targets)
+        names = {k.name for k in self.kinds}
+        if len(names) != len(self.kinds):
+            raise SpaceError("run kind names must be unique")
+        obs = {o for k in self.kinds for o in k.observables}
+        for t in self.targets:
+            if t.observable not in obs:
+                raise SpaceError(
+                    f"target observable {t.observable!r} is produced by no run kind"
+                )
+        self.spaces = observable_spaces(space, self.kinds)
+        K = len(self.kinds)
+        p = space.n_free
+        if not isinstance(budget, int) or budget < K * (p + 2) + K:
+            raise SpaceError(
+                f"`budget` must be at least {K * (p + 2) + K} runs for {p} parameters and "
+                f"{K} run kinds (an initial design of {p + 2} sets plus verification); got {budget!r}"
+            )
+        self.budget = budget
+        default_n0 = max(p + 2, (budget - K) // (2 * K))
+        self.n_initial = n_initial or default_n0
+        if self.n_initial * K + K > budget:
+            raise SpaceError(
+                f"`n_initial` = {self.n_initial} leaves no room for verification in `budget`"
+            )
+        self.batch = batch
+        self.seed = seed
+        self.tolerance = tolerance
+        self.n_particles = n_particles
+        self.move_tol = move_tol
+        self.sure_ratio = sure_ratio
+        self.runs: list[Run] = []
+
+    # ------------------------------------------------------------------ runs
+    def _execute(
+        self, requests: list[Run], evaluate: Evaluate, cache: Mapping[tuple, dict]
+    ) -> None:
+        todo = [r for r in requests if r.key() not in cache]
+        outputs = evaluate(todo) if todo else []
+        fresh = {r.key(): o for r, o in zip(todo, outputs, strict=True)}
+        for r in requests:
+            r.outputs = dict(cache.get(r.key(), fresh.get(r.key())))
+            self.runs.append(r)
+
+    def _requests(self, unit_sets: np.ndarray, role: str) -> list[Run]:
+        phys = np.column_stack(
+            [q.from_unit(unit_sets[:, j]) for j, q in enumerate(self.space.parameters)]
+        )
+        out = []
+        for row in phys:
+            params = {
+                q.name: float(v)
+                for q, v in zip(self.space.parameters, row, strict=True)
+            }
+            out += [Run(k.name, params, role) for k in self.kinds]
+        return out
+
+    def fit(self) -> SurrogateSet:
+        """Kriging models of every observable from the finished runs."""
+        kinds = {k.name: k for k in self.kinds}
+        models = {}
+        for obs, sp in self.spaces.items():
+            X, y = [], []
+            for r in self.runs:
+                k = kinds[r.kind]
+                if (
+                    obs not in k.observables
+                    or r.outputs is None
+                    or obs not in r.outputs
+                ):
+                    continue
+                v = r.outputs[obs]
+                if v is None or not math.isfinite(v):
+                    continue
+                theta = [r.params[q.name] for q in self.space.parameters]
+                cond = [k.conditions[c.name] for c in sp.conditions]
+                X.append(theta + cond)
+                y.append(v)
+            models[obs] = KrigingModel(seed=self.seed, name=obs).fit(
+                sp.to_unit(np.array(X)), np.array(y)
+            )
+        return SurrogateSet(models, self.spaces)
+
+    # ------------------------------------------------------------------ loop
+    def run(
+        self,
+        evaluate: Evaluate,
+        cache: Mapping[tuple, dict] | None = None,
+        progress: Callable[[dict], None] | None = None,
+    ) -> CampaignResult:
+        cache = dict(cache or {})
+        K = len(self.kinds)
+        design = latin_hypercube(self.space.n_free, self.n_initial, seed=self.seed)
+        self._execute(self._requests(design.unit, "design"), evaluate, cache)
+        history: list[dict] = []
+        prev_mean = None
+        iteration = 0
+        stopped = "budget"
+        verification: list[dict] = []
+        passed = False
+        cal = None
+        while True:
+            iteration += 1
+            sur = self.fit()
+            cal = calibrate(
+                self.space,
+                sur,
+                self.targets,
+                n_particles=self.n_particles,
+                seed=self.seed + iteration,
+            )
+            mean_u = np.mean(cal.samples_unit, axis=0)
+            moved = (
+                float(np.max(np.abs(mean_u - prev_mean)))
+                if prev_mean is not None
+                else math.inf
+            )
+            prev_mean = mean_u
+            ratio = max(p["surrogate_std"] / p["sigma"] for p in cal.predictions)
+            history.append({"iteration": iteration, "runs": len(self.runs), "best": cal.best,
+                            "moved": moved, "max_std_over_sigma": ratio, "chi2": cal.chi2})  # fmt: skip
+            if progress:
+                progress(history[-1])
+            left = self.budget - len(self.runs)
+            settled = moved < self.move_tol and ratio < self.sure_ratio
+            if settled or left < 2 * K:
+                # verify at the best set
+                if left < K:
+                    stopped = "budget"
+                    break
+                reqs = self._requests(cal.best_unit[None, :], "verification")
+                self._execute(reqs, evaluate, cache)
+                verification = self._verify(reqs, cal)
+                passed = all(v["within"] for v in verification)
+                stopped = "verified" if passed else "budget"
+                if passed or self.budget - len(self.runs) < 2 * K:
+                    if not passed:
+                        stopped = "budget (verification failed)"
+                    break
+                continue  # the failed verification runs are now data
+            n_sets = max(1, min(self.batch, (left - K) // K))
+            score = np.zeros(len(cal.samples_unit))
+            for tg in self.targets:
+                _, s = sur.predict(tg, cal.samples_unit)
+                score = np.maximum(score, s / tg.sigma)
+            done = np.array(
+                [
+                    [q.to_unit(r.params[q.name]) for q in self.space.parameters]
+                    for r in self.runs
+                ]
+            )
+            idx = select_infill(
+                cal.samples_unit, score, done, n_sets, min_distance=0.02
+            )
+            if idx.size == 0:
+                stopped = "no informative infill point left"
+                idx = np.array([int(np.argmax(score))])
+            self._execute(
+                self._requests(cal.samples_unit[idx], "infill"), evaluate, cache
+            )
+        sur = self.fit()
+        quality = {o: m.quality.as_dict() for o, m in sur.models.items()}
+        disc, dmin = space_filling(design.unit)
+        return CampaignResult(
+            calibration=cal, runs=self.runs, verification=verification, passed=passed,
+            iterations=iteration, surrogate_quality=quality,
+            design={"n_initial": self.n_initial, "unit": design.unit.tolist(),
+                    "centered_discrepancy": disc, "min_distance": dmin},
+            history=history, stopped_because=stopped,
+        )  # fmt: skip
+
+    def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:
+        kinds = {k.name: k for k in self.kinds}
+        out = []
+        for tg in self.targets:
+            for r in reqs:
+                k = kinds[r.kind]
+                if tg.observable not in k.observables:
+                    continue
+                if any(
+                    abs(float(k.conditions.get(c, math.nan)) - float(v)) > 1e-12
+                    for c, v in tg.conditions.items()
+                ):
+                    continue
+                y = r.outputs.get(tg.observable)
+                err = (y - tg.value) if y is not None else math.nan
+                out.append({"observable": tg.observable, "conditions": dict(tg.conditions), "kind": r.kind,
+                            "target": tg.value, "sigma": tg.sigma, "simulated": y,
+                            "error": err, "z": err / tg.sigma,
+                            "within": bool(abs(err) <= self.tolerance * tg.sigma)})  # fmt: skip
+        return out

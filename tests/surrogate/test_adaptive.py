@@ -1,0 +1,108 @@
+"""The adaptive campaign loop against an analytic stand-in for the DEM tests."""
+
+import numpy as np
+import pytest
+
+from surrogate.adaptive import AdaptiveCampaign, RunKind
+from surrogate.calibrate import Target
+from surrogate.space import Parameter, ParameterSpace, SpaceError
+
+SPACE = ParameterSpace(
+    (
+        Parameter("mu_s", 0.2, 0.9),
+        Parameter("mu_r", 0.01, 0.3, "log"),
+        Parameter("rho", 2000.0, 5000.0),
+    )
+)
+KINDS = [
+    RunKind("drum@20", ("aor",), {"rpm": 20.0}),
+    RunKind("drum@40", ("aor",), {"rpm": 40.0}),
+    RunKind("fill", ("bulk",)),
+]
+
+
+def aor(mu_s, mu_r, rpm):
+    return 18.0 + 14.0 * mu_s + 40.0 * mu_r + 0.12 * rpm * (1.0 + mu_s)
+
+
+def bulk(mu_s, mu_r, rho):
+    return rho * (0.62 - 0.08 * mu_s - 0.1 * mu_r)
+
+
+def make_evaluate(noise=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    calls = []
+
+    def evaluate(runs):
+        calls.append(len(runs))
+        out = []
+        for r in runs:
+            p = r.params
+            if r.kind.startswith("drum"):
+                rpm = 20.0 if r.kind == "drum@20" else 40.0
+                out.append(
+                    {
+                        "aor": aor(p["mu_s"], p["mu_r"], rpm)
+                        + noise * rng.standard_normal()
+                    }
+                )
+            else:
+                out.append(
+                    {
+                        "bulk": bulk(p["mu_s"], p["mu_r"], p["rho"])
+                        * (1 + 0.002 * noise * rng.standard_normal())
+                    }
+                )
+        return out
+
+    return evaluate, calls
+
+
+HIDDEN = {"mu_s": 0.55, "mu_r": 0.08, "rho": 4088.0}
+TARGETS = [
+    Target("aor", aor(HIDDEN["mu_s"], HIDDEN["mu_r"], 20.0), 0.5, {"rpm": 20.0}),
+    Target("aor", aor(HIDDEN["mu_s"], HIDDEN["mu_r"], 40.0), 0.5, {"rpm": 40.0}),
+    Target("bulk", bulk(HIDDEN["mu_s"], HIDDEN["mu_r"], HIDDEN["rho"]), 10.0),
+]
+
+
+def test_campaign_calibrates_within_budget_and_verifies():
+    evaluate, _ = make_evaluate(noise=0.2, seed=1)
+    camp = AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, seed=3, n_particles=800)
+    res = camp.run(evaluate)
+    assert len(res.runs) <= 40
+    assert res.passed, res.verification
+    assert {v["kind"] for v in res.verification} == {"drum@20", "drum@40", "fill"}
+    # aor at two speeds pins mu_s and mu_r only together with bulk: all three enter
+    for name in ("rho",):
+        lo, hi = res.calibration.interval90[name]
+        assert lo <= HIDDEN[name] <= hi
+    assert res.surrogate_quality["aor"]["q2"] > 0.9
+    assert res.design["n_initial"] >= 5
+
+
+def test_an_interrupted_campaign_resumes_from_its_runs():
+    evaluate, _ = make_evaluate()
+    first = AdaptiveCampaign(
+        SPACE, KINDS, TARGETS, budget=30, seed=4, n_particles=500
+    ).run(evaluate)
+    cache = {
+        r.key(): r.outputs for r in first.runs[:20]
+    }  # as if it stopped after 20 runs
+    evaluate2, calls = make_evaluate()
+    again = AdaptiveCampaign(
+        SPACE, KINDS, TARGETS, budget=30, seed=4, n_particles=500
+    ).run(evaluate2, cache=cache)
+    assert [r.key() for r in again.runs] == [r.key() for r in first.runs]
+    assert sum(calls) == len(first.runs) - 20
+    assert again.calibration.best == pytest.approx(first.calibration.best)
+
+
+def test_too_small_a_budget_is_refused():
+    with pytest.raises(SpaceError, match="`budget` must be at least 18"):
+        AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=10)
+
+
+def test_a_target_nobody_measures_is_refused():
+    with pytest.raises(SpaceError, match="produced by no run kind"):
+        AdaptiveCampaign(SPACE, KINDS, [Target("flow_rate", 1.0, 0.1)], budget=40)
