@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from dem_core import ConfigError
+from surrogate.space import SpaceError
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -154,6 +155,40 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    """Run a calibration campaign offline; resumable through its state file."""
+    from pathlib import Path
+
+    from service.campaign import load_campaign, run_campaign
+
+    try:
+        with open(args.campaign, encoding="utf-8") as f:
+            data = json.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"no such campaign file {args.campaign!r}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{args.campaign}: not valid JSON ({exc})") from None
+    campaign = load_campaign(data)
+    if args.workers is not None:
+        from dataclasses import replace
+
+        campaign = replace(campaign, workers=args.workers)
+    out = Path(args.output)
+    state = Path(args.state) if args.state else out.with_suffix(".state.json")
+
+    def progress(info: dict) -> None:
+        if not args.quiet:
+            sys.stderr.write(json.dumps({"progress": info}, default=str) + "\n")
+            sys.stderr.flush()
+
+    result = run_campaign(campaign, state_path=state, progress=progress)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    verdict = "passed" if result["passed"] else "NOT verified"
+    best = ", ".join(f"{k} = {v['value']:.4g}" for k, v in result["parameters"].items())
+    sys.stderr.write(f"{campaign.name}: {best}; {result['n_runs']} runs; {verdict}\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``millcal`` console script."""
     parser = argparse.ArgumentParser(prog="millcal", description=__doc__)
@@ -183,6 +218,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     simulate.add_argument("--quiet", action="store_true", help="no progress output")
     simulate.set_defaults(func=_simulate)
+    cal = sub.add_parser("calibrate", help="run a calibration campaign on this machine")
+    cal.add_argument("campaign", help="CAMPAIGN.json (schema millcal.campaign/1)")
+    cal.add_argument(
+        "-o", "--output", required=True, help="write the calibrated set here"
+    )
+    cal.add_argument(
+        "--state", help="state file of finished runs (default: OUTPUT.state.json)"
+    )
+    cal.add_argument(
+        "--workers", type=int, help="parallel DEM runs (default: all cores)"
+    )
+    cal.add_argument("--quiet", action="store_true")
+    cal.set_defaults(func=_calibrate)
     args = parser.parse_args(argv)
     if args.command == "demo":
         if not 1 <= args.particles <= 200_000:
@@ -191,9 +239,15 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--rpm must be in [0, 120]; got {args.rpm}")
         if not 0.0 < args.seconds <= 3600.0:
             parser.error(f"--seconds must be in (0, 3600]; got {args.seconds}")
+    if (
+        args.command == "calibrate"
+        and args.workers is not None
+        and not 1 <= args.workers <= 1024
+    ):
+        parser.error(f"--workers must be in [1, 1024]; got {args.workers}")
     try:
         return int(args.func(args))
-    except ConfigError as exc:
+    except (ConfigError, SpaceError) as exc:
         parser.exit(2, f"millcal: error: {exc}\n")
 
 

@@ -1,0 +1,359 @@
+"""Calibration campaigns: DEM scenarios (dem_core) driven by the adaptive loop (surrogate).
+
+A campaign file (``"schema": "millcal.campaign/1"``) names the free parameters
+with their bounds and the scenario fields each one sets, the tests (scenario
+configs and which result fields are observed), the measured targets (value,
+σ, and the conditions, i.e. scenario fields such as ``rpm``), and a budget of
+DEM runs. :func:`run_campaign` runs it on local processes, keeps every
+finished run in a state file next to the output (so an interrupted campaign
+resumes where it stopped) and returns the calibrated set with its provenance.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import zlib
+from collections.abc import Callable, Mapping
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dem_core import ConfigError
+from surrogate.adaptive import AdaptiveCampaign, Run, RunKind
+from surrogate.calibrate import Target
+from surrogate.space import Parameter, ParameterSpace, SpaceError
+
+SCHEMA = "millcal.campaign/1"
+RESULT_SCHEMA = "millcal.calibrated/1"
+
+
+@dataclass(frozen=True)
+class Test:
+    name: str
+    scenario: dict[str, Any]
+    observables: dict[str, str]  # observable name -> result field
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    description: str
+    space: ParameterSpace
+    fields: dict[str, list[str]]  # parameter -> scenario fields it sets
+    fixed: dict[str, Any]  # scenario field -> value, set in every test that has it
+    tests: dict[str, Test]
+    targets: list[tuple[str, Target]]  # (test, target with observable "test:obs")
+    budget: int
+    seed: int
+    workers: int
+    tolerance: float
+    raw: dict[str, Any]
+
+
+def _err(msg: str) -> ConfigError:
+    return ConfigError(msg)
+
+
+def _has_field(scenario: Mapping[str, Any], dotted: str) -> bool:
+    from dem_core.scenarios import SCENARIOS
+
+    cls = SCENARIOS[scenario["scenario"]].CONFIG
+    top = dotted.split(".")[0]
+    return top in cls.__dataclass_fields__
+
+
+def load_campaign(data: Mapping[str, Any]) -> Campaign:
+    """Validate a campaign document; errors name the field."""
+    from dem_core.scenarios import SCENARIOS, load_config
+
+    if not isinstance(data, Mapping):
+        raise _err("a campaign must be a JSON object")
+    if data.get("schema") != SCHEMA:
+        raise _err(f"`schema` must be {SCHEMA!r}; got {data.get('schema')!r}")
+    allowed = {"schema", "name", "description", "parameters", "fixed", "tests", "targets",
+               "budget", "seed", "workers", "tolerance"}  # fmt: skip
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise _err(f"unknown campaign fields {unknown}; allowed: {sorted(allowed)}")
+    tests_in = data.get("tests")
+    if not isinstance(tests_in, Mapping) or not tests_in:
+        raise _err("`tests` must map test names to {scenario, observables}")
+    tests = {}
+    for name, t in tests_in.items():
+        if not isinstance(t, Mapping) or set(t) - {"scenario", "observables"}:
+            raise _err(
+                f"`tests.{name}` must be an object with `scenario` and `observables`"
+            )
+        sc = t.get("scenario")
+        if not isinstance(sc, Mapping) or sc.get("scenario") not in SCENARIOS:
+            raise _err(
+                f"`tests.{name}.scenario.scenario` must be one of {sorted(SCENARIOS)}"
+            )
+        try:
+            load_config(sc)
+        except ConfigError as exc:
+            raise _err(f"`tests.{name}.scenario`: {exc}") from None
+        obs = t.get("observables")
+        if not isinstance(obs, Mapping) or not obs:
+            raise _err(
+                f"`tests.{name}.observables` must map observable names to result fields"
+            )
+        module = SCENARIOS[sc["scenario"]]
+        res_fields = next(
+            (
+                v.__dataclass_fields__
+                for k, v in vars(module).items()
+                if k.endswith("Result")
+            ),
+            {},
+        )
+        for o, f in obs.items():
+            if f not in res_fields:
+                raise _err(
+                    f"`tests.{name}.observables.{o}`: {f!r} is not a result of "
+                    f"{sc['scenario']}; results are {sorted(res_fields)}"
+                )
+        tests[name] = Test(name, dict(sc), dict(obs))
+
+    params_in = data.get("parameters")
+    if not isinstance(params_in, list) or not params_in:
+        raise _err("`parameters` must list the free parameters")
+    params, fields = [], {}
+    for k, p in enumerate(params_in):
+        if not isinstance(p, Mapping):
+            raise _err(f"`parameters[{k}]` must be an object")
+        extra = set(p) - {"name", "lower", "upper", "scale", "fields"}
+        if extra:
+            raise _err(f"unknown fields {sorted(extra)} in `parameters[{k}]`")
+        try:
+            par = Parameter(
+                p.get("name"), p.get("lower"), p.get("upper"), p.get("scale", "linear")
+            )
+        except SpaceError as exc:
+            raise _err(f"`parameters[{k}]`: {exc}") from None
+        fl = p.get("fields")
+        if (
+            not isinstance(fl, list)
+            or not fl
+            or not all(isinstance(f, str) for f in fl)
+        ):
+            raise _err(
+                f"`parameters[{k}].fields` must list the scenario fields `{par.name}` sets"
+            )
+        for f in fl:
+            if not any(_has_field(t.scenario, f) for t in tests.values()):
+                raise _err(f"`parameters[{k}].fields`: no test has a field {f!r}")
+        params.append(par)
+        fields[par.name] = list(fl)
+    space = ParameterSpace(tuple(params))
+    fixed = data.get("fixed", {})
+    if not isinstance(fixed, Mapping):
+        raise _err("`fixed` must map scenario fields to values")
+
+    targets = []
+    for k, t in enumerate(data.get("targets") or []):
+        if not isinstance(t, Mapping):
+            raise _err(f"`targets[{k}]` must be an object")
+        extra = set(t) - {"test", "observable", "conditions", "value", "sigma"}
+        if extra:
+            raise _err(f"unknown fields {sorted(extra)} in `targets[{k}]`")
+        test = t.get("test")
+        if test not in tests:
+            raise _err(
+                f"`targets[{k}].test` must be one of {sorted(tests)}; got {test!r}"
+            )
+        obs = t.get("observable")
+        if obs not in tests[test].observables:
+            raise _err(
+                f"`targets[{k}].observable` must be one of {sorted(tests[test].observables)}; got {obs!r}"
+            )
+        cond = t.get("conditions", {})
+        if not isinstance(cond, Mapping):
+            raise _err(f"`targets[{k}].conditions` must map scenario fields to values")
+        for c in cond:
+            if not _has_field(tests[test].scenario, c):
+                raise _err(
+                    f"`targets[{k}].conditions`: test {test!r} has no field {c!r}"
+                )
+        for name in ("value", "sigma"):
+            v = t.get(name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+            ):
+                raise _err(f"`targets[{k}].{name}` must be a finite number; got {v!r}")
+        if not t["sigma"] > 0:
+            raise _err(f"`targets[{k}].sigma` must be in (0, inf); got {t['sigma']!r}")
+        target = Target(
+            f"{test}:{obs}", float(t["value"]), float(t["sigma"]), dict(cond)
+        )
+        targets.append((test, target))
+    if not targets:
+        raise _err("`targets` must list at least one measured value")
+
+    def integer(name: str, default: int, lo: int, hi: int) -> int:
+        v = data.get(name, default)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise _err(f"`{name}` must be an integer in [{lo}, {hi}]; got {v!r}")
+        return v
+
+    tol = data.get("tolerance", 1.0)
+    if not isinstance(tol, int | float) or not 0 < tol <= 5:
+        raise _err(f"`tolerance` must be in (0, 5] (multiples of σ); got {tol!r}")
+    return Campaign(
+        name=str(data.get("name", "campaign")), description=str(data.get("description", "")),
+        space=space, fields=fields, fixed=dict(fixed), tests=tests, targets=targets,
+        budget=integer("budget", 40, 2, 100_000), seed=integer("seed", 1, 0, 2**31 - 1),
+        workers=integer("workers", 0, 0, 1024), tolerance=float(tol), raw=dict(data),
+    )  # fmt: skip
+
+
+def run_kinds(c: Campaign) -> list[RunKind]:
+    """One run kind per test and distinct set of target conditions."""
+    kinds = []
+    for name, test in c.tests.items():
+        conds = []
+        for tn, tg in c.targets:
+            if tn == name and dict(tg.conditions) not in conds:
+                conds.append(dict(tg.conditions))
+        obs = tuple(f"{name}:{o}" for o in test.observables)
+        for cond in conds or [{}]:
+            label = name + "".join(f"@{k}={v:g}" for k, v in sorted(cond.items()))
+            kinds.append(RunKind(label, obs, cond))
+    return kinds
+
+
+def scenario_for(
+    c: Campaign, kind: RunKind, params: Mapping[str, float]
+) -> dict[str, Any]:
+    """The scenario config of one run: fixed fields, parameters, conditions and a run seed."""
+    from dem_core.scenarios.config import set_path
+
+    test = c.tests[kind.name.split("@")[0]]
+    data = dict(test.scenario)
+    for f, v in c.fixed.items():
+        if _has_field(data, f):
+            data = set_path(data, f, v)
+    for p, v in params.items():
+        for f in c.fields[p]:
+            if _has_field(data, f):
+                data = set_path(data, f, v)
+    for f, v in kind.conditions.items():
+        data = set_path(data, f, v)
+    key = json.dumps([kind.name, sorted(params.items())], sort_keys=True)
+    data["seed"] = (c.seed * 7919 + zlib.crc32(key.encode())) % (2**31 - 1)
+    return data
+
+
+def _simulate_one(
+    config: dict[str, Any], observables: dict[str, str]
+) -> dict[str, float]:
+    """Run one scenario (in a worker process) and pick its observed result fields."""
+    from dem_core.scenarios import load_config, run_scenario
+
+    result = run_scenario(load_config(config))
+    return {name: float(getattr(result, f)) for name, f in observables.items()}
+
+
+def _key_str(run: Run) -> str:
+    return json.dumps([run.kind, sorted(run.params.items())])
+
+
+def run_campaign(
+    c: Campaign,
+    state_path: Path | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> dict[str, Any]:
+    """Run the campaign; return the calibrated-set document."""
+    kinds = run_kinds(c)
+    camp = AdaptiveCampaign(c.space, kinds, [t for _, t in c.targets], c.budget, seed=c.seed,
+                            tolerance=c.tolerance, batch=max(1, c.workers or os.cpu_count() or 1))  # fmt: skip
+    by_name = {k.name: k for k in kinds}
+    cache: dict[tuple, dict] = {}
+    stored: dict[str, dict] = {}
+    if state_path is not None and state_path.exists():
+        stored = json.loads(state_path.read_text()).get("runs", {})
+        for ks, out in stored.items():
+            kind, params = json.loads(ks)
+            cache[Run(kind, dict(params), "").key()] = out
+    workers = c.workers or os.cpu_count() or 1
+
+    def evaluate(runs: list[Run]) -> list[dict[str, float]]:
+        jobs = []
+        for r in runs:
+            kind = by_name[r.kind]
+            test = c.tests[r.kind.split("@")[0]]
+            obs = {f"{test.name}:{o}": f for o, f in test.observables.items()}
+            jobs.append((scenario_for(c, kind, r.params), obs))
+        if progress:
+            progress(
+                {"event": "runs", "count": len(runs), "kinds": [r.kind for r in runs]}
+            )
+        if workers == 1 or len(jobs) == 1:
+            outs = [_simulate_one(*j) for j in jobs]
+        else:
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+                outs = list(pool.map(_simulate_one, *zip(*jobs, strict=True)))
+        if state_path is not None:
+            for r, o in zip(runs, outs, strict=True):
+                stored[_key_str(r)] = o
+            tmp = state_path.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"campaign": c.name, "runs": stored}))
+            tmp.replace(state_path)
+        return outs
+
+    res = camp.run(
+        evaluate,
+        cache=cache,
+        progress=(lambda h: progress({"event": "iteration", **h}))
+        if progress
+        else None,
+    )
+    cal = res.calibration
+    fields = {p: c.fields[p] for p in c.space.names}
+    return {
+        "schema": RESULT_SCHEMA,
+        "campaign": c.name,
+        "passed": res.passed,
+        "parameters": {
+            p: {
+                "value": cal.best[p],
+                "interval90": list(cal.interval90[p]),
+                "identifiable": cal.identifiable[p],
+                "fields": fields[p],
+            }
+            for p in c.space.names
+        },
+        "fixed": c.fixed,
+        "calibration": cal.as_dict(),
+        "verification": res.verification,
+        "n_runs": len(res.runs),
+        "budget": c.budget,
+        "stopped_because": res.stopped_because,
+        "provenance": {
+            "campaign": c.raw,
+            "design": res.design,
+            "runs": [r.as_dict() for r in res.runs],
+            "surrogate_quality": res.surrogate_quality,
+            "history": res.history,
+            "versions": versions(),
+        },
+    }
+
+
+def versions() -> dict[str, str]:
+    import numba
+    import numpy
+    import scipy
+    import sklearn
+
+    import dem_core
+
+    return {"millcal": dem_core.__version__, "python": platform.python_version(),
+            "numpy": numpy.__version__, "numba": numba.__version__, "scipy": scipy.__version__,
+            "scikit-learn": sklearn.__version__}  # fmt: skip
