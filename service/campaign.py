@@ -332,6 +332,7 @@ def run_campaign(
         "fixed": c.fixed,
         "calibration": cal.as_dict(),
         "verification": res.verification,
+        "sensitivity": res.sensitivity,
         "n_runs": len(res.runs),
         "budget": c.budget,
         "stopped_because": res.stopped_because,

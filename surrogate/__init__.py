@@ -1,1 +1,34 @@
-"""surrogate: designs of experiments, kriging and calibration (arrays in, arrays out)."""
+"""surrogate: designs of experiments, kriging surrogates and calibration with measurement error.
+
+The simulator is seen only as arrays in and arrays out, so every part is
+tested on analytic functions as well as on DEM results.
+"""
+
+from .adaptive import AdaptiveCampaign, CampaignResult, Run, RunKind
+from .calibrate import Calibration, SurrogateSet, Target, calibrate, log_likelihood
+from .design import Design, augment_latin_hypercube, latin_hypercube, select_infill
+from .kriging import FitQuality, KrigingModel
+from .sensitivity import sobol_indices
+from .space import Parameter, ParameterSpace, SpaceError
+
+__all__ = [
+    "AdaptiveCampaign",
+    "Calibration",
+    "CampaignResult",
+    "Design",
+    "FitQuality",
+    "KrigingModel",
+    "Parameter",
+    "ParameterSpace",
+    "Run",
+    "RunKind",
+    "SpaceError",
+    "SurrogateSet",
+    "Target",
+    "augment_latin_hypercube",
+    "calibrate",
+    "latin_hypercube",
+    "log_likelihood",
+    "select_infill",
+    "sobol_indices",
+]

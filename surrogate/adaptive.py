@@ -28,6 +28,7 @@ import numpy as np
 from .calibrate import Calibration, SurrogateSet, Target, calibrate
 from .design import latin_hypercube, select_infill, space_filling
 from .kriging import KrigingModel
+from .sensitivity import sobol_indices
 from .space import Parameter, ParameterSpace, SpaceError
 
 
@@ -78,6 +79,7 @@ class CampaignResult:
     design: dict
     history: list[dict]
     stopped_because: str
+    sensitivity: dict[str, dict] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {
@@ -91,6 +93,7 @@ class CampaignResult:
             "design": self.design,
             "history": self.history,
             "stopped_because": self.stopped_because,
+            "sensitivity": self.sensitivity,
         }
 
 
@@ -297,14 +300,39 @@ class AdaptiveCampaign:
             )
         sur = self.fit()
         quality = {o: m.quality.as_dict() for o, m in sur.models.items()}
+        sensitivity = self.sensitivity(sur)
         disc, dmin = space_filling(design.unit)
         return CampaignResult(
             calibration=cal, runs=self.runs, verification=verification, passed=passed,
             iterations=iteration, surrogate_quality=quality,
             design={"n_initial": self.n_initial, "unit": design.unit.tolist(),
                     "centered_discrepancy": disc, "min_distance": dmin},
-            history=history, stopped_because=stopped,
+            history=history, stopped_because=stopped, sensitivity=sensitivity,
         )  # fmt: skip
+
+    def sensitivity(self, sur: SurrogateSet, n: int = 4096) -> dict[str, dict]:
+        """Sobol indices of each observable of each run kind over the free parameters
+        (surrogate mean at the kind's conditions): which tests can calibrate what."""
+        out: dict[str, dict] = {}
+        names = self.space.names
+        for k in self.kinds:
+            for obs in k.observables:
+                tg = Target(obs, 0.0, 1.0, dict(k.conditions))
+                res = sobol_indices(
+                    lambda u, tg=tg: sur.predict(tg, u)[0],
+                    len(names),
+                    n=n,
+                    seed=self.seed,
+                )
+                out.setdefault(k.name, {})[obs] = {
+                    "first": dict(
+                        zip(names, res["first"].round(4).tolist(), strict=True)
+                    ),
+                    "total": dict(
+                        zip(names, res["total"].round(4).tolist(), strict=True)
+                    ),
+                }
+        return out
 
     def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:
         kinds = {k.name: k for k in self.kinds}

@@ -79,6 +79,10 @@ def test_campaign_calibrates_within_budget_and_verifies():
         assert lo <= HIDDEN[name] <= hi
     assert res.surrogate_quality["aor"]["q2"] > 0.9
     assert res.design["n_initial"] >= 5
+    # the fill sees the density, the drum does not
+    assert res.sensitivity["fill"]["bulk"]["total"]["rho"] > 0.8
+    assert res.sensitivity["drum@20"]["aor"]["total"]["rho"] < 0.05
+    assert res.sensitivity["drum@20"]["aor"]["total"]["mu_s"] > 0.2
 
 
 def test_an_interrupted_campaign_resumes_from_its_runs():
