@@ -142,6 +142,7 @@ def cross_drum(args) -> dict:
     cfg = load_config(
         {"scenario": "drum_aor", "end_walls": True, "drum_depth": args.drum_depth,
          "rpm": args.rpm, "sample_revolutions": args.sample_revolutions, "seed": args.seed},
+        args.set or [],
     )  # fmt: skip
     ours = run_scenario(cfg)
     sim, _ = drum_mod.build(cfg)  # the same seeded start as the run above
@@ -193,7 +194,7 @@ run {gap * n_frames}
     for fr in frames:
         surface = drum_free_surface(fr[:, 1], fr[:, 3], fr[:, 4], R, cfg.drum_depth,
                                     column_width=2.5 * d_mean, layer_height=d_mean)  # fmt: skip
-        angles.append(fit_angle_of_repose(surface, cfg.central_fraction).angle_deg)
+        angles.append(fit_angle_of_repose(surface, cfg.central_fraction, R).angle_deg)
     angles = np.array(angles)
     lig = float(np.nanmean(angles))
     return {
@@ -285,6 +286,9 @@ def main() -> None:
     ap.add_argument("--drum-depth", type=float, default=0.012)
     ap.add_argument("--sample-revolutions", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=1, help="first seed")
+    ap.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="drum config override"
+    )
     ap.add_argument(
         "--seeds", type=int, default=4, help="fills per code (different seeds)"
     )

@@ -130,31 +130,53 @@ class SurfaceFit:
 
 
 def fit_angle_of_repose(
-    surface: FreeSurface, central_fraction: float = 0.6
+    surface: FreeSurface,
+    central_fraction: float = 0.6,
+    drum_radius: float | None = None,
 ) -> SurfaceFit:
     """Fit a line to the middle ``central_fraction`` of the surface chord.
 
-    The chord is the x-range of columns that have a surface; the outer
-    ``(1 - central_fraction) / 2`` at each end (toe and shoulder) is left out.
-    The angle of repose is ``atan(|slope|)``.
+    Without ``drum_radius`` the chord is the x-range of the columns that have
+    a surface. With it, the chord is where a first line fitted to all those
+    columns meets the drum circle (centred at the origin), and the fit is
+    repeated twice over the central part of that chord: the window then does
+    not jump with the columns that happen to be valid in a frame. The outer
+    ``(1 - central_fraction) / 2`` at each end (toe and shoulder) is left out;
+    the angle of repose is ``atan(|slope|)``.
     """
     if not 0.0 < central_fraction <= 1.0:
         raise ConfigError(
             f"`central_fraction` must be in (0, 1]; got {central_fraction!r}"
         )
     ok = np.isfinite(surface.z)
-    if np.count_nonzero(ok) < 3:
-        return SurfaceFit(
-            math.nan, math.nan, math.nan, math.nan, int(np.count_nonzero(ok))
-        )
-    x = surface.x[ok]
-    z = surface.z[ok]
-    lo, hi = float(x.min()), float(x.max())
-    cut = 0.5 * (1.0 - central_fraction) * (hi - lo)
-    mid = (x >= lo + cut - 1e-12) & (x <= hi - cut + 1e-12)
-    x, z = x[mid], z[mid]
-    if x.size < 3:
-        return SurfaceFit(math.nan, math.nan, math.nan, math.nan, int(x.size))
+    x_all = surface.x[ok]
+    z_all = surface.z[ok]
+    if x_all.size < 3:
+        return SurfaceFit(math.nan, math.nan, math.nan, math.nan, int(x_all.size))
+    lo, hi = float(x_all.min()), float(x_all.max())
+    sel = np.ones(x_all.size, dtype=bool)
+    passes = 1
+    if drum_radius is not None:
+        slope, intercept = np.polyfit(x_all, z_all, 1)
+        passes = 2
+    for _ in range(passes):
+        if drum_radius is not None:
+            a2 = 1.0 + slope * slope
+            b2 = 2.0 * intercept * slope
+            c2 = intercept * intercept - drum_radius * drum_radius
+            disc = b2 * b2 - 4.0 * a2 * c2
+            if disc <= 0.0:
+                break
+            lo = (-b2 - math.sqrt(disc)) / (2.0 * a2)
+            hi = (-b2 + math.sqrt(disc)) / (2.0 * a2)
+        cut = 0.5 * (1.0 - central_fraction) * (hi - lo)
+        sel = (x_all >= lo + cut - 1e-12) & (x_all <= hi - cut + 1e-12)
+        if np.count_nonzero(sel) < 3:
+            return SurfaceFit(
+                math.nan, math.nan, math.nan, math.nan, int(np.count_nonzero(sel))
+            )
+        slope, intercept = np.polyfit(x_all[sel], z_all[sel], 1)
+    x, z = x_all[sel], z_all[sel]
     slope, intercept = np.polyfit(x, z, 1)
     resid = z - (intercept + slope * x)
     ss = float(np.sum((z - z.mean()) ** 2))

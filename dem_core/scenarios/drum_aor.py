@@ -20,8 +20,9 @@ The free surface of a frame is found by the half-bulk-fraction rule
 (:func:`dem_core.observables.drum_free_surface`: per column of the chord, the
 height where the local solid fraction falls to half its value inside the bed)
 and fitted with a straight line over the central ``central_fraction`` of the
-chord (toe and shoulder left out); the angle of repose is that line's
-inclination. The result gives its mean and standard deviation over the frames,
+chord (toe and shoulder left out; the chord is where a first fit meets the
+drum circle, so the window does not jump from frame to frame); the angle of
+repose is that line's inclination. The result gives its mean and standard deviation over the frames,
 the Froude number and the flow regime.
 """
 
@@ -247,7 +248,9 @@ def _frame_angle(sim: Simulation, c: DrumAoRConfig, d_mean: float):
         sim.pos[:, 0], sim.pos[:, 2], sim.radius, 0.5 * c.drum_diameter, c.drum_depth,
         column_width=2.5 * d_mean, layer_height=d_mean,
     )  # fmt: skip
-    return surface, fit_angle_of_repose(surface, c.central_fraction)
+    return surface, fit_angle_of_repose(
+        surface, c.central_fraction, 0.5 * c.drum_diameter
+    )
 
 
 def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRResult:

@@ -40,6 +40,8 @@ def test_fit_recovers_the_angle_of_a_tilted_bed(angle):
     fit = fit_angle_of_repose(surface, 0.6)
     assert fit.n_points >= 5
     assert fit.angle_deg == pytest.approx(angle, abs=1.5)
+    chord = fit_angle_of_repose(surface, 0.6, drum_radius=0.04)  # chord from the line
+    assert chord.angle_deg == pytest.approx(angle, abs=1.5)
 
 
 def test_empty_drum_has_no_angle():
