@@ -137,3 +137,11 @@ def test_calibrate_command_refuses_a_bad_campaign(tmp_path, capsys):
         main(["calibrate", str(path), "-o", str(tmp_path / "out.json")])
     assert exc.value.code == 2
     assert "`budget`" in capsys.readouterr().err
+
+
+def test_shipped_campaigns_load():
+    from pathlib import Path
+
+    for path in (Path(__file__).resolve().parents[2] / "examples" / "campaigns").glob("*.json"):
+        c = load_campaign(json.loads(path.read_text()))
+        assert len(run_kinds(c)) >= 2
