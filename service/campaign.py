@@ -283,6 +283,14 @@ def run_campaign(
             cache[Run(kind, dict(params), "").key()] = out
     workers = c.workers or os.cpu_count() or 1
 
+    def save(run: Run, out: dict[str, float]) -> None:
+        if state_path is None:
+            return
+        stored[_key_str(run)] = out
+        tmp = state_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"campaign": c.name, "runs": stored}))
+        tmp.replace(state_path)
+
     def evaluate(runs: list[Run]) -> list[dict[str, float]]:
         jobs = []
         for r in runs:
@@ -294,17 +302,24 @@ def run_campaign(
             progress(
                 {"event": "runs", "count": len(runs), "kinds": [r.kind for r in runs]}
             )
+        outs: list[dict[str, float]] = []
+
+        def done(run: Run, out: dict[str, float]) -> None:
+            outs.append(out)
+            save(run, out)  # every finished run survives an interruption
+            if progress:
+                progress({"event": "run done", "kind": run.kind, "params": run.params,
+                          "outputs": out, "of": len(runs), "done": len(outs)})  # fmt: skip
+
         if workers == 1 or len(jobs) == 1:
-            outs = [_simulate_one(*j) for j in jobs]
+            for r, j in zip(runs, jobs, strict=True):
+                done(r, _simulate_one(*j))
         else:
             with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-                outs = list(pool.map(_simulate_one, *zip(*jobs, strict=True)))
-        if state_path is not None:
-            for r, o in zip(runs, outs, strict=True):
-                stored[_key_str(r)] = o
-            tmp = state_path.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"campaign": c.name, "runs": stored}))
-            tmp.replace(state_path)
+                for r, o in zip(
+                    runs, pool.map(_simulate_one, *zip(*jobs, strict=True)), strict=True
+                ):
+                    done(r, o)
         return outs
 
     res = camp.run(

@@ -55,6 +55,14 @@ def test_twin_campaign_recovers_the_particle_density_from_dem_runs(
     assert len(stored) == res["n_runs"]
     again = run_campaign(c, state_path=state)
     assert again["parameters"] == res["parameters"]
+    # an interruption in the middle of a batch keeps the runs finished so far
+    first_two = dict(list(stored.items())[:2])
+    state.write_text(json.dumps({"campaign": c.name, "runs": first_two}))
+    events = []
+    resumed = run_campaign(c, state_path=state, progress=events.append)
+    fresh = [e for e in events if e["event"] == "run done"]
+    assert len(fresh) == res["n_runs"] - 2
+    assert resumed["parameters"] == res["parameters"]
 
 
 def test_run_kinds_follow_the_target_conditions():
