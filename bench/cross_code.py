@@ -88,6 +88,19 @@ def write_data(
             )
 
 
+def setup_block(skin: float) -> str:
+    """LIGGGHTS set-up shared by both tests: SI granular atoms read from the data file."""
+    return f"""atom_style granular
+atom_modify map array
+boundary f f f
+newton off
+communicate single vel yes
+units si
+read_data particles.data
+neighbor {skin} bin
+neigh_modify delay 0"""
+
+
 def material_block(pmat, wmat, pp, pw) -> str:
     """LIGGGHTS property/global fixes for particle type 1 and wall type 2."""
     return f"""
@@ -161,15 +174,7 @@ def cross_drum(args) -> dict:
     gap = round(cfg.sample_revolutions * cfg.revolution_time / n_frames / dt)
     period = cfg.revolution_time
     script = f"""
-atom_style granular
-atom_modify map array
-boundary f f f
-newton off
-communicate single vel yes
-units si
-read_data particles.data
-neighbor {sim.skin} bin
-neigh_modify delay 0
+{setup_block(sim.skin)}
 {material_block(cfg.particle.material, cfg.drum_material, cfg.particle_particle, cfg.particle_drum)}
 timestep {dt}
 fix drum all mesh/surface file drum.stl type 2
@@ -222,15 +227,7 @@ def cross_fill_once(args, seed: int) -> dict:
     n_settle = round(ours.fills[0]["simulated_s"] / dt)
     H = cfg.cylinder_height
     script = f"""
-atom_style granular
-atom_modify map array
-boundary f f f
-newton off
-communicate single vel yes
-units si
-read_data particles.data
-neighbor {sim.skin} bin
-neigh_modify delay 0
+{setup_block(sim.skin)}
 {material_block(cfg.particle.material, cfg.wall_material, cfg.particle_particle, cfg.particle_wall)}
 timestep {dt}
 fix cup all wall/gran model hertz tangential history rolling_friction cdt primitive type 2 zcylinder {R} 0. 0.
