@@ -114,12 +114,12 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     fty = -kt * sy - gamma_t * vty
     ftz = -kt * sz - gamma_t * vtz
     u_t = 0.5 * kt * (sx * sx + sy * sy + sz * sz)
-    # --- rolling resistance (torsion removed)
+    # --- rolling resistance: the rolling part of the relative spin (torsion removed)
     wn = wx * nx + wy * ny + wz * nz
     wsx = wx - wn * nx
     wsy = wy - wn * ny
     wsz = wz - wn * nz
-    ws = math.sqrt(wsx * wsx + wsy * wsy + wsz * wsz)
+    ws = math.sqrt(wx * wx + wy * wy + wz * wz)  # CDT: directed by the full relative spin
     mx = 0.0
     my = 0.0
     mz = 0.0
@@ -127,6 +127,8 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     u_r = 0.0
     plastic = False
     if rolling_model == 1:
+        # μ_r F_n R* along ω/|ω|, then the torsion part removed (LIGGGHTS cdt; the
+        # rolling part of EDEM's standard torque)
         m_mag = mu_r * fn_el * R_eff / ws if ws > 0.0 else 0.0
         mx = -m_mag * wsx
         my = -m_mag * wsy

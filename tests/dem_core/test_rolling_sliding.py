@@ -157,3 +157,25 @@ def test_static_overlap_of_resting_sphere(ball, wall, R):
     sim.run(30 * period)
     assert R - sim.pos[0, 2] == pytest.approx(delta, rel=1e-3)
     assert abs(sim.force[0, 2]) < 1e-3 * m * G
+
+
+@pytest.mark.parametrize("twist", [0.0, 1.0, 3.0])
+def test_cdt_torque_follows_the_full_relative_spin_with_torsion_removed(twist):
+    """CDT (LIGGGHTS cdt, the rolling part of EDEM's standard torque):
+    M = -μ_r F_n R* (ω - (ω·n) n) / |ω| for a relative spin ω with a twisting part."""
+    R, delta, mu_r = 0.005, 1e-5, 0.2
+    mat = Material("m", 1e8, 0.3, 2500.0)
+    omega = np.array([[2.0, 0.0, twist], [0.0, 0.0, 0.0]])
+    sim = Simulation(
+        Particles(np.array([[0, 0, R - delta / 2], [0, 0, -R + delta / 2]]), np.full(2, R), "m",
+                  angular_velocity=omega),
+        [mat], {("m", "m"): Interaction(0.5, 0.5, mu_r)}, gravity=(0, 0, 0),
+        model=ContactModel(rolling="cdt", tangential_damping=False),
+    )  # fmt: skip
+    e_eff = mat.young_modulus / (2 * (1 - mat.poisson_ratio**2))
+    r_eff = R / 2
+    f_el = 4 / 3 * e_eff * math.sqrt(r_eff) * delta**1.5
+    expected = -mu_r * f_el * r_eff * 2.0 / math.hypot(2.0, twist)
+    assert sim.torque[0, 0] == pytest.approx(expected, rel=1e-6)
+    assert sim.torque[0, 2] == pytest.approx(0.0, abs=1e-15)
+    assert sim.torque[1, 0] == pytest.approx(-expected, rel=1e-6)

@@ -150,6 +150,8 @@ def test_calibrate_command_refuses_a_bad_campaign(tmp_path, capsys):
 def test_shipped_campaigns_load():
     from pathlib import Path
 
-    for path in (Path(__file__).resolve().parents[2] / "examples" / "campaigns").glob("*.json"):
+    for path in (Path(__file__).resolve().parents[2] / "examples" / "campaigns").glob(
+        "*.json"
+    ):
         c = load_campaign(json.loads(path.read_text()))
         assert len(run_kinds(c)) >= 2
