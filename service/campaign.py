@@ -17,7 +17,7 @@ import os
 import platform
 import zlib
 from collections.abc import Callable, Mapping
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -264,15 +264,49 @@ def _key_str(run: Run) -> str:
     return json.dumps([run.kind, sorted(run.params.items())])
 
 
+#: runs a batch of DEM jobs ``(run key, scenario config, observables)`` and calls
+#: ``done(index, outputs)`` as each finishes (in any order)
+Executor = Callable[
+    [list[tuple[str, dict[str, Any], dict[str, str]]], Callable[[int, dict], None]],
+    None,
+]
+
+
+def local_executor(workers: int) -> Executor:
+    """Run the DEM jobs of a batch in local processes (in this process for one worker)."""
+
+    def execute(jobs, done) -> None:
+        if workers == 1 or len(jobs) == 1:
+            for k, (_, cfg, obs) in enumerate(jobs):
+                done(k, _simulate_one(cfg, obs))
+            return
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            futures = {
+                pool.submit(_simulate_one, cfg, obs): k
+                for k, (_, cfg, obs) in enumerate(jobs)
+            }
+            for f in as_completed(futures):
+                done(futures[f], f.result())
+
+    return execute
+
+
 def run_campaign(
     c: Campaign,
     state_path: Path | None = None,
     progress: Callable[[dict], None] | None = None,
+    execute: Executor | None = None,
 ) -> dict[str, Any]:
-    """Run the campaign; return the calibrated-set document."""
+    """Run the campaign; return the calibrated-set document.
+
+    ``execute`` runs the DEM jobs (default: local processes, ``c.workers`` or
+    one per core); with ``state_path`` every finished run is kept there and
+    reused when the campaign runs again.
+    """
     kinds = run_kinds(c)
+    workers = c.workers or os.cpu_count() or 1
     camp = AdaptiveCampaign(c.space, kinds, [t for _, t in c.targets], c.budget, seed=c.seed,
-                            tolerance=c.tolerance, batch=max(1, c.workers or os.cpu_count() or 1))  # fmt: skip
+                            tolerance=c.tolerance, batch=max(1, workers))  # fmt: skip
     by_name = {k.name: k for k in kinds}
     cache: dict[tuple, dict] = {}
     stored: dict[str, dict] = {}
@@ -281,7 +315,7 @@ def run_campaign(
         for ks, out in stored.items():
             kind, params = json.loads(ks)
             cache[Run(kind, dict(params), "").key()] = out
-    workers = c.workers or os.cpu_count() or 1
+    execute = execute or local_executor(workers)
 
     def save(run: Run, out: dict[str, float]) -> None:
         if state_path is None:
@@ -294,32 +328,24 @@ def run_campaign(
     def evaluate(runs: list[Run]) -> list[dict[str, float]]:
         jobs = []
         for r in runs:
-            kind = by_name[r.kind]
             test = c.tests[r.kind.split("@")[0]]
             obs = {f"{test.name}:{o}": f for o, f in test.observables.items()}
-            jobs.append((scenario_for(c, kind, r.params), obs))
+            jobs.append((_key_str(r), scenario_for(c, by_name[r.kind], r.params), obs))
         if progress:
             progress(
                 {"event": "runs", "count": len(runs), "kinds": [r.kind for r in runs]}
             )
-        outs: list[dict[str, float]] = []
+        outs: list[dict[str, float] | None] = [None] * len(runs)
 
-        def done(run: Run, out: dict[str, float]) -> None:
-            outs.append(out)
-            save(run, out)  # every finished run survives an interruption
+        def done(k: int, out: dict[str, float]) -> None:
+            outs[k] = out
+            save(runs[k], out)  # every finished run survives an interruption
             if progress:
-                progress({"event": "run done", "kind": run.kind, "params": run.params,
-                          "outputs": out, "of": len(runs), "done": len(outs)})  # fmt: skip
+                progress({"event": "run done", "kind": runs[k].kind, "params": runs[k].params,
+                          "outputs": out, "of": len(runs),
+                          "done": sum(o is not None for o in outs)})  # fmt: skip
 
-        if workers == 1 or len(jobs) == 1:
-            for r, j in zip(runs, jobs, strict=True):
-                done(r, _simulate_one(*j))
-        else:
-            with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-                for r, o in zip(
-                    runs, pool.map(_simulate_one, *zip(*jobs, strict=True)), strict=True
-                ):
-                    done(r, o)
+        execute(jobs, done)
         return outs
 
     res = camp.run(

@@ -189,6 +189,13 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _worker(args: argparse.Namespace) -> int:
+    """Run a worker loop on the service database until SIGTERM/SIGINT."""
+    from service.worker import main_loop
+
+    return main_loop(args.db, lease_s=args.lease, idle_exit_s=args.idle_exit)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``millcal`` console script."""
     parser = argparse.ArgumentParser(prog="millcal", description=__doc__)
@@ -231,6 +238,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     cal.add_argument("--quiet", action="store_true")
     cal.set_defaults(func=_calibrate)
+    worker = sub.add_parser("worker", help="run jobs from the service database")
+    worker.add_argument(
+        "--db",
+        default="var/millcal.db",
+        help="sqlite database (default var/millcal.db)",
+    )
+    worker.add_argument(
+        "--lease", type=float, default=30.0, help="job lease [s], renewed by heartbeat"
+    )
+    worker.add_argument(
+        "--idle-exit", type=float, help="stop after this many idle seconds"
+    )
+    worker.set_defaults(func=_worker)
     args = parser.parse_args(argv)
     if args.command == "demo":
         if not 1 <= args.particles <= 200_000:

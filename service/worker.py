@@ -1,0 +1,246 @@
+"""Workers: claim jobs from the queue, run them, renew their leases, write results.
+
+Job kinds:
+
+- ``simulate``: one scenario run (payload ``{"scenario": {...}, "set": [...]}``);
+  the simulation's progress callback renews the lease and records progress.
+- ``campaign``: a calibration campaign (payload ``{"campaign": {...},
+  "campaign_id": n}``). Its DEM runs become child ``simulate`` jobs with
+  idempotency keys derived from the campaign and the run, so a campaign that
+  is restarted (its worker died, the server was restarted) finds the runs
+  already done and goes on. While it waits for its children the campaign's
+  worker runs queued children itself, so one worker is enough. The calibrated
+  set is stored in ``parameter_sets``.
+
+Bad input (a :class:`~dem_core.ConfigError`) fails a job at once; any other
+exception is a crash and the job is retried with back-off. A job whose lease
+is lost is left alone: another worker owns it now.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import time
+import traceback
+import uuid
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from dem_core import ConfigError
+from surrogate.space import SpaceError
+
+from .queue import FINAL, Job, JobQueue
+from .store import Transaction, dumps, now
+
+
+class PermanentError(Exception):
+    """A job failure that a retry cannot mend (e.g. a child run failed for good)."""
+
+
+class JobStopped(Exception):  # noqa: N818  (a stop signal, not an error)
+    """Raised inside a running job when it must stop (``reason``: "cancel" or "lost")."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class Worker:
+    """One worker loop on a database file."""
+
+    def __init__(
+        self, db: str | Path, worker_id: str | None = None, kinds: tuple[str, ...] | None = None,
+        lease_s: float = 30.0, poll_s: float = 0.5, heartbeat_s: float = 2.0,
+    ) -> None:  # fmt: skip
+        self.queue = JobQueue(db)
+        self.id = (
+            worker_id or f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
+        )
+        self.kinds = kinds
+        self.lease_s = lease_s
+        self.poll_s = poll_s
+        self.heartbeat_s = heartbeat_s
+        self.stopping = False
+
+    # ------------------------------------------------------------ loop
+    def run(self, max_jobs: int | None = None, idle_exit_s: float | None = None) -> int:
+        """Claim and run jobs until stopped; returns the number of jobs run."""
+        done = 0
+        idle_since = time.monotonic()
+        self.queue.worker_heartbeat(self.id, "idle")
+        while not self.stopping:
+            if self.run_one():
+                done += 1
+                idle_since = time.monotonic()
+                if max_jobs is not None and done >= max_jobs:
+                    break
+                continue
+            self.queue.worker_heartbeat(self.id, "idle")
+            if idle_exit_s is not None and time.monotonic() - idle_since > idle_exit_s:
+                break
+            time.sleep(self.poll_s)
+        self.queue.worker_heartbeat(self.id, "stopped")
+        return done
+
+    def run_one(self, parent_id: int | None = None) -> bool:
+        """Claim one job (of ``parent_id``'s children if given) and run it."""
+        job = self.queue.claim(self.id, self.kinds if parent_id is None else None,
+                               self.lease_s, parent_id=parent_id)  # fmt: skip
+        if job is None:
+            return False
+        self.execute(job)
+        return True
+
+    def execute(self, job: Job) -> None:
+        token = job.lease_token
+        self.queue.worker_heartbeat(self.id, "busy", job.id)
+        beat = Heartbeat(self.queue, job.id, token, self.lease_s, self.heartbeat_s)
+        try:
+            handler = HANDLERS.get(job.kind)
+            if handler is None:
+                raise ConfigError(
+                    f"unknown job kind {job.kind!r}; kinds are {sorted(HANDLERS)}"
+                )
+            result = handler(self, job, beat)
+        except JobStopped as stop:
+            if stop.reason == "cancel":
+                self.queue.mark_cancelled(job.id, token)
+            return
+        except (ConfigError, SpaceError) as exc:
+            self.queue.fail(job.id, token, f"invalid input: {exc}", retry=False)
+            return
+        except PermanentError as exc:
+            self.queue.fail(job.id, token, str(exc), retry=False)
+            return
+        except Exception as exc:  # a crash: retried with back-off
+            detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+            self.queue.fail(job.id, token, f"crashed: {detail}", retry=True)
+            return
+        finally:
+            self.queue.worker_heartbeat(self.id, "idle")
+        self.queue.complete(job.id, token, result)
+
+
+class Heartbeat:
+    """Renews a job's lease at most every ``every_s`` and stops the job when asked."""
+
+    def __init__(
+        self, queue: JobQueue, job_id: int, token: str, lease_s: float, every_s: float
+    ) -> None:
+        self.queue, self.job_id, self.token = queue, job_id, token
+        self.lease_s, self.every_s = lease_s, every_s
+        self.last = 0.0
+
+    def __call__(
+        self, progress: float | None = None, info: Any = None, force: bool = False
+    ) -> None:
+        t = time.monotonic()
+        if not force and t - self.last < self.every_s:
+            return
+        self.last = t
+        state = self.queue.heartbeat(
+            self.job_id, self.token, progress, info, self.lease_s
+        )
+        if state != "ok":
+            raise JobStopped(state)
+
+
+# ---------------------------------------------------------------- handlers
+def run_simulate(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
+    """One scenario run; progress renews the lease."""
+    from dem_core.scenarios import load_config, run_scenario, to_dict
+
+    payload = job.payload
+    config = load_config(payload["scenario"], payload.get("set", []))
+
+    def progress(info: dict) -> None:
+        frac = info["t"] / info["t_end"] if info.get("t_end") else None
+        beat(frac, info)
+
+    result = run_scenario(config, progress=progress)
+    return to_dict(result)
+
+
+def run_campaign_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
+    """A calibration campaign whose DEM runs are child jobs of this one."""
+    from .campaign import load_campaign, run_campaign
+
+    campaign = load_campaign(job.payload["campaign"])
+    queue = worker.queue
+    totals = {"runs": 0}
+
+    def execute(jobs, done) -> None:
+        ids = []
+        for key, cfg, obs in jobs:
+            child, _ = queue.submit(
+                "simulate", {"scenario": cfg, "observables": obs},
+                idempotency_key=f"campaign-job-{job.id}:{key}", parent_id=job.id,
+            )  # fmt: skip
+            ids.append(child.id)
+        pending = dict(enumerate(ids))
+        while pending:
+            beat(None, {"phase": "campaign", "runs_done": totals["runs"]})
+            for k, cid in list(pending.items()):
+                child = queue.get(cid)
+                if child.state in FINAL:
+                    if child.state != "succeeded":
+                        raise PermanentError(
+                            f"DEM run (job {cid}) {child.state}: {child.error}"
+                        )
+                    obs = jobs[k][2]
+                    done(k, {name: float(child.result[f]) for name, f in obs.items()})
+                    totals["runs"] += 1
+                    del pending[k]
+            if pending and not worker.run_one(parent_id=job.id):
+                time.sleep(worker.poll_s)
+
+    def progress(info: dict) -> None:
+        if info.get("event") == "iteration":
+            beat(
+                min(0.99, info["runs"] / campaign.budget),
+                {"phase": "campaign", **info},
+                force=True,
+            )
+
+    doc = run_campaign(campaign, progress=progress, execute=execute)
+    campaign_id = job.payload.get("campaign_id")
+    store_parameter_set(queue, campaign.name, campaign_id, doc)
+    return doc
+
+
+def store_parameter_set(
+    queue: JobQueue, name: str, campaign_id: int | None, doc: dict
+) -> int:
+    """Save a calibrated set as the next version of ``name``; returns its id."""
+    with Transaction(queue.con):
+        row = queue.con.execute(
+            "SELECT COALESCE(MAX(version), 0) AS v FROM parameter_sets WHERE name = ?",
+            (name,),
+        ).fetchone()
+        cur = queue.con.execute(
+            "INSERT INTO parameter_sets (name, version, campaign_id, body, created) VALUES (?, ?, ?, ?, ?)",
+            (name, row["v"] + 1, campaign_id, dumps(doc), now()),
+        )
+    return int(cur.lastrowid)
+
+
+HANDLERS: dict[str, Callable[[Worker, Job, Heartbeat], Any]] = {
+    "simulate": run_simulate,
+    "campaign": run_campaign_job,
+}
+
+
+def main_loop(db: str, lease_s: float = 30.0, idle_exit_s: float | None = None) -> int:
+    """Entry point of ``millcal worker``: run until SIGTERM/SIGINT."""
+    w = Worker(db, lease_s=lease_s)
+
+    def stop(*_):
+        w.stopping = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    w.run(idle_exit_s=idle_exit_s)
+    return 0
