@@ -119,7 +119,9 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     wsx = wx - wn * nx
     wsy = wy - wn * ny
     wsz = wz - wn * nz
-    ws = math.sqrt(wx * wx + wy * wy + wz * wz)  # CDT: directed by the full relative spin
+    ws = math.sqrt(
+        wx * wx + wy * wy + wz * wz
+    )  # CDT: directed by the full relative spin
     mx = 0.0
     my = 0.0
     mz = 0.0

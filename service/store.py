@@ -10,6 +10,7 @@ processes and the API can share the file.
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 import time
 from pathlib import Path
@@ -106,7 +107,21 @@ def now() -> float:
 
 
 def dumps(obj: Any) -> str:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_default)
+    """Strict JSON text; NaN and infinities (no JSON value) are stored as null."""
+    return json.dumps(
+        finite_json(obj), separators=(",", ":"), allow_nan=False, default=_default
+    )
+
+
+def finite_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None (recursively)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    return obj
 
 
 def _default(o):

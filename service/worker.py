@@ -62,7 +62,7 @@ class Worker:
         self.kinds = kinds
         self.lease_s = lease_s
         self.poll_s = poll_s
-        self.heartbeat_s = heartbeat_s
+        self.heartbeat_s = min(heartbeat_s, lease_s / 3.0)
         self.stopping = False
 
     # ------------------------------------------------------------ loop

@@ -1,0 +1,128 @@
+"""The durable job queue: claims, leases, guarded transitions, retries, idempotency."""
+
+import threading
+import time
+
+import pytest
+
+from service.queue import IdempotencyConflictError, JobQueue
+from service.worker import Worker
+
+
+@pytest.fixture
+def db(tmp_path):
+    return tmp_path / "q.db"
+
+
+def test_every_job_is_claimed_exactly_once_by_concurrent_workers(db):
+    q = JobQueue(db)
+    ids = {q.submit("noop", {"k": k})[0].id for k in range(60)}
+    claimed: list[int] = []
+    lock = threading.Lock()
+
+    def grab(name):
+        mine = JobQueue(db)
+        while (job := mine.claim(name)) is not None:
+            with lock:
+                claimed.append(job.id)
+
+    threads = [threading.Thread(target=grab, args=(f"w{k}",)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(claimed) == sorted(ids)
+
+
+def test_an_expired_lease_requeues_and_the_old_owner_cannot_write(db):
+    q = JobQueue(db, backoff_base=0.0)
+    job, _ = q.submit("noop", {})
+    first = q.claim("a", lease_s=0.05)
+    time.sleep(0.1)
+    second = q.claim("b", lease_s=30)
+    assert second.id == job.id
+    assert second.attempts == 2
+    assert q.heartbeat(job.id, first.lease_token) == "lost"
+    assert not q.complete(job.id, first.lease_token, {"x": 1})
+    assert q.complete(job.id, second.lease_token, {"x": 2})
+    assert q.get(job.id).result == {"x": 2}
+    kinds = [e["kind"] for e in q.events(job.id)]
+    assert kinds == [
+        "queued",
+        "claimed",
+        "lease expired, re-queued",
+        "claimed",
+        "succeeded",
+    ]
+
+
+def test_a_job_that_keeps_losing_its_lease_fails_after_max_attempts(db):
+    q = JobQueue(db, backoff_base=0.0)
+    job, _ = q.submit("noop", {}, max_attempts=2)
+    for _ in range(2):
+        assert q.claim("a", lease_s=0.01) is not None
+        time.sleep(0.03)
+    q.requeue_expired()
+    assert q.get(job.id).state == "failed"
+    assert "lease expired 2 times" in q.get(job.id).error
+
+
+def test_crashes_are_retried_with_backoff_but_bad_input_is_not(db):
+    q = JobQueue(db, backoff_base=0.0)
+    crash, _ = q.submit("noop", {})
+    j = q.claim("a")
+    assert q.fail(crash.id, j.lease_token, "boom", retry=True) == "queued"
+    j = q.claim("a")
+    assert j.attempts == 2
+    assert q.fail(crash.id, j.lease_token, "invalid", retry=False) == "failed"
+    slow = JobQueue(db, backoff_base=30.0)
+    other, _ = slow.submit("noop", {})
+    j = slow.claim("a")
+    slow.fail(other.id, j.lease_token, "boom", retry=True)
+    assert slow.claim("a") is None  # still backing off
+
+
+def test_idempotency_keys_return_the_same_job_and_refuse_another_request(db):
+    q = JobQueue(db)
+    a, created_a = q.submit("simulate", {"x": 1}, idempotency_key="k1")
+    b, created_b = q.submit("simulate", {"x": 1}, idempotency_key="k1")
+    assert (a.id, created_a, created_b) == (b.id, True, False)
+    with pytest.raises(IdempotencyConflictError):
+        q.submit("simulate", {"x": 2}, idempotency_key="k1")
+
+
+def test_cancel_a_queued_job_and_ask_a_running_one_to_stop(db):
+    q = JobQueue(db)
+    queued, _ = q.submit("noop", {})
+    running, _ = q.submit("noop", {})
+    assert q.cancel(queued.id).state == "cancelled"
+    j = q.claim("a")
+    assert j.id == running.id
+    q.cancel(running.id)
+    assert q.heartbeat(running.id, j.lease_token) == "cancel"
+    assert q.mark_cancelled(running.id, j.lease_token)
+    assert q.get(running.id).state == "cancelled"
+
+
+SMALL_MILL = {
+    "scenario": "planetary_mill",
+    "warmup_revolutions": 0.1,
+    "measure_revolutions": 0.2,
+}
+
+
+def test_worker_runs_a_simulation_job_and_rejects_bad_input_without_retry(db):
+    q = JobQueue(db)
+    good, _ = q.submit("simulate", {"scenario": SMALL_MILL})
+    bad, _ = q.submit("simulate", {"scenario": {**SMALL_MILL, "disk_rpm": -5}})
+    Worker(db).run(max_jobs=2)
+    g, b = q.get(good.id), q.get(bad.id)
+    assert g.state == "succeeded"
+    assert g.result["power_w"] > 0
+    assert g.progress == 1.0
+    assert b.state == "failed"
+    assert b.attempts == 1
+    assert "`disk_rpm` must be in (0, 1500]" in b.error
+    m = q.metrics()
+    assert m["jobs"]["succeeded"] == 1
+    assert m["workers"][0]["state"] == "stopped"
