@@ -196,6 +196,17 @@ def _worker(args: argparse.Namespace) -> int:
     return main_loop(args.db, lease_s=args.lease, idle_exit_s=args.idle_exit)
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import os
+
+    from service.server import serve
+
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    return serve(
+        args.db, args.host, args.port, workers, reference=not args.no_reference
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``millcal`` console script."""
     parser = argparse.ArgumentParser(prog="millcal", description=__doc__)
@@ -251,6 +262,23 @@ def main(argv: list[str] | None = None) -> int:
         "--idle-exit", type=float, help="stop after this many idle seconds"
     )
     worker.set_defaults(func=_worker)
+    serve = sub.add_parser("serve", help="run the API, the dashboard and local workers")
+    serve.add_argument(
+        "--db",
+        default="var/millcal.db",
+        help="sqlite database (default var/millcal.db)",
+    )
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument(
+        "--workers", type=int, help="local worker processes (default: one per core)"
+    )
+    serve.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="do not queue the reference campaign",
+    )
+    serve.set_defaults(func=_serve)
     args = parser.parse_args(argv)
     if args.command == "demo":
         if not 1 <= args.particles <= 200_000:
