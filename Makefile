@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/millcal simulate drum_aor
+	$(BIN)/millcal serve
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -6,8 +6,6 @@ answers carry ``items`` and ``total``). Bad input gets a 4xx naming the field;
 request bodies are limited in size; CORS is closed (no cross-origin headers).
 """
 
-from __future__ import annotations
-
 import secrets
 from pathlib import Path
 from typing import Annotated, Any, Literal

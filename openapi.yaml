@@ -1,0 +1,1090 @@
+openapi: 3.1.0
+info:
+  title: millcal
+  description: 'Calibration of DEM parameters: simulations, campaigns, calibrated sets.'
+  version: 0.1.0
+paths:
+  /api/v1/health:
+    get:
+      tags:
+      - service
+      summary: Health
+      operationId: health_api_v1_health_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                additionalProperties: true
+                type: object
+                title: Response Health Api V1 Health Get
+  /api/v1/metrics:
+    get:
+      tags:
+      - service
+      summary: Metrics
+      operationId: metrics_api_v1_metrics_get
+      parameters:
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Metrics Api V1 Metrics Get
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/jobs:
+    post:
+      tags:
+      - jobs
+      summary: Submit Job
+      operationId: submit_job_api_v1_jobs_post
+      parameters:
+      - name: idempotency-key
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 200
+          - type: 'null'
+          title: Idempotency-Key
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/SimulateRequest'
+      responses:
+        '201':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Created'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+    get:
+      tags:
+      - jobs
+      summary: List Jobs
+      operationId: list_jobs_api_v1_jobs_get
+      parameters:
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          description: page size
+          default: 50
+          title: Limit
+        description: page size
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000000000
+          minimum: 0
+          description: items to skip
+          default: 0
+          title: Offset
+        description: items to skip
+      - name: state
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - enum:
+            - queued
+            - running
+            - succeeded
+            - failed
+            - cancelled
+            type: string
+          - type: 'null'
+          title: State
+      - name: kind
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - enum:
+            - simulate
+            - campaign
+            type: string
+          - type: 'null'
+          title: Kind
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Page'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/jobs/{job_id}:
+    get:
+      tags:
+      - jobs
+      summary: Get Job
+      operationId: get_job_api_v1_jobs__job_id__get
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Job Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobOut'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/jobs/{job_id}/events:
+    get:
+      tags:
+      - jobs
+      summary: Job Events
+      operationId: job_events_api_v1_jobs__job_id__events_get
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Job Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  type: object
+                  additionalProperties: true
+                title: Response Job Events Api V1 Jobs  Job Id  Events Get
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/jobs/{job_id}/result:
+    get:
+      tags:
+      - jobs
+      summary: Job Result
+      operationId: job_result_api_v1_jobs__job_id__result_get
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Job Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Job Result Api V1 Jobs  Job Id  Result Get
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/jobs/{job_id}/cancel:
+    post:
+      tags:
+      - jobs
+      summary: Cancel Job
+      operationId: cancel_job_api_v1_jobs__job_id__cancel_post
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Job Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobOut'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/campaigns:
+    post:
+      tags:
+      - campaigns
+      summary: Create Campaign
+      operationId: create_campaign_api_v1_campaigns_post
+      parameters:
+      - name: idempotency-key
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 200
+          - type: 'null'
+          title: Idempotency-Key
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: true
+              title: Body
+      responses:
+        '201':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Created'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+    get:
+      tags:
+      - campaigns
+      summary: List Campaigns
+      operationId: list_campaigns_api_v1_campaigns_get
+      parameters:
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          description: page size
+          default: 50
+          title: Limit
+        description: page size
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000000000
+          minimum: 0
+          description: items to skip
+          default: 0
+          title: Offset
+        description: items to skip
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Page'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/campaigns/{campaign_id}:
+    get:
+      tags:
+      - campaigns
+      summary: Get Campaign
+      operationId: get_campaign_api_v1_campaigns__campaign_id__get
+      parameters:
+      - name: campaign_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Campaign Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Get Campaign Api V1 Campaigns  Campaign Id  Get
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/campaigns/{campaign_id}/cancel:
+    post:
+      tags:
+      - campaigns
+      summary: Cancel Campaign
+      operationId: cancel_campaign_api_v1_campaigns__campaign_id__cancel_post
+      parameters:
+      - name: campaign_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Campaign Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Cancel Campaign Api V1 Campaigns  Campaign Id  Cancel Post
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/parameter-sets:
+    get:
+      tags:
+      - parameter-sets
+      summary: List Sets
+      operationId: list_sets_api_v1_parameter_sets_get
+      parameters:
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          description: page size
+          default: 50
+          title: Limit
+        description: page size
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000000000
+          minimum: 0
+          description: items to skip
+          default: 0
+          title: Offset
+        description: items to skip
+      - name: name
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 200
+          - type: 'null'
+          title: Name
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Page'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/parameter-sets/{set_id}:
+    get:
+      tags:
+      - parameter-sets
+      summary: Get Set
+      operationId: get_set_api_v1_parameter_sets__set_id__get
+      parameters:
+      - name: set_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Set Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Get Set Api V1 Parameter Sets  Set Id  Get
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/parameter-sets/{set_id}/export:
+    get:
+      tags:
+      - parameter-sets
+      summary: Export Set
+      operationId: export_set_api_v1_parameter_sets__set_id__export_get
+      parameters:
+      - name: set_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Set Id
+      - name: format
+        in: query
+        required: false
+        schema:
+          enum:
+          - json
+          - liggghts
+          type: string
+          default: json
+          title: Format
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            text/plain:
+              schema:
+                type: string
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/recordings:
+    post:
+      tags:
+      - recordings
+      summary: Upload Recording
+      operationId: upload_recording_api_v1_recordings_post
+      parameters:
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Recording'
+      responses:
+        '201':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Created'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+    get:
+      tags:
+      - recordings
+      summary: List Recordings
+      operationId: list_recordings_api_v1_recordings_get
+      parameters:
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          description: page size
+          default: 50
+          title: Limit
+        description: page size
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000000000
+          minimum: 0
+          description: items to skip
+          default: 0
+          title: Offset
+        description: items to skip
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Page'
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+  /api/v1/recordings/{recording_id}:
+    get:
+      tags:
+      - recordings
+      summary: Get Recording
+      operationId: get_recording_api_v1_recordings__recording_id__get
+      parameters:
+      - name: recording_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          title: Recording Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Get Recording Api V1 Recordings  Recording Id  Get
+        '422':
+          description: Validation Error
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HTTPValidationError'
+components:
+  schemas:
+    BaselineParameter:
+      properties:
+        name:
+          type: string
+          maxLength: 100
+          minLength: 1
+          title: Name
+        fields:
+          items:
+            type: string
+          type: array
+          minItems: 1
+          title: Fields
+          description: scenario fields the parameter sets
+        lower:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Lower
+        upper:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Upper
+        value:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Value
+        scale:
+          type: string
+          enum:
+          - linear
+          - log
+          title: Scale
+          default: linear
+      additionalProperties: false
+      type: object
+      required:
+      - name
+      - fields
+      title: BaselineParameter
+      description: A parameter to calibrate (``lower`` and ``upper``) or a fixed one (``value``).
+    Created:
+      properties:
+        id:
+          type: integer
+          title: Id
+        created:
+          type: boolean
+          title: Created
+      type: object
+      required:
+      - id
+      - created
+      title: Created
+    Experiment:
+      properties:
+        id:
+          type: string
+          maxLength: 100
+          minLength: 1
+          title: Id
+        kind:
+          type: string
+          enum:
+          - drum_aor
+          - bulk_density
+          - mill_power
+          - mill_power_series
+          title: Kind
+        setup:
+          additionalProperties: true
+          type: object
+          title: Setup
+        points:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/Point'
+            type: array
+          - type: 'null'
+          title: Points
+        series:
+          anyOf:
+          - $ref: '#/components/schemas/Series'
+          - type: 'null'
+      additionalProperties: false
+      type: object
+      required:
+      - id
+      - kind
+      title: Experiment
+    HTTPValidationError:
+      properties:
+        detail:
+          items:
+            $ref: '#/components/schemas/ValidationError'
+          type: array
+          title: Detail
+      type: object
+      title: HTTPValidationError
+    JobOut:
+      properties:
+        id:
+          type: integer
+          title: Id
+        kind:
+          type: string
+          title: Kind
+        state:
+          type: string
+          title: State
+        attempts:
+          type: integer
+          title: Attempts
+        max_attempts:
+          type: integer
+          title: Max Attempts
+        progress:
+          type: number
+          title: Progress
+        simulated_time:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Simulated Time
+        eta_s:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Eta S
+        phase:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Phase
+        parent_id:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Parent Id
+        idempotency_key:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Idempotency Key
+        cancel_requested:
+          type: boolean
+          title: Cancel Requested
+        error:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Error
+        worker:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Worker
+        created:
+          type: number
+          title: Created
+        started:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Started
+        finished:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Finished
+      type: object
+      required:
+      - id
+      - kind
+      - state
+      - attempts
+      - max_attempts
+      - progress
+      - cancel_requested
+      - created
+      title: JobOut
+    Page:
+      properties:
+        items:
+          items:
+            additionalProperties: true
+            type: object
+          type: array
+          title: Items
+        total:
+          type: integer
+          title: Total
+        limit:
+          type: integer
+          title: Limit
+        offset:
+          type: integer
+          title: Offset
+      type: object
+      required:
+      - items
+      - total
+      - limit
+      - offset
+      title: Page
+    Point:
+      properties:
+        conditions:
+          additionalProperties:
+            type: number
+          type: object
+          title: Conditions
+        value:
+          type: number
+          title: Value
+        sigma:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Sigma
+      additionalProperties: false
+      type: object
+      required:
+      - value
+      - sigma
+      title: Point
+    Recording:
+      properties:
+        schema:
+          type: string
+          const: millcal.recordings/1
+          title: Schema
+        name:
+          type: string
+          maxLength: 200
+          minLength: 1
+          title: Name
+        materials:
+          additionalProperties:
+            additionalProperties: true
+            type: object
+          type: object
+          title: Materials
+        particle:
+          additionalProperties: true
+          type: object
+          title: Particle
+        parameters:
+          items:
+            $ref: '#/components/schemas/BaselineParameter'
+          type: array
+          title: Parameters
+        experiments:
+          items:
+            $ref: '#/components/schemas/Experiment'
+          type: array
+          maxItems: 1000
+          minItems: 1
+          title: Experiments
+      additionalProperties: false
+      type: object
+      required:
+      - schema
+      - name
+      - experiments
+      title: Recording
+      description: A ``millcal.recordings/1`` document.
+    Series:
+      properties:
+        t:
+          items:
+            type: number
+          type: array
+          maxItems: 100000
+          minItems: 2
+          title: T
+        value:
+          items:
+            type: number
+          type: array
+          maxItems: 100000
+          minItems: 2
+          title: Value
+        sigma:
+          anyOf:
+          - type: number
+          - items:
+              type: number
+            type: array
+          title: Sigma
+        conditions:
+          additionalProperties:
+            type: number
+          type: object
+          title: Conditions
+      additionalProperties: false
+      type: object
+      required:
+      - t
+      - value
+      - sigma
+      title: Series
+    SimulateRequest:
+      properties:
+        kind:
+          type: string
+          const: simulate
+          title: Kind
+          default: simulate
+        scenario:
+          additionalProperties: true
+          type: object
+          title: Scenario
+          description: a scenario config (see `millcal simulate`)
+        set:
+          items:
+            type: string
+          type: array
+          maxItems: 100
+          title: Set
+          description: NAME=VALUE overrides
+      additionalProperties: false
+      type: object
+      required:
+      - scenario
+      title: SimulateRequest
+      description: 'A single simulation: a scenario config and dotted-name overrides.'
+    ValidationError:
+      properties:
+        loc:
+          items:
+            anyOf:
+            - type: string
+            - type: integer
+          type: array
+          title: Location
+        msg:
+          type: string
+          title: Message
+        type:
+          type: string
+          title: Error Type
+        input:
+          title: Input
+        ctx:
+          type: object
+          title: Context
+      type: object
+      required:
+      - loc
+      - msg
+      - type
+      title: ValidationError
