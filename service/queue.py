@@ -320,6 +320,21 @@ class JobQueue:
             self._event(job_id, "failed", {"error": error})
             return "failed"
 
+    def release(self, job_id: int, token: str) -> bool:
+        """Give a running job back to the queue (its worker is shutting down);
+        the attempt does not count."""
+        t = now()
+        with Transaction(self.con):
+            cur = self.con.execute(
+                "UPDATE jobs SET state = 'queued', attempts = MAX(attempts - 1, 0), lease_owner = NULL,"
+                " lease_token = NULL, lease_expires = NULL, updated = ? "
+                "WHERE id = ? AND lease_token = ? AND state = 'running'",
+                (t, job_id, token),
+            )
+            if cur.rowcount:
+                self._event(job_id, "released (worker stopping)")
+        return cur.rowcount == 1
+
     def mark_cancelled(self, job_id: int, token: str) -> bool:
         """A running job stopped on request."""
         t = now()

@@ -41,7 +41,8 @@ class PermanentError(Exception):
 
 
 class JobStopped(Exception):  # noqa: N818  (a stop signal, not an error)
-    """Raised inside a running job when it must stop (``reason``: "cancel" or "lost")."""
+    """Raised inside a running job when it must stop (``reason``: "cancel", "lost", or
+    "shutdown" when the worker was asked to stop: the job goes back to the queue)."""
 
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
@@ -97,7 +98,9 @@ class Worker:
     def execute(self, job: Job) -> None:
         token = job.lease_token
         self.queue.worker_heartbeat(self.id, "busy", job.id)
-        beat = Heartbeat(self.queue, job.id, token, self.lease_s, self.heartbeat_s)
+        beat = Heartbeat(
+            self.queue, job.id, token, self.lease_s, self.heartbeat_s, self
+        )
         try:
             handler = HANDLERS.get(job.kind)
             if handler is None:
@@ -108,6 +111,8 @@ class Worker:
         except JobStopped as stop:
             if stop.reason == "cancel":
                 self.queue.mark_cancelled(job.id, token)
+            elif stop.reason == "shutdown":
+                self.queue.release(job.id, token)
             return
         except (ConfigError, SpaceError) as exc:
             self.queue.fail(job.id, token, f"invalid input: {exc}", retry=False)
@@ -128,10 +133,12 @@ class Heartbeat:
     """Renews a job's lease at most every ``every_s`` and stops the job when asked."""
 
     def __init__(
-        self, queue: JobQueue, job_id: int, token: str, lease_s: float, every_s: float
-    ) -> None:
+        self, queue: JobQueue, job_id: int, token: str, lease_s: float, every_s: float,
+        worker: Worker | None = None,
+    ) -> None:  # fmt: skip
         self.queue, self.job_id, self.token = queue, job_id, token
         self.lease_s, self.every_s = lease_s, every_s
+        self.worker = worker
         self.last = 0.0
 
     def __call__(
@@ -141,9 +148,13 @@ class Heartbeat:
         if not force and t - self.last < self.every_s:
             return
         self.last = t
+        if self.worker is not None and self.worker.stopping:
+            raise JobStopped("shutdown")
         state = self.queue.heartbeat(
             self.job_id, self.token, progress, info, self.lease_s
         )
+        if self.worker is not None:
+            self.queue.worker_heartbeat(self.worker.id, "busy", self.job_id)
         if state != "ok":
             raise JobStopped(state)
 

@@ -120,3 +120,25 @@ def test_a_campaign_survives_a_killed_worker_and_reruns_nothing(tmp_path):
     assert (
         json.loads(rows[0]["body"])["parameters"]["particle_density"]["value"] > 3000.0
     )
+
+
+def test_a_worker_asked_to_stop_gives_its_job_back_at_once(tmp_path):
+    db = tmp_path / "s.db"
+    q = JobQueue(db)
+    job, _ = q.submit("simulate", {"scenario": LONG_MILL})
+    a = start_worker(db)
+    try:
+        wait_for(
+            lambda: (j := q.get(job.id)).state == "running" and j.progress > 0.02,
+            120,
+            "progress",
+        )
+        a.send_signal(signal.SIGTERM)
+        assert a.wait(15) == 0
+    finally:
+        if a.poll() is None:
+            a.kill()
+    j = q.get(job.id)
+    assert j.state == "queued"
+    assert j.attempts == 0
+    assert "released (worker stopping)" in [e["kind"] for e in q.events(job.id)]
