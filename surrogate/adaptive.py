@@ -10,8 +10,9 @@ outputs, so an interrupted campaign resumes by replaying: runs already done
 Budget accounting (every DEM run counts): an initial Latin hypercube of
 parameter sets run in every kind; infill batches of parameter sets where the
 posterior has mass and the surrogate is least sure relative to the measurement
-σ (``max_t s_t(θ) / σ_t`` over posterior samples); a stop when the posterior
-stops moving and the surrogate is sure at the best set; and verification runs
+σ (``max_t s_t(θ) / σ_t`` over posterior samples); a stop when the surrogate is
+sure over the posterior (90 % of the samples under ``sure_ratio``), or when the
+posterior stops moving and the surrogate is sure at the best set; and verification runs
 at the best set in every kind. The best set passes when every verification
 run lies within ``tolerance`` × σ of its target. A failed verification adds
 its runs to the data and the loop goes on while the budget lasts.
@@ -257,13 +258,26 @@ class AdaptiveCampaign:
             )
             prev_mean = mean_u
             ratio = max(p["surrogate_std"] / p["sigma"] for p in cal.predictions)
+            # the surrogate's doubt where the posterior lives, relative to σ
+            score = np.zeros(len(cal.samples_unit))
+            for tg in self.targets:
+                _, s = sur.predict(tg, cal.samples_unit)
+                score = np.maximum(score, s / tg.sigma)
+            doubt = float(np.quantile(score, 0.9))
             history.append({"iteration": iteration, "runs": len(self.runs), "best": cal.best,
-                            "moved": moved, "max_std_over_sigma": ratio, "chi2": cal.chi2})  # fmt: skip
+                            "moved": moved, "max_std_over_sigma": ratio,
+                            "posterior_doubt": doubt, "chi2": cal.chi2})  # fmt: skip
             if progress:
                 progress(history[-1])
             left = self.budget - len(self.runs)
-            settled = moved < self.move_tol and ratio < self.sure_ratio
-            if settled or left < 2 * K:
+            # settled: the surrogate is sure over the posterior (a ridge may keep the
+            # posterior mean moving), or the posterior stopped moving and it is sure at the best
+            settled = doubt < self.sure_ratio or (
+                moved < self.move_tol and ratio < self.sure_ratio
+            )
+            # verify once another infill batch would leave no room for a second
+            # verification after a miss
+            if settled or left < 2 * K + self.batch * K:
                 # verify at the best set
                 if left < K:
                     stopped = "budget"
@@ -279,10 +293,6 @@ class AdaptiveCampaign:
                     break
                 continue  # the failed verification runs are now data
             n_sets = max(1, min(self.batch, (left - K) // K))
-            score = np.zeros(len(cal.samples_unit))
-            for tg in self.targets:
-                _, s = sur.predict(tg, cal.samples_unit)
-                score = np.maximum(score, s / tg.sigma)
             done = np.array(
                 [
                     [q.to_unit(r.params[q.name]) for q in self.space.parameters]

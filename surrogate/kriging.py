@@ -1,9 +1,12 @@
 """Kriging (Gaussian-process) surrogates with leave-one-out diagnostics.
 
 One model per observable: scikit-learn's GaussianProcessRegressor with an
-anisotropic Matérn 5/2 kernel times a constant, plus a white-noise term that
-absorbs the seed-to-seed scatter of DEM runs; outputs are normalised and the
-hyperparameters are fitted by maximum likelihood with restarts.
+anisotropic Matérn 5/2 kernel times a constant, plus a linear (dot-product)
+term so that a trend across the box costs the Matérn part nothing (DEM
+observables are often close to linear in their parameters), plus a
+white-noise term that absorbs the seed-to-seed scatter of DEM runs; outputs
+are normalised and the hyperparameters are fitted by maximum likelihood with
+restarts.
 
 Every fit carries its leave-one-out (LOO) diagnostics, computed in closed form
 for the fitted hyperparameters (Dubrule 1983): the LOO prediction error of
@@ -23,7 +26,12 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+from sklearn.gaussian_process.kernels import (
+    ConstantKernel,
+    DotProduct,
+    Matern,
+    WhiteKernel,
+)
 
 
 @dataclass(frozen=True)
@@ -61,8 +69,10 @@ class KrigingModel:
         nu: float = 2.5,
         q2_min: float = 0.8,
         name: str = "observable",
+        trend: bool = True,
     ) -> None:
         self.noise = noise
+        self.trend = trend
         self.restarts = restarts
         self.seed = seed
         self.nu = nu
@@ -89,6 +99,10 @@ class KrigingModel:
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
             length_scale=np.full(d, 0.5), length_scale_bounds=(1e-2, 1e2), nu=self.nu
         )
+        if self.trend:
+            kernel = kernel + ConstantKernel(0.1, (1e-5, 1e2)) * DotProduct(
+                1.0, (1e-3, 1e2)
+            )
         if self.noise:
             kernel = kernel + WhiteKernel(1e-2, (1e-8, 1.0))
         self.gp = GaussianProcessRegressor(
@@ -152,7 +166,8 @@ class KrigingModel:
                 "exceed 2.5: the model's uncertainty is overconfident"
             )
         base = self.gp.kernel_.k1 if self.noise else self.gp.kernel_
-        ls = np.atleast_1d(base.k2.length_scale).astype(float)
+        matern = base.k1.k2 if self.trend else base.k2
+        ls = np.atleast_1d(matern.length_scale).astype(float)
         return FitQuality(
             q2=q2, rmse_loo=float(np.sqrt(np.mean(err**2))), standardized_residuals=z,
             noise_std=float(np.sqrt(self.noise_variance())), length_scales=ls,

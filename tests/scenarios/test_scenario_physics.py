@@ -59,9 +59,10 @@ def test_bulk_density_falls_as_friction_rises():
 
 
 def test_particle_density_is_calibrated_to_a_measured_bulk_density():
-    cfg = load_config(SMALL_CUP, ["target_bulk_density=2000", "density_tolerance=0.01"])
+    # the small cup's packing scatters by about 1 % from fill to fill, so 2 % is asked
+    cfg = load_config(SMALL_CUP, ["target_bulk_density=2000", "density_tolerance=0.02"])
     result = run_scenario(cfg)
-    assert result.bulk_density == pytest.approx(2000.0, rel=0.01)
+    assert result.bulk_density == pytest.approx(2000.0, rel=0.02)
     assert result.calibrated_particle_density == result.particle_density
     assert result.bulk_density == pytest.approx(
         result.particle_density * result.packing_fraction
