@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 
@@ -181,7 +182,14 @@ def _calibrate(args: argparse.Namespace) -> int:
             sys.stderr.write(json.dumps({"progress": info}, default=str) + "\n")
             sys.stderr.flush()
 
-    result = run_campaign(campaign, state_path=state, progress=progress)
+    from service.executors import make_executor
+
+    execute = make_executor(
+        args.executor, campaign.workers or os.cpu_count() or 1, args.scheduler
+    )
+    result = run_campaign(
+        campaign, state_path=state, progress=progress, execute=execute
+    )
     out.write_text(json.dumps(result, indent=1) + "\n")
     verdict = "passed" if result["passed"] else "NOT verified"
     best = ", ".join(f"{k} = {v['value']:.4g}" for k, v in result["parameters"].items())
@@ -193,7 +201,12 @@ def _worker(args: argparse.Namespace) -> int:
     """Run a worker loop on the service database until SIGTERM/SIGINT."""
     from service.worker import main_loop
 
-    return main_loop(args.db, lease_s=args.lease, idle_exit_s=args.idle_exit)
+    return main_loop(
+        args.db,
+        lease_s=args.lease,
+        idle_exit_s=args.idle_exit,
+        scheduler=args.scheduler if args.executor == "dask" else None,
+    )
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -248,6 +261,13 @@ def main(argv: list[str] | None = None) -> int:
         "--workers", type=int, help="parallel DEM runs (default: all cores)"
     )
     cal.add_argument("--quiet", action="store_true")
+    cal.add_argument(
+        "--executor",
+        choices=["local", "dask"],
+        default="local",
+        help="run the DEM runs in local processes or on a Dask cluster",
+    )
+    cal.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port)")
     cal.set_defaults(func=_calibrate)
     worker = sub.add_parser("worker", help="run jobs from the service database")
     worker.add_argument(

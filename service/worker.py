@@ -55,6 +55,7 @@ class Worker:
     def __init__(
         self, db: str | Path, worker_id: str | None = None, kinds: tuple[str, ...] | None = None,
         lease_s: float = 30.0, poll_s: float = 0.5, heartbeat_s: float = 2.0,
+        dask_client=None,
     ) -> None:  # fmt: skip
         self.queue = JobQueue(db)
         self.id = (
@@ -64,6 +65,7 @@ class Worker:
         self.lease_s = lease_s
         self.poll_s = poll_s
         self.heartbeat_s = min(heartbeat_s, lease_s / 3.0)
+        self.dask = dask_client  # simulate jobs then run on this Dask cluster
         self.stopping = False
 
     # ------------------------------------------------------------ loop
@@ -166,6 +168,18 @@ def run_simulate(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
 
     payload = job.payload
     config = load_config(payload["scenario"], payload.get("set", []))
+    if worker.dask is not None:
+        from .executors import run_scenario_dict
+
+        future = worker.dask.submit(run_scenario_dict, payload, pure=False)
+        try:
+            while not future.done():
+                beat(None, {"phase": "running on the Dask cluster"})
+                time.sleep(worker.poll_s)
+        except JobStopped:
+            future.cancel()
+            raise
+        return future.result()
 
     def progress(info: dict) -> None:
         frac = info["t"] / info["t_end"] if info.get("t_end") else None
@@ -244,9 +258,20 @@ HANDLERS: dict[str, Callable[[Worker, Job, Heartbeat], Any]] = {
 }
 
 
-def main_loop(db: str, lease_s: float = 30.0, idle_exit_s: float | None = None) -> int:
-    """Entry point of ``millcal worker``: run until SIGTERM/SIGINT."""
-    w = Worker(db, lease_s=lease_s)
+def main_loop(
+    db: str,
+    lease_s: float = 30.0,
+    idle_exit_s: float | None = None,
+    scheduler: str | None = None,
+) -> int:
+    """Entry point of ``millcal worker``: run until SIGTERM/SIGINT (simulations on the
+    Dask scheduler at ``scheduler`` when given)."""
+    client = None
+    if scheduler:
+        from .executors import dask_client
+
+        client = dask_client(scheduler)
+    w = Worker(db, lease_s=lease_s, dask_client=client)
 
     def stop(*_):
         w.stopping = True
