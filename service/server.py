@@ -62,7 +62,14 @@ def queue_reference_campaign(db: Path) -> int | None:
         q.close()
 
 
-def serve(db: str, host: str, port: int, workers: int, reference: bool = True) -> int:
+def serve(
+    db: str,
+    host: str,
+    port: int,
+    workers: int,
+    reference: bool = True,
+    scheduler: str | None = None,
+) -> int:
     """Run the API and ``workers`` worker processes until interrupted."""
     import uvicorn
 
@@ -80,9 +87,10 @@ def serve(db: str, host: str, port: int, workers: int, reference: bool = True) -
         cid = queue_reference_campaign(path)
         if cid is not None:
             print(f"millcal: queued the reference campaign (id {cid})", flush=True)
+    extra = ["--executor", "dask", "--scheduler", scheduler] if scheduler else []
     procs = [
         subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "worker", "--db", str(path)],
+            [sys.executable, "-m", "service.cli", "worker", "--db", str(path), *extra],
             cwd=ROOT,
             env={**os.environ, "PYTHONPATH": str(ROOT)},
         )
