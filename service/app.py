@@ -7,6 +7,7 @@ request bodies are limited in size; CORS is closed (no cross-origin headers).
 """
 
 import secrets
+import threading
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -99,12 +100,14 @@ def create_app(
     app.state.token = token or secrets.token_urlsafe(24)
     app.state.read_token = read_token
 
+    JobQueue(app.state.db).close()  # create the file and the schema once
+    local = threading.local()  # one connection per server thread
+
     def queue() -> JobQueue:
-        q = JobQueue(app.state.db)
-        try:
-            yield q
-        finally:
-            q.close()
+        q = getattr(local, "queue", None)
+        if q is None:
+            q = local.queue = JobQueue(app.state.db, create=False)
+        return q
 
     def bearer(authorization: str | None) -> str | None:
         if authorization and authorization.lower().startswith("bearer "):

@@ -97,9 +97,11 @@ def backoff(attempts: int, base: float = 2.0, cap: float = 60.0) -> float:
 class JobQueue:
     """Queue operations on one database file (one connection per instance)."""
 
-    def __init__(self, path: str | Path, backoff_base: float = 2.0) -> None:
+    def __init__(
+        self, path: str | Path, backoff_base: float = 2.0, create: bool = True
+    ) -> None:
         self.path = str(path)
-        self.con = connect(path)
+        self.con = connect(path, create=create)
         self.backoff_base = backoff_base
 
     def close(self) -> None:

@@ -85,8 +85,9 @@ CREATE TABLE IF NOT EXISTS parameter_sets (
 """
 
 
-def connect(path: str | Path) -> sqlite3.Connection:
-    """Open (and create) the database at ``path`` with the schema in place."""
+def connect(path: str | Path, create: bool = True) -> sqlite3.Connection:
+    """Open the database at ``path`` (creating the file and the schema unless
+    ``create`` is False: the schema is then known to be there)."""
     path = Path(path)
     if str(path) != ":memory:":
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -98,7 +99,8 @@ def connect(path: str | Path) -> sqlite3.Connection:
     con.execute("PRAGMA synchronous=NORMAL")
     con.execute("PRAGMA foreign_keys=ON")
     con.execute("PRAGMA busy_timeout=30000")
-    con.executescript(SCHEMA)
+    if create:
+        con.executescript(SCHEMA)
     return con
 
 

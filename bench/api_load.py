@@ -1,0 +1,163 @@
+"""API load: concurrent clients against `millcal serve` while two workers run DEM jobs.
+
+Starts the service on a fresh database (two workers, no reference campaign),
+stores a few calibrated sets and one campaign to read, then runs ``--clients``
+concurrent clients for ``--seconds`` on loopback. Each client loops over a
+mix: list parameter sets (40 %), read one set (20 %), read the campaign status
+(20 %), read the queue metrics (10 %), submit a small simulation job (10 %).
+Prints one JSON object: requests/s, p50/p99 latency of reads and of writes,
+errors (any non-2xx or transport error), and jobs finished by the workers.
+
+Usage: python bench/api_load.py [--clients 50] [--seconds 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+TOKEN = "load-test-token"
+JOB = {
+    "scenario": {
+        "scenario": "planetary_mill",
+        "warmup_revolutions": 0.1,
+        "measure_revolutions": 0.3,
+    }
+}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def seed_database(db: Path) -> tuple[list[int], int]:
+    from service.queue import JobQueue
+    from service.store import dumps, now
+    from service.worker import store_parameter_set
+
+    q = JobQueue(db)
+    doc = {"schema": "millcal.calibrated/1", "campaign": "load", "passed": True,
+           "parameters": {"mu": {"value": 0.5, "interval90": [0.4, 0.6], "identifiable": True,
+                                 "fields": ["particle_particle.sliding_friction"]}}}  # fmt: skip
+    sets = [store_parameter_set(q, f"set{k % 5}", None, doc) for k in range(20)]
+    campaign = json.loads(
+        (ROOT / "examples" / "campaigns" / "seed_powder.json").read_text()
+    )
+    cur = q.con.execute("INSERT INTO campaigns (name, body, created) VALUES (?, ?, ?)",
+                        ("load", dumps(campaign), now()))  # fmt: skip
+    return sets, int(cur.lastrowid)
+
+
+async def client_loop(
+    base: str, sets: list[int], cid: int, until: float, out: dict, rng: random.Random
+):
+    headers = {"Authorization": f"Bearer {TOKEN}"}
+    async with httpx.AsyncClient(base_url=base, timeout=30.0) as c:
+        while time.perf_counter() < until:
+            r = rng.random()
+            t0 = time.perf_counter()
+            try:
+                if r < 0.4:
+                    kind, resp = (
+                        "read",
+                        await c.get("/api/v1/parameter-sets", params={"limit": 20}),
+                    )
+                elif r < 0.6:
+                    kind, resp = (
+                        "read",
+                        await c.get(f"/api/v1/parameter-sets/{rng.choice(sets)}"),
+                    )
+                elif r < 0.8:
+                    kind, resp = "read", await c.get(f"/api/v1/campaigns/{cid}")
+                elif r < 0.9:
+                    kind, resp = "read", await c.get("/api/v1/metrics")
+                else:
+                    kind, resp = (
+                        "write",
+                        await c.post("/api/v1/jobs", json=JOB, headers=headers),
+                    )
+                ok = 200 <= resp.status_code < 300
+            except httpx.HTTPError:
+                kind, ok = "error", False
+            out.setdefault(kind, []).append(time.perf_counter() - t0)
+            if not ok:
+                out["errors"] = out.get("errors", 0) + 1
+
+
+async def load(base: str, sets, cid, clients: int, seconds: float) -> dict:
+    out: dict = {}
+    until = time.perf_counter() + seconds
+    await asyncio.gather(
+        *[
+            client_loop(base, sets, cid, until, out, random.Random(k))
+            for k in range(clients)
+        ]
+    )
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clients", type=int, default=50)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="millcal-load-"))
+    db = tmp / "m.db"
+    sets, cid = seed_database(db)
+    port = free_port()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": TOKEN}
+    server = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
+         "--workers", "2", "--no-reference"],
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(100):
+            try:
+                if httpx.get(f"{base}/api/v1/health", timeout=1.0).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                time.sleep(0.2)
+        t0 = time.perf_counter()
+        out = asyncio.run(load(base, sets, cid, args.clients, args.seconds))
+        wall = time.perf_counter() - t0
+        metrics = httpx.get(f"{base}/api/v1/metrics").json()
+    finally:
+        server.terminate()
+        server.wait(60)
+
+    def pct(xs, q):
+        return float(np.percentile(np.array(xs) * 1000.0, q)) if xs else None
+
+    reads, writes = out.get("read", []), out.get("write", [])
+    print(json.dumps({
+        "clients": args.clients, "seconds": round(wall, 2),
+        "requests": len(reads) + len(writes) + len(out.get("error", [])),
+        "requests_per_s": (len(reads) + len(writes)) / wall,
+        "read_p50_ms": pct(reads, 50), "read_p99_ms": pct(reads, 99),
+        "write_p50_ms": pct(writes, 50), "write_p99_ms": pct(writes, 99),
+        "errors": out.get("errors", 0), "jobs_submitted": len(writes),
+        "jobs_succeeded": metrics["jobs"]["succeeded"], "workers_alive": metrics["workers_alive"],
+    }))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
