@@ -19,6 +19,36 @@ paths:
                 additionalProperties: true
                 type: object
                 title: Response Health Api V1 Health Get
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/metrics:
     get:
       tags:
@@ -43,12 +73,36 @@ paths:
                 type: object
                 additionalProperties: true
                 title: Response Metrics Api V1 Metrics Get
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/jobs:
     post:
       tags:
@@ -86,12 +140,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Created'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
     get:
       tags:
       - jobs
@@ -160,12 +238,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Page'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/jobs/{job_id}:
     get:
       tags:
@@ -194,12 +296,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobOut'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/jobs/{job_id}/events:
     get:
       tags:
@@ -232,12 +358,36 @@ paths:
                   type: object
                   additionalProperties: true
                 title: Response Job Events Api V1 Jobs  Job Id  Events Get
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/jobs/{job_id}/result:
     get:
       tags:
@@ -268,12 +418,36 @@ paths:
                 type: object
                 additionalProperties: true
                 title: Response Job Result Api V1 Jobs  Job Id  Result Get
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/jobs/{job_id}/cancel:
     post:
       tags:
@@ -302,12 +476,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobOut'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/campaigns:
     post:
       tags:
@@ -347,12 +545,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Created'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
     get:
       tags:
       - campaigns
@@ -396,12 +618,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Page'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/campaigns/{campaign_id}:
     get:
       tags:
@@ -432,12 +678,36 @@ paths:
                 type: object
                 additionalProperties: true
                 title: Response Get Campaign Api V1 Campaigns  Campaign Id  Get
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/campaigns/{campaign_id}/cancel:
     post:
       tags:
@@ -468,12 +738,36 @@ paths:
                 type: object
                 additionalProperties: true
                 title: Response Cancel Campaign Api V1 Campaigns  Campaign Id  Cancel Post
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/parameter-sets:
     get:
       tags:
@@ -527,12 +821,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Page'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/parameter-sets/{set_id}:
     get:
       tags:
@@ -563,12 +881,36 @@ paths:
                 type: object
                 additionalProperties: true
                 title: Response Get Set Api V1 Parameter Sets  Set Id  Get
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/parameter-sets/{set_id}/export:
     get:
       tags:
@@ -607,12 +949,36 @@ paths:
             text/plain:
               schema:
                 type: string
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
-            application/json:
+            text/plain:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            text/plain:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            text/plain:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            text/plain:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            text/plain:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/recordings:
     post:
       tags:
@@ -641,12 +1007,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Created'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
     get:
       tags:
       - recordings
@@ -690,12 +1080,36 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Page'
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/recordings/{recording_id}:
     get:
       tags:
@@ -726,12 +1140,36 @@ paths:
                 type: object
                 additionalProperties: true
                 title: Response Get Recording Api V1 Recordings  Recording Id  Get
-        '422':
-          description: Validation Error
+        '401':
+          description: missing or wrong bearer token
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/HTTPValidationError'
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
 components:
   schemas:
     BaselineParameter:
@@ -790,6 +1228,23 @@ components:
       - id
       - created
       title: Created
+    ErrorOut:
+      properties:
+        detail:
+          type: string
+          title: Detail
+        errors:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/FieldError'
+            type: array
+          - type: 'null'
+          title: Errors
+      type: object
+      required:
+      - detail
+      title: ErrorOut
+      description: 'Every 4xx answer: ``detail`` says what is wrong and names the field.'
     Experiment:
       properties:
         id:
@@ -826,15 +1281,19 @@ components:
       - id
       - kind
       title: Experiment
-    HTTPValidationError:
+    FieldError:
       properties:
-        detail:
-          items:
-            $ref: '#/components/schemas/ValidationError'
-          type: array
-          title: Detail
+        field:
+          type: string
+          title: Field
+        message:
+          type: string
+          title: Message
       type: object
-      title: HTTPValidationError
+      required:
+      - field
+      - message
+      title: FieldError
     JobOut:
       properties:
         id:
@@ -1062,29 +1521,3 @@ components:
       - scenario
       title: SimulateRequest
       description: 'A single simulation: a scenario config and dotted-name overrides.'
-    ValidationError:
-      properties:
-        loc:
-          items:
-            anyOf:
-            - type: string
-            - type: integer
-          type: array
-          title: Location
-        msg:
-          type: string
-          title: Message
-        type:
-          type: string
-          title: Error Type
-        input:
-          title: Input
-        ctx:
-          type: object
-          title: Context
-      type: object
-      required:
-      - loc
-      - msg
-      - type
-      title: ValidationError

@@ -45,6 +45,30 @@ class SimulateRequest(Strict):
     )
 
 
+class FieldError(BaseModel):
+    field: str
+    message: str
+
+
+class ErrorOut(BaseModel):
+    """Every 4xx answer: ``detail`` says what is wrong and names the field."""
+
+    detail: str
+    errors: list[FieldError] | None = None
+
+
+ERRORS = {
+    code: {"model": ErrorOut, "description": text}
+    for code, text in [
+        (401, "missing or wrong bearer token"),
+        (404, "no such object"),
+        (409, "conflict with the object's state or an idempotency key"),
+        (413, "request body too large"),
+        (422, "invalid input; `detail` names the field"),
+    ]
+}
+
+
 class Page(BaseModel):
     items: list[dict[str, Any]]
     total: int
@@ -95,6 +119,7 @@ def create_app(
         openapi_url=f"{API}/openapi.json",
         docs_url=f"{API}/docs",
         redoc_url=None,
+        responses=ERRORS,
     )
     app.state.db = str(db)
     app.state.token = token or secrets.token_urlsafe(24)
