@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from service.queue import JobQueue
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -18,6 +20,16 @@ LONG_MILL = {
 }
 CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
        "pour_height": 0.0}  # fmt: skip
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels():
+    """Compile (and cache on disk) the engine's kernels here, so that the worker
+    processes start from the Numba cache instead of compiling while a lease runs."""
+    from dem_core.scenarios import load_config, run_scenario
+
+    run_scenario(load_config({**LONG_MILL, "measure_revolutions": 0.1}))
+    run_scenario(load_config(CUP))
 
 
 def start_worker(
@@ -49,7 +61,7 @@ def test_a_killed_worker_s_job_is_requeued_and_succeeds_once(tmp_path):
     try:
         wait_for(
             lambda: (j := q.get(job.id)).state == "running" and j.progress > 0.05,
-            120,
+            300,
             "progress",
         )
         a.send_signal(signal.SIGKILL)
@@ -58,7 +70,7 @@ def test_a_killed_worker_s_job_is_requeued_and_succeeds_once(tmp_path):
         b = start_worker(db, idle_exit=8.0)
         final = wait_for(
             lambda: (j := q.get(job.id)).state in ("succeeded", "failed") and j,
-            180,
+            300,
             "the job",
         )
         b.wait(60)
@@ -92,7 +104,7 @@ def test_a_campaign_survives_a_killed_worker_and_reruns_nothing(tmp_path):
     try:
         wait_for(
             lambda: len(q.list(kind="simulate", state="succeeded")[0]) >= 2,
-            180,
+            300,
             "two runs",
         )
         a.send_signal(signal.SIGKILL)
@@ -130,7 +142,7 @@ def test_a_worker_asked_to_stop_gives_its_job_back_at_once(tmp_path):
     try:
         wait_for(
             lambda: (j := q.get(job.id)).state == "running" and j.progress > 0.02,
-            120,
+            300,
             "progress",
         )
         a.send_signal(signal.SIGTERM)
