@@ -215,9 +215,16 @@ def _serve(args: argparse.Namespace) -> int:
     from service.server import serve
 
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    return serve(
-        args.db, args.host, args.port, workers, reference=not args.no_reference
+    scheduler = args.scheduler if args.executor == "dask" else None
+    return serve(args.db, args.host, args.port, workers,
+                 reference=not args.no_reference, scheduler=scheduler)  # fmt: skip
+
+
+def _executor_flags(parser: argparse.ArgumentParser, text: str) -> None:
+    parser.add_argument(
+        "--executor", choices=["local", "dask"], default="local", help=text
     )
+    parser.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -261,13 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         "--workers", type=int, help="parallel DEM runs (default: all cores)"
     )
     cal.add_argument("--quiet", action="store_true")
-    cal.add_argument(
-        "--executor",
-        choices=["local", "dask"],
-        default="local",
-        help="run the DEM runs in local processes or on a Dask cluster",
-    )
-    cal.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port)")
+    _executor_flags(cal, "run the DEM runs in local processes or on a Dask cluster")
     cal.set_defaults(func=_calibrate)
     worker = sub.add_parser("worker", help="run jobs from the service database")
     worker.add_argument(
@@ -281,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     worker.add_argument(
         "--idle-exit", type=float, help="stop after this many idle seconds"
     )
+    _executor_flags(worker, "where the worker runs its simulations")
     worker.set_defaults(func=_worker)
     serve = sub.add_parser("serve", help="run the API, the dashboard and local workers")
     serve.add_argument(
@@ -298,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="do not queue the reference campaign",
     )
+    _executor_flags(serve, "where the workers run simulations")
     serve.set_defaults(func=_serve)
     args = parser.parse_args(argv)
     if args.command == "demo":
@@ -313,6 +316,21 @@ def main(argv: list[str] | None = None) -> int:
         and not 1 <= args.workers <= 1024
     ):
         parser.error(f"--workers must be in [1, 1024]; got {args.workers}")
+    if args.command == "serve":
+        if not 1 <= args.port <= 65535:
+            parser.error(f"--port must be in [1, 65535]; got {args.port}")
+        if args.workers is not None and not 0 <= args.workers <= 256:
+            parser.error(f"--workers must be in [0, 256]; got {args.workers}")
+    if args.command == "worker" and not 1.0 <= args.lease <= 3600.0:
+        parser.error(f"--lease must be in [1, 3600] seconds; got {args.lease}")
+    if (
+        args.command == "worker"
+        and args.idle_exit is not None
+        and not args.idle_exit > 0
+    ):
+        parser.error(f"--idle-exit must be > 0 seconds; got {args.idle_exit}")
+    if getattr(args, "executor", "local") == "dask" and not args.scheduler:
+        parser.error("--scheduler tcp://host:port is required with --executor dask")
     try:
         return int(args.func(args))
     except (ConfigError, SpaceError) as exc:

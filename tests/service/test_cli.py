@@ -82,3 +82,24 @@ def test_simulate_refuses_bad_configs_naming_the_field(args, message, capsys):
         main(args)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["worker", "--lease", "0"], "--lease must be in [1, 3600]"),
+        (["worker", "--executor", "dask"], "--scheduler tcp://host:port is required"),
+        (["serve", "--port", "0"], "--port must be in [1, 65535]"),
+        (["serve", "--workers", "-1"], "--workers must be in [0, 256]"),
+        (["calibrate", "x.json", "-o", "y.json", "--workers", "0"], "--workers must be in [1, 1024]"),
+    ],
+)
+def test_service_commands_refuse_bad_flags(args, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_worker_command_runs_and_exits_when_idle(tmp_path):
+    assert main(["worker", "--db", str(tmp_path / "w.db"), "--idle-exit", "0.5"]) == 0
