@@ -23,7 +23,8 @@ final errors and the wall time:
 - GrainLearning (PyPI ``grainlearning``, iterative Bayesian filter): its
   documented set-up (``ess_target`` 0.3, a Gaussian mixture of up to 2
   components, Halton first iteration) with 30 samples per iteration, stopped at
-  the first iteration holding a set that reproduces the targets or after 8.
+  the first iteration holding a set that reproduces the targets or after 4 (the
+  iterations of its own example).
 
 Prints one JSON line per method. Usage: python bench/calibration_peers.py [--workers 2]
 """
@@ -171,7 +172,7 @@ def run_cma(counter: Counter, tg: list[Target], max_runs: int = 240) -> dict:
 
 
 def run_grainlearning(
-    counter: Counter, tg: list[Target], samples: int = 30, max_iter: int = 8
+    counter: Counter, tg: list[Target], samples: int = 30, max_iter: int = 4
 ) -> dict:
     from grainlearning import BayesianCalibration
     from grainlearning.dynamic_systems import DynamicSystem
