@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dem_core.scenarios.common import json_default
+
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
     id INTEGER PRIMARY KEY,
@@ -111,7 +113,7 @@ def now() -> float:
 def dumps(obj: Any) -> str:
     """Strict JSON text; NaN and infinities (no JSON value) are stored as null."""
     return json.dumps(
-        finite_json(obj), separators=(",", ":"), allow_nan=False, default=_default
+        finite_json(obj), separators=(",", ":"), allow_nan=False, default=json_default
     )
 
 
@@ -124,16 +126,6 @@ def finite_json(obj: Any) -> Any:
     if isinstance(obj, list | tuple):
         return [finite_json(v) for v in obj]
     return obj
-
-
-def _default(o):
-    import numpy as np
-
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"cannot store {type(o).__name__}")
 
 
 def loads(text: str | None) -> Any:

@@ -233,14 +233,15 @@ def settle(
     return sim.time - t0, False
 
 
+def json_default(o: Any) -> Any:
+    """``json.dumps`` hook: numpy arrays and scalars as plain lists and numbers."""
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"cannot serialise {type(o).__name__}")
+
+
 def to_json(obj: Any) -> str:
     """JSON text of a result or config (numpy values converted)."""
-
-    def default(o):
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, np.generic):
-            return o.item()
-        raise TypeError(f"cannot serialise {type(o).__name__}")
-
-    return json.dumps(to_dict(obj), default=default, indent=1, allow_nan=True)
+    return json.dumps(to_dict(obj), default=json_default, indent=1, allow_nan=True)

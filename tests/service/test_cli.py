@@ -91,7 +91,10 @@ def test_simulate_refuses_bad_configs_naming_the_field(args, message, capsys):
         (["worker", "--executor", "dask"], "--scheduler tcp://host:port is required"),
         (["serve", "--port", "0"], "--port must be in [1, 65535]"),
         (["serve", "--workers", "-1"], "--workers must be in [0, 256]"),
-        (["calibrate", "x.json", "-o", "y.json", "--workers", "0"], "--workers must be in [1, 1024]"),
+        (
+            ["calibrate", "x.json", "-o", "y.json", "--workers", "0"],
+            "--workers must be in [1, 1024]",
+        ),
     ],
 )
 def test_service_commands_refuse_bad_flags(args, message, capsys):

@@ -53,31 +53,39 @@ def wait_for(predicate, timeout: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def kill_then_finish(q: JobQueue, db: Path, job_id: int, ready, what: str):
+    """Start a worker, SIGKILL it once ``ready()``, start another; return (the
+    ids of the simulations finished before the kill, the job when final)."""
+    a = start_worker(db)
+    b = None
+    try:
+        wait_for(ready, 300, what)
+        a.send_signal(signal.SIGKILL)
+        a.wait(10)
+        assert q.get(job_id).state == "running"  # nobody has noticed yet
+        before = {j.id for j in q.list(kind="simulate", state="succeeded")[0]}
+        b = start_worker(db, idle_exit=8.0)
+        final = wait_for(
+            lambda: (j := q.get(job_id)).state in ("succeeded", "failed") and j,
+            300,
+            "the end",
+        )
+        b.wait(60)
+    finally:
+        for p in (a, b):
+            if p is not None and p.poll() is None:
+                p.kill()
+    return before, final
+
+
 def test_a_killed_worker_s_job_is_requeued_and_succeeds_once(tmp_path):
     db = tmp_path / "m.db"
     q = JobQueue(db, backoff_base=0.5)
     job, _ = q.submit("simulate", {"scenario": LONG_MILL})
-    a = start_worker(db)
-    try:
-        wait_for(
-            lambda: (j := q.get(job.id)).state == "running" and j.progress > 0.05,
-            300,
-            "progress",
-        )
-        a.send_signal(signal.SIGKILL)
-        a.wait(10)
-        assert q.get(job.id).state == "running"  # nobody has noticed yet
-        b = start_worker(db, idle_exit=8.0)
-        final = wait_for(
-            lambda: (j := q.get(job.id)).state in ("succeeded", "failed") and j,
-            300,
-            "the job",
-        )
-        b.wait(60)
-    finally:
-        for p in (a, locals().get("b")):
-            if p is not None and p.poll() is None:
-                p.kill()
+    _, final = kill_then_finish(
+        q, db, job.id, lambda: (j := q.get(job.id)).state == "running" and j.progress > 0.05,
+        "progress",
+    )  # fmt: skip
     assert final.state == "succeeded", final.error
     assert final.attempts == 2
     assert final.result["power_w"] > 0
@@ -100,27 +108,13 @@ def test_a_campaign_survives_a_killed_worker_and_reruns_nothing(tmp_path):
         "budget": 8, "seed": 2, "workers": 1,
     }  # fmt: skip
     job, _ = q.submit("campaign", {"campaign": campaign, "campaign_id": None})
-    a = start_worker(db)
-    try:
-        wait_for(
-            lambda: len(q.list(kind="simulate", state="succeeded")[0]) >= 2,
-            300,
-            "two runs",
-        )
-        a.send_signal(signal.SIGKILL)
-        a.wait(10)
-        done_before = {j.id for j in q.list(kind="simulate", state="succeeded")[0]}
-        b = start_worker(db, idle_exit=8.0)
-        final = wait_for(
-            lambda: (j := q.get(job.id)).state in ("succeeded", "failed") and j,
-            300,
-            "campaign",
-        )
-        b.wait(60)
-    finally:
-        for p in (a, locals().get("b")):
-            if p is not None and p.poll() is None:
-                p.kill()
+    done_before, final = kill_then_finish(
+        q,
+        db,
+        job.id,
+        lambda: len(q.list(kind="simulate", state="succeeded")[0]) >= 2,
+        "two runs",
+    )
     assert final.state == "succeeded", final.error
     children, n_children = q.list(kind="simulate", limit=1000)
     assert n_children == final.result["n_runs"]  # no run was done twice
