@@ -32,6 +32,7 @@ Prints one JSON line per method. Usage: python bench/calibration_peers.py [--wor
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -211,7 +212,8 @@ def run_grainlearning(
         "save_fig": -1,
     })  # fmt: skip
     for _ in range(max_iter):
-        stop = calib.run_one_iteration()
+        with contextlib.redirect_stdout(sys.stderr):  # its reports are not our JSON lines
+            stop = calib.run_one_iteration()
         if state["found"] is not None or stop:
             break
     _, best, out = state["best"]
