@@ -94,8 +94,13 @@ async def client_loop(
                         await c.post("/api/v1/jobs", json=JOB, headers=headers),
                     )
                 ok = 200 <= resp.status_code < 300
-            except httpx.HTTPError:
+                if not ok:
+                    codes = out.setdefault("error_codes", {})
+                    codes[resp.status_code] = codes.get(resp.status_code, 0) + 1
+            except httpx.HTTPError as exc:
                 kind, ok = "error", False
+                codes = out.setdefault("error_codes", {})
+                codes[type(exc).__name__] = codes.get(type(exc).__name__, 0) + 1
             out.setdefault(kind, []).append(time.perf_counter() - t0)
             if not ok:
                 out["errors"] = out.get("errors", 0) + 1
@@ -126,7 +131,7 @@ def main() -> None:
     server = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
          "--workers", "2", "--no-reference"],
-        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=(tmp / "server.log").open("w"),
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     try:
@@ -149,12 +154,14 @@ def main() -> None:
 
     reads, writes = out.get("read", []), out.get("write", [])
     print(json.dumps({
+        "server_log": str(tmp / "server.log"),
         "clients": args.clients, "seconds": round(wall, 2),
         "requests": len(reads) + len(writes) + len(out.get("error", [])),
         "requests_per_s": (len(reads) + len(writes)) / wall,
         "read_p50_ms": pct(reads, 50), "read_p99_ms": pct(reads, 99),
         "write_p50_ms": pct(writes, 50), "write_p99_ms": pct(writes, 99),
-        "errors": out.get("errors", 0), "jobs_submitted": len(writes),
+        "errors": out.get("errors", 0), "error_kinds": {str(k): v for k, v in out.get("error_codes", {}).items()},
+        "jobs_submitted": len(writes),
         "jobs_succeeded": metrics["jobs"]["succeeded"], "workers_alive": metrics["workers_alive"],
     }))  # fmt: skip
 

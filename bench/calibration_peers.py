@@ -212,7 +212,9 @@ def run_grainlearning(
         "save_fig": -1,
     })  # fmt: skip
     for _ in range(max_iter):
-        with contextlib.redirect_stdout(sys.stderr):  # its reports are not our JSON lines
+        with contextlib.redirect_stdout(
+            sys.stderr
+        ):  # its reports are not our JSON lines
             stop = calib.run_one_iteration()
         if state["found"] is not None or stop:
             break

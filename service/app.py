@@ -7,7 +7,6 @@ request bodies are limited in size; CORS is closed (no cross-origin headers).
 """
 
 import secrets
-import threading
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -126,13 +125,15 @@ def create_app(
     app.state.read_token = read_token
 
     JobQueue(app.state.db).close()  # create the file and the schema once
-    local = threading.local()  # one connection per server thread
 
     def queue() -> JobQueue:
-        q = getattr(local, "queue", None)
-        if q is None:
-            q = local.queue = JobQueue(app.state.db, create=False)
-        return q
+        # one connection per request: FastAPI may run a dependency and its endpoint
+        # on different threads, and a sqlite connection must not be shared by two
+        q = JobQueue(app.state.db, create=False)
+        try:
+            yield q
+        finally:
+            q.close()
 
     def bearer(authorization: str | None) -> str | None:
         if authorization and authorization.lower().startswith("bearer "):

@@ -19,6 +19,7 @@ is lost is left alone: another worker owns it now.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -266,6 +267,10 @@ def main_loop(
 ) -> int:
     """Entry point of ``millcal worker``: run until SIGTERM/SIGINT (simulations on the
     Dask scheduler at ``scheduler`` when given)."""
+    with contextlib.suppress(
+        OSError
+    ):  # DEM work yields the CPU to the API on a shared machine
+        os.nice(10)
     client = None
     if scheduler:
         from .executors import dask_client
