@@ -206,6 +206,7 @@ def _worker(args: argparse.Namespace) -> int:
         lease_s=args.lease,
         idle_exit_s=args.idle_exit,
         scheduler=args.scheduler if args.executor == "dask" else None,
+        stop_with_parent=args.stop_with_parent,
     )
 
 
@@ -283,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
         "--idle-exit", type=float, help="stop after this many idle seconds"
     )
     _executor_flags(worker, "where the worker runs its simulations")
+    worker.add_argument(
+        "--stop-with-parent",
+        action="store_true",
+        help="stop (giving the job back) when the starting process is gone",
+    )
     worker.set_defaults(func=_worker)
     serve = sub.add_parser("serve", help="run the API, the dashboard and local workers")
     serve.add_argument(

@@ -90,7 +90,16 @@ def serve(
     extra = ["--executor", "dask", "--scheduler", scheduler] if scheduler else []
     procs = [
         subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "worker", "--db", str(path), *extra],
+            [
+                sys.executable,
+                "-m",
+                "service.cli",
+                "worker",
+                "--db",
+                str(path),
+                "--stop-with-parent",
+                *extra,
+            ],
             cwd=ROOT,
             env={**os.environ, "PYTHONPATH": str(ROOT)},
         )

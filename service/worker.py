@@ -67,6 +67,7 @@ class Worker:
         self.poll_s = poll_s
         self.heartbeat_s = min(heartbeat_s, lease_s / 3.0)
         self.dask = dask_client  # simulate jobs then run on this Dask cluster
+        self.parent_pid: int | None = None  # stop when this parent process is gone
         self.stopping = False
 
     # ------------------------------------------------------------ loop
@@ -76,6 +77,8 @@ class Worker:
         idle_since = time.monotonic()
         self.queue.worker_heartbeat(self.id, "idle")
         while not self.stopping:
+            if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                break  # the process that started this worker is gone
             if self.run_one():
                 done += 1
                 idle_since = time.monotonic()
@@ -151,7 +154,10 @@ class Heartbeat:
         if not force and t - self.last < self.every_s:
             return
         self.last = t
-        if self.worker is not None and self.worker.stopping:
+        w = self.worker
+        if w is not None and (
+            w.stopping or (w.parent_pid is not None and os.getppid() != w.parent_pid)
+        ):
             raise JobStopped("shutdown")
         state = self.queue.heartbeat(
             self.job_id, self.token, progress, info, self.lease_s
@@ -264,12 +270,13 @@ def main_loop(
     lease_s: float = 30.0,
     idle_exit_s: float | None = None,
     scheduler: str | None = None,
+    stop_with_parent: bool = False,
 ) -> int:
     """Entry point of ``millcal worker``: run until SIGTERM/SIGINT (simulations on the
-    Dask scheduler at ``scheduler`` when given)."""
-    with contextlib.suppress(
-        OSError
-    ):  # DEM work yields the CPU to the API on a shared machine
+    Dask scheduler at ``scheduler`` when given; with ``stop_with_parent``, also when the
+    process that started it is gone, giving its job back)."""
+    # DEM work yields the CPU to the API on a shared machine
+    with contextlib.suppress(OSError):
         os.nice(10)
     client = None
     if scheduler:
@@ -277,6 +284,8 @@ def main_loop(
 
         client = dask_client(scheduler)
     w = Worker(db, lease_s=lease_s, dask_client=client)
+    if stop_with_parent:
+        w.parent_pid = os.getppid()
 
     def stop(*_):
         w.stopping = True

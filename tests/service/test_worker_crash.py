@@ -148,3 +148,38 @@ def test_a_worker_asked_to_stop_gives_its_job_back_at_once(tmp_path):
     assert j.state == "queued"
     assert j.attempts == 0
     assert "released (worker stopping)" in [e["kind"] for e in q.events(job.id)]
+
+
+def test_stopping_the_server_stops_its_workers_and_requeues_their_jobs(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    db = tmp_path / "srv.db"
+    q = JobQueue(db)
+    job, _ = q.submit("simulate", {"scenario": LONG_MILL})
+    server = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
+         "--workers", "1", "--no-reference"],
+        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": "x"},
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        wait_for(
+            lambda: (j := q.get(job.id)).state == "running" and j.progress > 0.02,
+            300,
+            "progress",
+        )
+        server.send_signal(signal.SIGTERM)
+        server.wait(30)
+        wait_for(lambda: q.get(job.id).state == "queued", 60, "the job to come back")
+    finally:
+        if server.poll() is None:
+            server.kill()
+    assert q.get(job.id).attempts == 0
+    wait_for(
+        lambda: all(w["state"] == "stopped" for w in q.metrics()["workers"]),
+        30,
+        "workers to stop",
+    )
