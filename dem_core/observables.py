@@ -85,9 +85,7 @@ def drum_free_surface(
         if not np.any(ok):
             continue
         li = lay[ok]
-        a = np.clip(ze[li] - z[ok], -radius[ok], radius[ok])
-        b = np.clip(ze[li + 1] - z[ok], -radius[ok], radius[ok])
-        v = np.pi * (radius[ok] ** 2 * (b - a) - (b**3 - a**3) / 3.0)
+        v = sphere_slab_volume(z[ok], radius[ok], ze[li], ze[li + 1])
         np.add.at(vol, (col[ok], li), v)
     X0, Z0 = np.meshgrid(xe[:-1], ze[:-1], indexing="ij")
     X1, Z1 = np.meshgrid(xe[1:], ze[1:], indexing="ij")

@@ -180,6 +180,12 @@ class JobQueue:
         """Put running jobs whose lease ran out back in the queue (or fail them)."""
         t = now()
         n = 0
+        # a read first: a poll that finds nothing expired takes no write lock
+        if not self.con.execute(
+            "SELECT 1 FROM jobs WHERE state = 'running' AND lease_expires < ? LIMIT 1",
+            (t,),
+        ).fetchone():
+            return 0
         with Transaction(self.con):
             rows = self.con.execute(
                 "SELECT id, attempts, max_attempts, lease_owner, cancel_requested FROM jobs "
