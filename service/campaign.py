@@ -252,12 +252,17 @@ def scenario_for(
 
 def _simulate_one(
     config: dict[str, Any], observables: dict[str, str]
-) -> dict[str, float]:
-    """Run one scenario (in a worker process) and pick its observed result fields."""
+) -> dict[str, Any]:
+    """Run one scenario (in a worker process) and pick its observed result fields
+    (numbers, or lists of numbers for a series)."""
     from dem_core.scenarios import load_config, run_scenario
 
     result = run_scenario(load_config(config))
-    return {name: float(getattr(result, f)) for name, f in observables.items()}
+    out: dict[str, Any] = {}
+    for name, f in observables.items():
+        v = getattr(result, f)
+        out[name] = [float(x) for x in v] if isinstance(v, list | tuple) else float(v)
+    return out
 
 
 def _key_str(run: Run) -> str:

@@ -197,6 +197,55 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_json(path: str, what: str) -> dict:
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"no such {what} file {path!r}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _diagnose(args: argparse.Namespace) -> int:
+    """Find what the simulation misses in a recording; write the report."""
+    from pathlib import Path
+
+    from service.diagnosis import (
+        DiagnosisOptions,
+        finite,
+        load_recording,
+        run_diagnosis,
+    )
+    from service.diagnosis_html import render_html
+    from service.executors import make_executor
+
+    rec = load_recording(_read_json(args.recordings, "recordings"))
+    baseline = _read_json(args.baseline, "baseline set") if args.baseline else None
+    effects = tuple(args.effects.split(",")) if args.effects else None
+    opts = DiagnosisOptions(runs_per_dim=args.runs_per_dim, seed=args.seed,
+                            workers=args.workers or 0, effects=effects,
+                            cache_dir=args.cache)  # fmt: skip
+
+    def progress(info: dict) -> None:
+        if not args.quiet:
+            sys.stderr.write(json.dumps({"progress": info}, default=str) + "\n")
+            sys.stderr.flush()
+
+    execute = make_executor(args.executor, args.workers or os.cpu_count() or 1,
+                            args.scheduler)  # fmt: skip
+    report = finite(run_diagnosis(rec, baseline, opts, progress, execute))
+    text = json.dumps(report, indent=1)
+    if args.output:
+        Path(args.output).write_text(text + "\n")
+    else:
+        sys.stdout.write(text + "\n")
+    if args.html:
+        Path(args.html).write_text(render_html(report))
+    sys.stderr.write(f"{rec.name}: {report['verdict']['summary']}\n")
+    return 0
+
+
 def _worker(args: argparse.Namespace) -> int:
     """Run a worker loop on the service database until SIGTERM/SIGINT."""
     from service.worker import main_loop
@@ -271,6 +320,37 @@ def main(argv: list[str] | None = None) -> int:
     cal.add_argument("--quiet", action="store_true")
     _executor_flags(cal, "run the DEM runs in local processes or on a Dask cluster")
     cal.set_defaults(func=_calibrate)
+    diag = sub.add_parser(
+        "diagnose", help="find and name the physics a calibration leaves out"
+    )
+    diag.add_argument(
+        "recordings", help="RECORDINGS.json (schema millcal.recordings/1)"
+    )
+    diag.add_argument(
+        "--baseline", help="a calibrated set (millcal.calibrated/1) to start from"
+    )
+    diag.add_argument("-o", "--output", help="write the report JSON here")
+    diag.add_argument("--html", help="write the report as an HTML page here")
+    diag.add_argument(
+        "--effects",
+        help="comma-separated candidates to try (default: all that apply), from "
+        "cohesion, wall_friction, size_distribution, air_drag, drive_losses, sensor_lag",
+    )
+    diag.add_argument(
+        "--runs-per-dim", type=int, default=5,
+        help="DEM runs per surrogate input in each baseline design (2-100)",
+    )  # fmt: skip
+    diag.add_argument("--seed", type=int, default=1)
+    diag.add_argument(
+        "--workers", type=int, help="parallel DEM runs (default: all cores)"
+    )
+    diag.add_argument(
+        "--cache", default="var/dem-cache",
+        help="folder of finished DEM runs, reused by later diagnoses",
+    )  # fmt: skip
+    diag.add_argument("--quiet", action="store_true")
+    _executor_flags(diag, "run the DEM runs in local processes or on a Dask cluster")
+    diag.set_defaults(func=_diagnose)
     worker = sub.add_parser("worker", help="run jobs from the service database")
     worker.add_argument(
         "--db",
@@ -322,6 +402,11 @@ def main(argv: list[str] | None = None) -> int:
         and not 1 <= args.workers <= 1024
     ):
         parser.error(f"--workers must be in [1, 1024]; got {args.workers}")
+    if args.command == "diagnose":
+        if args.workers is not None and not 1 <= args.workers <= 1024:
+            parser.error(f"--workers must be in [1, 1024]; got {args.workers}")
+        if not 2 <= args.runs_per_dim <= 100:
+            parser.error(f"--runs-per-dim must be in [2, 100]; got {args.runs_per_dim}")
     if args.command == "serve":
         if not 1 <= args.port <= 65535:
             parser.error(f"--port must be in [1, 65535]; got {args.port}")

@@ -1,0 +1,255 @@
+"""Blinded twin-experiment suite for ``millcal diagnose``.
+
+Three steps, each a subcommand, so that the analysis never sees the labels:
+
+* ``generate``: recordings made by the DEM at hidden baseline parameters with
+  one hidden effect (or none), seeds of the generator's own, Gaussian noise of
+  the recorded σ; writes ``DIR/recordings/*.json`` and, apart,
+  ``DIR/answers/answers.json``;
+* ``analyse``: runs the diagnosis on every recording (reading only
+  ``DIR/recordings``), sharing one DEM cache; writes ``DIR/reports/*.json``;
+* ``score``: compares reports and answers and prints JSON: the confusion
+  matrix, the false-positive rate on null cases, top-1 attribution accuracy,
+  the interval coverage of the extra parameter, the fit improvement, and how
+  many cases were concealed (every experiment fitted alone within noise, the
+  joint fit not).
+
+``--fast`` runs the small suite (bulk density and mill power only, a few cases).
+
+    python bench/diagnosis/suite.py generate --out var/diag-bench
+    python bench/diagnosis/suite.py analyse --out var/diag-bench
+    python bench/diagnosis/suite.py score --out var/diag-bench
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+TEMPLATES = {
+    "full": ROOT / "examples/recordings/p7_twin_template.json",
+    "fast": ROOT / "examples/recordings/p7_twin_template_fast.json",
+}
+#: effect -> two magnitudes (φ), small and large
+MAGNITUDES = {
+    "cohesion": ([4.0e4], [1.2e5]),
+    "wall_friction": ([-0.25], [-0.4]),
+    "size_distribution": ([0.15], [0.3]),
+    "air_drag": ([2.0], [6.0]),
+    "drive_losses": ([0.002, 5e-5], [0.005, 2e-4]),
+}
+OUT_OF_LIBRARY = {"power_meter_gain": [0.25]}
+EFFECTS_FAST = ("cohesion", "wall_friction", "size_distribution", "drive_losses")
+
+
+def cases(fast: bool, n_null: int) -> list[dict]:
+    rng = np.random.default_rng(20261215)
+    tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
+    free = [p for p in tpl["parameters"] if "lower" in p]
+
+    def theta() -> dict[str, float]:
+        out = {}
+        for p in free:
+            u = rng.uniform(0.2, 0.8)
+            if p.get("scale") == "log":
+                out[p["name"]] = float(p["lower"] * (p["upper"] / p["lower"]) ** u)
+            else:
+                out[p["name"]] = float(p["lower"] + u * (p["upper"] - p["lower"]))
+        return out
+
+    out = [{"label": f"null-{i:02d}", "effect": None, "phi": [], "theta": theta()}
+           for i in range(n_null)]  # fmt: skip
+    effects = EFFECTS_FAST if fast else tuple(MAGNITUDES)
+    for e in effects:
+        for size, phi in zip(("small", "large"), MAGNITUDES[e], strict=True):
+            if fast and size == "small":
+                continue
+            out.append(
+                {"label": f"{e}-{size}", "effect": e, "phi": phi, "theta": theta()}
+            )
+    for e, phi in OUT_OF_LIBRARY.items():
+        out.append({"label": f"outside-{e}", "effect": e, "phi": phi, "theta": theta()})
+    return out
+
+
+def generate(out: Path, fast: bool, n_null: int) -> None:
+    from service.twin import case_seed, make_recording
+
+    tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
+    (out / "recordings").mkdir(parents=True, exist_ok=True)
+    (out / "answers").mkdir(parents=True, exist_ok=True)
+    answers = {}
+    ids = np.random.default_rng(7).permutation(10_000)
+    for k, c in enumerate(cases(fast, n_null)):
+        blind = f"case-{ids[k]:04d}"  # the file name says nothing of the effect
+        path = out / "recordings" / f"{blind}.json"
+        if not path.exists():
+            t0 = time.time()
+            rec, _ans = make_recording(tpl, c["theta"], c["effect"], c["phi"],
+                                      seed=case_seed(c["label"]), name=blind)  # fmt: skip
+            path.write_text(json.dumps(rec, indent=1))
+            print(
+                json.dumps({"generated": blind, "s": round(time.time() - t0, 1)}),
+                file=sys.stderr,
+            )
+        answers[blind] = {**c}
+    (out / "answers" / "answers.json").write_text(json.dumps(answers, indent=1))
+
+
+def _analyse_one(args: tuple[str, str, bool]) -> str:
+    from service.diagnosis import DiagnosisOptions, finite, run_diagnosis
+
+    path, cache, fast = args
+    rec = json.loads(Path(path).read_text())
+    opts = DiagnosisOptions(runs_per_dim=4 if fast else 5, effect_runs_per_dim=3,
+                            workers=1, cache_dir=cache,
+                            effects=EFFECTS_FAST if fast else None)  # fmt: skip
+    t0 = time.time()
+    rep = run_diagnosis(rec, options=opts)
+    rep["provenance"]["analysis_s"] = time.time() - t0
+    return json.dumps(finite(rep))
+
+
+def analyse(out: Path, fast: bool, workers: int) -> None:
+    from service.campaign import local_executor
+    from service.diagnosis import (
+        DiagnosisOptions,
+        RunCache,
+        build_model,
+        load_recording,
+    )
+
+    recs = sorted((out / "recordings").glob("*.json"))
+    (out / "reports").mkdir(parents=True, exist_ok=True)
+    cache = str(out / "cache")
+    # build (and cache) every DEM design once, in parallel, before the analyses
+    rec0 = load_recording(json.loads(recs[0].read_text()))
+    kinds = {e.kind for e in rec0.experiments}
+    from surrogate.effects import LIBRARY
+
+    names = EFFECTS_FAST if fast else tuple(
+        n for n, e in LIBRARY.items() if set(e.kinds) & kinds)  # fmt: skip
+    opts = DiagnosisOptions(
+        runs_per_dim=4 if fast else 5, effect_runs_per_dim=3, cache_dir=cache
+    )
+    t0 = time.time()
+    build_model(rec0, opts, names, local_executor(workers), RunCache(cache),
+                progress=lambda e: print(json.dumps(e), file=sys.stderr) if e["event"] == "dem" else None)  # fmt: skip
+    print(json.dumps({"designs_s": round(time.time() - t0, 1)}), file=sys.stderr)
+    todo = [r for r in recs if not (out / "reports" / r.name).exists()]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for r, text in zip(
+            todo,
+            pool.map(_analyse_one, [(str(r), cache, fast) for r in todo]),
+            strict=True,
+        ):
+            (out / "reports" / r.name).write_text(text)
+            print(json.dumps({"analysed": r.stem, "verdict": json.loads(text)["verdict"]["effect"]}),
+                  file=sys.stderr)  # fmt: skip
+
+
+def score(out: Path) -> dict:
+    answers = json.loads((out / "answers" / "answers.json").read_text())
+    from surrogate.effects import LIBRARY
+
+    confusion: Counter = Counter()
+    rows = []
+    for blind, ans in sorted(answers.items()):
+        path = out / "reports" / f"{blind}.json"
+        if not path.exists():
+            continue
+        rep = json.loads(path.read_text())
+        v = rep["verdict"]
+        said = v["effect"]
+        truth = ans["effect"] or "none"
+        truth_class = truth if (truth == "none" or truth in LIBRARY) else "outside"
+        confusion[(truth_class, said)] += 1
+        cand = next((c for c in rep["candidates"] if c["effect"] == truth), None)
+        covered = None
+        if cand and cand["parameters"][0]["interval90"]:
+            covered = all(
+                p["interval90"] is not None
+                and p["interval90"][0] <= phi <= p["interval90"][1]
+                for p, phi in zip(cand["parameters"], ans["phi"], strict=True)
+            )
+        alone = rep["located"]["experiments_alone"]
+        concealed = bool(alone) and all(a["p_value"] >= 0.01 for a in alone.values()) \
+            and rep["before"]["p_value"] < 0.01  # fmt: skip
+        after = rep.get("after")
+        rows.append({
+            "case": blind, "label": ans["label"], "truth": truth, "said": said,
+            "tied": v.get("candidates"), "correct": said == truth or (
+                truth_class == "outside" and said == "unexplained") or (
+                said == "indistinguishable" and truth in (v.get("candidates") or [])),
+            "chi2_before": rep["before"]["chi2"], "dof": rep["before"]["dof"],
+            "chi2_after": after["chi2"] if after else None,
+            "interval_covers_truth": covered, "concealed": concealed,
+            "analysis_s": rep["provenance"].get("analysis_s"),
+        })  # fmt: skip
+    null = [r for r in rows if r["truth"] == "none"]
+    single = [r for r in rows if r["truth"] in LIBRARY]
+    outside = [r for r in rows if r["truth"] not in LIBRARY and r["truth"] != "none"]
+    cover = [
+        r["interval_covers_truth"]
+        for r in single
+        if r["interval_covers_truth"] is not None
+    ]
+    improve = [r["chi2_before"] - r["chi2_after"] for r in single
+               if r["said"] == r["truth"] and r["chi2_after"] is not None]  # fmt: skip
+    summary = {
+        "cases": len(rows),
+        "null_cases": len(null),
+        "null_named_effect": sum(
+            r["said"] not in ("none", "unexplained") for r in null
+        ),
+        "null_any_flag": sum(r["said"] != "none" for r in null),
+        "false_positive_rate": (sum(r["said"] != "none" for r in null) / len(null))
+        if null
+        else None,
+        "single_effect_cases": len(single),
+        "top1_accuracy": (sum(r["said"] == r["truth"] for r in single) / len(single))
+        if single
+        else None,
+        "correct_or_tied": (sum(r["correct"] for r in single) / len(single))
+        if single
+        else None,
+        "outside_unexplained": [r["said"] for r in outside],
+        "interval_coverage": (sum(cover) / len(cover)) if cover else None,
+        "median_chi2_improvement": float(np.median(improve)) if improve else None,
+        "concealed_cases": sum(r["concealed"] for r in single),
+        "confusion": {f"{t} -> {s}": n for (t, s), n in sorted(confusion.items())},
+        "rows": rows,
+    }
+    return summary
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("step", choices=["generate", "analyse", "score", "all"])
+    ap.add_argument("--out", default="var/diag-bench")
+    ap.add_argument("--fast", action="store_true")
+    ap.add_argument("--nulls", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    out = Path(a.out)
+    if a.step in ("generate", "all"):
+        generate(out, a.fast, a.nulls)
+    if a.step in ("analyse", "all"):
+        analyse(out, a.fast, a.workers)
+    if a.step in ("score", "all"):
+        print(json.dumps(score(out), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

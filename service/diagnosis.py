@@ -1,0 +1,821 @@
+"""Diagnose a recording: DEM-trained surrogates of every experiment, then the
+missing-physics analysis of :mod:`surrogate.discrepancy`, as a report.
+
+For each experiment of a ``millcal.recordings/1`` document this module plans
+DEM runs of its scenario (the experiment's ``setup``, the recording's particle
+and materials, fixed parameters), over the free baseline parameters that act
+on it and the conditions its points vary (snapped to the measured levels):
+
+* a baseline design (optimised Latin hypercube, ``runs_per_dim`` runs per
+  input), and
+* for every constitutive candidate effect (:mod:`surrogate.effects`) that
+  changes this scenario, extra runs with the effect's parameter φ as one more
+  input (φ = 0 is the baseline slice, so the baseline runs are shared).
+
+Each design is fitted by kriging (a power trace by kriging of its principal
+components); observation effects (drive losses, sensor lag) are applied to the
+predictions. DEM runs are cached on disk by their full config, so a second
+diagnosis of recordings with the same set-ups runs no DEM at all. The report
+follows ``millcal.diagnosis/1``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import math
+import os
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dem_core import ConfigError
+from surrogate import discrepancy as dsc
+from surrogate.design import latin_hypercube
+from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
+from surrogate.kriging import KrigingModel
+from surrogate.space import Parameter
+
+from .campaign import Executor, local_executor, versions
+from .recordings import SCENARIO_OF_KIND, Experiment, Recording
+
+SCHEMA = "millcal.diagnosis/1"
+
+
+@dataclass(frozen=True)
+class DiagnosisOptions:
+    """How much DEM a diagnosis spends and which candidates it tries."""
+
+    runs_per_dim: int = 5
+    effect_runs_per_dim: int = 3
+    seed: int = 1
+    workers: int = 0
+    effects: tuple[str, ...] | None = None  # None: every applicable effect
+    top: int = 3
+    cache_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (("runs_per_dim", 2, 100), ("effect_runs_per_dim", 1, 100),
+                             ("top", 1, 10), ("workers", 0, 1024)):  # fmt: skip
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ConfigError(
+                    f"`{name}` must be an integer in [{lo}, {hi}]; got {v!r}"
+                )
+        if self.effects is not None:
+            bad = [e for e in self.effects if e not in LIBRARY]
+            if bad:
+                raise ConfigError(
+                    f"`effects`: unknown {bad}; the library has {sorted(LIBRARY)}"
+                )
+
+
+# --- DEM run cache ------------------------------------------------------------
+
+
+def run_key(config: Mapping[str, Any], observables: Mapping[str, str]) -> str:
+    text = json.dumps([config, observables], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+class RunCache:
+    """Finished DEM runs by key, kept in ``dem_runs.jsonl`` of a folder (or in memory)."""
+
+    def __init__(self, folder: str | Path | None) -> None:
+        self.path = Path(folder) / "dem_runs.jsonl" if folder else None
+        self.runs: dict[str, dict[str, Any]] = {}
+        if self.path is not None and self.path.exists():
+            for line in self.path.read_text().splitlines():
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:
+                    continue  # a line cut short by an interruption
+                self.runs[row["key"]] = row["outputs"]
+
+    def put(self, key: str, outputs: dict[str, Any]) -> None:
+        self.runs[key] = outputs
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with self.path.open("a") as fh:
+                fh.write(json.dumps({"key": key, "outputs": outputs}) + "\n")
+
+
+# --- planning -----------------------------------------------------------------
+
+
+def _top_field(
+    scenario: Mapping[str, Any], dotted: str, full: Mapping[str, Any]
+) -> bool:
+    """Does the scenario have this field (and is its parent object present)?"""
+    from dem_core.scenarios import SCENARIOS
+
+    cls = SCENARIOS[scenario["scenario"]].CONFIG
+    top = dotted.split(".")[0]
+    if top not in cls.__dataclass_fields__:
+        return False
+    return "." not in dotted or full.get(top) is not None
+
+
+def _cond_label(cond: Mapping[str, float]) -> str:
+    return ",".join(f"{k}={v:g}" for k, v in sorted(cond.items()))
+
+
+@dataclass
+class Plan:
+    """One experiment's scenario, its inputs, and its data rows."""
+
+    exp: Experiment
+    scenario: dict[str, Any]
+    theta_idx: list[int]
+    cond_names: list[str]
+    cond_levels: dict[str, list[float]]
+    row_conditions: list[dict[str, float]]
+    times: np.ndarray | None = None  # series only
+
+    @property
+    def kind(self) -> str:
+        return self.exp.kind
+
+    @property
+    def dim(self) -> int:
+        return len(self.theta_idx) + len(self.cond_names)
+
+    def cond_unit(self, cond: Mapping[str, float]) -> np.ndarray:
+        out = []
+        for c in self.cond_names:
+            lv = self.cond_levels[c]
+            out.append((float(cond[c]) - lv[0]) / (lv[-1] - lv[0]))
+        return np.array(out)
+
+    def cond_from_unit(self, u: np.ndarray) -> dict[str, float]:
+        """Physical conditions of unit values, snapped to the nearest measured level."""
+        out = {}
+        for c, x in zip(self.cond_names, u, strict=True):
+            lv = np.array(self.cond_levels[c])
+            phys = lv[0] + x * (lv[-1] - lv[0])
+            out[c] = float(lv[np.argmin(np.abs(lv - phys))])
+        return out
+
+
+def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[Plan]:
+    """The scenario of each experiment and which free parameters act on it."""
+    free = [p for p in rec.parameters if p.value is None]
+    fixed = {p.name: p.value for p in rec.parameters if p.value is not None}
+    fixed.update(fixed_extra)
+    plans = []
+    for k, exp in enumerate(rec.experiments):
+        where = f"experiments[{k}]"
+        sc: dict[str, Any] = {**exp.setup, "scenario": SCENARIO_OF_KIND[exp.kind]}
+        full = effective(sc)
+        from dem_core.scenarios.config import set_path
+
+        # the recording's materials (scenario material fields) and particle
+        for name, mat in rec.materials.items():
+            if name in full and name not in exp.setup:
+                sc = set_path(sc, name, mat)
+        if rec.particle:
+            ppath = "particle" if "particle" in full else (
+                "powder.particle" if full.get("powder") is not None else None)  # fmt: skip
+            if ppath and ppath.split(".")[-1] not in exp.setup:
+                base = get_path(full, ppath) or {}
+                sc = set_path(sc, ppath, {**base, **rec.particle})
+        try:
+            full = effective(sc)
+        except ConfigError as exc:
+            raise ConfigError(
+                f"`{where}.setup` with the recording's particle: {exc}"
+            ) from None
+        for p in rec.parameters:
+            if p.name in fixed:
+                for f in p.fields:
+                    if _top_field(sc, f, full):
+                        sc = set_path(sc, f, fixed[p.name])
+        theta_idx = [j for j, p in enumerate(free)
+                     if any(_top_field(sc, f, full) for f in p.fields)]  # fmt: skip
+        rows: list[dict[str, float]] = []
+        times = None
+        if exp.points is not None:
+            rows = [dict(pt.conditions) for pt in exp.points]
+        else:
+            times = np.asarray(exp.series.t, float)
+            rows = [dict(exp.series.conditions, t=float(t)) for t in times]
+        names = sorted({c for r in rows for c in r if c != "t"})
+        for c in names:
+            if not _top_field(sc, c, full):
+                raise ConfigError(
+                    f"`{where}`: condition {c!r} is not a field of the {sc['scenario']} scenario"
+                )
+            if any(c not in r for r in rows):
+                raise ConfigError(f"`{where}`: every point must give condition {c!r}")
+        levels = {c: sorted({float(r[c]) for r in rows}) for c in names}
+        varying = [c for c in names if len(levels[c]) > 1]
+        for c in names:
+            if c not in varying:
+                sc = set_path(sc, c, levels[c][0])
+        try:
+            effective(sc)
+        except ConfigError as exc:
+            raise ConfigError(f"`{where}`: {exc}") from None
+        plans.append(Plan(exp, sc, theta_idx, varying, {c: levels[c] for c in varying},
+                          rows, times))  # fmt: skip
+    return plans
+
+
+# --- emulators ----------------------------------------------------------------
+
+
+class Emulator:
+    """Kriging of one experiment's observable over [θ_e, conditions, (φ)].
+
+    A series is reduced to its principal components (over the recorded times)
+    and each component's score is kriged; a design whose outputs do not vary
+    (an empty bowl) is a constant with the replicates' scatter.
+    """
+
+    #: kinds whose values are positive and span decades: kriged as logarithms
+    LOG_KINDS = ("mill_power",)
+
+    def __init__(self, plan: Plan, effect: Effect | None) -> None:
+        self.plan = plan
+        self.effect = effect
+        self.quality: list[dict[str, Any]] = []
+        self.n_runs = 0
+        self.log = False
+        self.noise_floor = (
+            0.0  # variance (model units) from the experiment's other designs
+        )
+
+    @property
+    def dim(self) -> int:
+        return self.plan.dim + (1 if self.effect else 0)
+
+    def phi_unit(self, phi: float) -> float:
+        lo, hi = self.effect.bounds()
+        return (phi - lo[0]) / (hi[0] - lo[0])
+
+    def inputs(self, theta: np.ndarray, conds: Sequence[Mapping[str, float]],
+               phi: float | None) -> np.ndarray:  # fmt: skip
+        rows = []
+        for c in conds:
+            x = list(theta[self.plan.theta_idx]) + list(self.plan.cond_unit(c))
+            if self.effect is not None:
+                x.append(self.phi_unit(0.0 if phi is None else phi))
+            rows.append(x)
+        return np.array(rows, float).reshape(len(conds), self.dim)
+
+    def fit(self, X: np.ndarray, Y: np.ndarray, seed: int) -> None:
+        """``Y`` is (runs,) for points or (runs, times) for a series."""
+        self.n_runs = len(X)
+        Y = np.asarray(Y, float)
+        self.series = Y.ndim == 2
+        self.log = self.plan.kind in self.LOG_KINDS and bool(np.all(Y > 0))
+        if self.log:
+            Y = np.log(Y)
+        Y2 = Y if self.series else Y[:, None]
+        self.mu = Y2.mean(axis=0)
+        C = Y2 - self.mu
+        scale = max(float(np.abs(Y2).max()), 1e-30)
+        self.constant = self.dim == 0 or float(np.abs(C).max()) < 1e-9 * scale
+        if self.constant:
+            var = C.var(axis=0, ddof=1) if len(C) > 1 else np.zeros(C.shape[1])
+            self.const_var = var * (1 + 1 / len(C))
+            self.quality = [{"component": 0, "q2": None, "noise_std": float(np.sqrt(var.mean())),
+                             "ok": True, "warnings": [], "constant": True}]  # fmt: skip
+            return
+        if self.series:
+            _, s, vt = np.linalg.svd(C, full_matrices=False)
+            frac = np.cumsum(s**2) / max(np.sum(s**2), 1e-300)
+            k = int(min(np.searchsorted(frac, 0.995) + 1, 4, len(s)))
+            self.basis = vt[:k]
+            scores = C @ self.basis.T
+            recon = scores @ self.basis
+            self.resid_var = np.mean((C - recon) ** 2, axis=0)
+        else:
+            self.basis = np.ones((1, 1))
+            scores = C
+            self.resid_var = np.zeros(1)
+        self.models = []
+        for j in range(scores.shape[1]):
+            m = KrigingModel(name=f"{self.plan.exp.id}[{j}]", seed=seed + j, restarts=3)
+            m.fit(X, scores[:, j])
+            self.models.append(m)
+            q = m.quality
+            self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
+                                 "ok": q.ok, "warnings": list(q.warnings)})  # fmt: skip
+
+    def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and variance (surrogate + one run's seed scatter) of each row of X;
+        for a series every row of X is one time and the value is that time's."""
+        if self.constant:
+            if self.series:
+                return self.mu.copy(), self.const_var.copy()
+            n = len(X)
+            return np.full(n, self.mu[0]), np.full(n, self.const_var[0])
+        if self.series:
+            x = X[:1]
+            mean = self.mu.copy()
+            var = self.resid_var.copy()
+            for j, m in enumerate(self.models):
+                mj, sj = m.predict(x)
+                mean += mj[0] * self.basis[j]
+                var += (sj[0] ** 2 + m.noise_variance()) * self.basis[j] ** 2
+            return mean, var
+        m = self.models[0]
+        mean, sd = m.predict(X)
+        mean = mean + self.mu[0]
+        var = sd**2 + max(m.noise_variance(), self.noise_floor)
+        if self.log:
+            mean = np.exp(mean)
+            var = var * mean**2  # the delta method
+        return mean, var
+
+    def noise_variance(self) -> float:
+        """The fitted seed scatter (variance, in kriged units)."""
+        if self.constant:
+            return float(np.mean(self.const_var))
+        return float(np.mean([m.noise_variance() for m in self.models]))
+
+
+class RecordingModel:
+    """The :class:`surrogate.discrepancy.Model` of a recording."""
+
+    def __init__(self, plans: list[Plan], free: list[Parameter],
+                 emulators: dict[tuple[int, str | None], Emulator]) -> None:  # fmt: skip
+        self.plans = plans
+        self.free = free
+        self.n_theta = len(free)
+        self.emulators = emulators
+        self.slices = []
+        start = 0
+        for p in plans:
+            self.slices.append(slice(start, start + len(p.row_conditions)))
+            start += len(p.row_conditions)
+
+    def predict(self, theta, effect=None, phi=None):
+        theta = np.asarray(theta, float)
+        means, vars_ = [], []
+        eff = LIBRARY[effect] if effect else None
+        for k, p in enumerate(self.plans):
+            use = effect if (k, effect) in self.emulators else None
+            emu = self.emulators[(k, use)]
+            ph = float(phi[0]) if (use and phi is not None) else None
+            X = emu.inputs(theta, p.row_conditions, ph)
+            mean, var = emu.predict(X)
+            if eff is not None and eff.sort == "observation" and p.kind in eff.kinds:
+                mean = eff.observe(mean, p.kind, self._obs_conditions(p), phi)
+            means.append(mean)
+            vars_.append(var)
+        return np.concatenate(means), np.concatenate(vars_)
+
+    def _obs_conditions(self, p: Plan) -> list[dict[str, float]]:
+        full = effective(p.scenario)
+        out = []
+        for c in p.row_conditions:
+            row = dict(c)
+            if "disk_rpm" not in row and "disk_rpm" in full:
+                row["disk_rpm"] = float(full["disk_rpm"])
+            out.append(row)
+        return out
+
+
+def _observables(kind: str) -> dict[str, str]:
+    if kind == "mill_power_series":
+        return {"t": "spinup_t", "value": "spinup_power_w"}
+    return {"value": OBSERVED_FIELD[kind]}
+
+
+def _config(plan: Plan, free: list[Parameter], theta_unit: np.ndarray,
+            cond: Mapping[str, float], effect: Effect | None, phi: float,
+            seed: int, recording_fields: list[list[str]]) -> dict[str, Any]:  # fmt: skip
+    from dem_core.scenarios.config import set_path
+
+    sc = dict(plan.scenario)
+    full = effective(sc)
+    for j in plan.theta_idx:
+        v = float(free[j].from_unit(theta_unit[j]))
+        for f in recording_fields[j]:
+            if _top_field(sc, f, full):
+                sc = set_path(sc, f, v)
+    for c in plan.cond_names:
+        sc = set_path(sc, c, float(cond[c]))
+    if effect is not None and phi != 0.0:
+        sc = effect.apply(sc, plan.kind, [phi])
+    sc.pop("seed", None)
+    sc["seed"] = (seed * 7919 + zlib.crc32(json.dumps(sc, sort_keys=True).encode())) % (
+        2**31 - 1
+    )
+    return sc
+
+
+def _changes(plan: Plan, effect: Effect) -> bool:
+    if effect.sort != "constitutive" or plan.kind not in effect.kinds:
+        return False
+    ref = effect.parameters[0].reference
+    return effect.apply(dict(plan.scenario), plan.kind, [ref]) != plan.scenario
+
+
+def build_model(
+    rec: Recording, opts: DiagnosisOptions, effects: Sequence[str],
+    execute: Executor, cache: RunCache,
+    progress: Callable[[dict], None] | None = None,
+    fixed_extra: Mapping[str, float] | None = None,
+) -> tuple[RecordingModel, dict[str, Any]]:  # fmt: skip
+    """Plan, run (or reuse) and fit the DEM designs of every experiment."""
+    plans = plan_experiments(rec, fixed_extra or {})
+    free_p = [p for p in rec.parameters if p.value is None]
+    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
+    fields = [p.fields for p in free_p]
+    designs: dict[
+        tuple[int, str | None], list[tuple[np.ndarray, dict, float, dict]]
+    ] = {}
+    for k, plan in enumerate(plans):
+        variants: list[Effect | None] = [None] + [
+            LIBRARY[e] for e in effects if _changes(plan, LIBRARY[e])
+        ]
+        for eff in variants:
+            d = plan.dim + (1 if eff else 0)
+            if eff is None:
+                n = max(8, opts.runs_per_dim * d) if d else 3
+            else:
+                n = max(6, opts.effect_runs_per_dim * d)
+            salt = zlib.crc32(f"{plan.exp.id}/{eff.name if eff else ''}".encode())
+            unit = (
+                latin_hypercube(d, n, seed=(opts.seed + salt) % (2**31)).unit
+                if d
+                else np.zeros((n, 0))
+            )
+            rows = []
+            for r, u in enumerate(unit):
+                theta = np.full(len(free), 0.5)
+                theta[plan.theta_idx] = u[: len(plan.theta_idx)]
+                cond = plan.cond_from_unit(u[len(plan.theta_idx) : plan.dim])
+                phi = 0.0
+                if eff is not None:
+                    lo, hi = eff.bounds()
+                    phi = float(lo[0] + u[-1] * (hi[0] - lo[0]))
+                # replicate runs of a design without inputs need distinct seeds
+                cfg = _config(
+                    plan,
+                    free,
+                    theta,
+                    cond,
+                    eff,
+                    phi,
+                    opts.seed + (r if d == 0 else 0),
+                    fields,
+                )
+                rows.append((theta, cond, phi, cfg))
+            if eff is None and d:
+                # replicates (same inputs, other seeds) show the kriging the seed scatter
+                for r in range(max(2, n // 6)):
+                    theta, cond, phi, _ = rows[r]
+                    cfg = _config(
+                        plan, free, theta, cond, None, 0.0, opts.seed + 1 + r, fields
+                    )
+                    rows.append((theta, cond, phi, cfg))
+            designs[(k, eff.name if eff else None)] = rows
+
+    # run what the cache does not have
+    todo: dict[str, tuple[dict, dict]] = {}
+    for (k, _), rows in designs.items():
+        obs = _observables(plans[k].kind)
+        for *_, cfg in rows:
+            key = run_key(cfg, obs)
+            if key not in cache.runs:
+                todo[key] = (cfg, obs)
+    n_total = sum(len(r) for r in designs.values())
+    if progress:
+        progress({"event": "dem", "runs": n_total, "to_run": len(todo)})
+    if todo:
+        keys = list(todo)
+        jobs = [(key, todo[key][0], todo[key][1]) for key in keys]
+        done_count = [0]
+
+        def done(i: int, out: dict) -> None:
+            cache.put(keys[i], out)
+            done_count[0] += 1
+            if progress:
+                progress({"event": "run done", "done": done_count[0], "of": len(keys)})
+
+        execute(jobs, done)
+
+    emulators: dict[tuple[int, str | None], Emulator] = {}
+    quality: dict[str, Any] = {}
+    for (k, ename), rows in sorted(
+        designs.items(), key=lambda kv: (kv[0][0], kv[0][1] or "")
+    ):
+        plan = plans[k]
+        eff = LIBRARY[ename] if ename else None
+        emu = Emulator(plan, eff)
+        all_rows = list(rows) if eff is None else designs[(k, None)] + list(rows)
+        X, Y = [], []
+        for theta, cond, phi, cfg in all_rows:
+            out = cache.runs[run_key(cfg, _observables(plan.kind))]
+            X.append(emu.inputs(theta, [cond], phi)[0])
+            if plan.kind == "mill_power_series":
+                Y.append(np.interp(plan.times, out["t"], out["value"]))
+            else:
+                Y.append(out["value"])
+        emu.fit(np.array(X).reshape(len(X), emu.dim), np.array(Y), seed=opts.seed)
+        emulators[(k, ename)] = emu
+        quality.setdefault(plan.exp.id, {})[ename or "baseline"] = {
+            "runs": len(all_rows),
+            "inputs": emu.dim,
+            "log": emu.log,
+            "components": emu.quality,
+        }
+    # a design fits its seed scatter from few runs; no variant of an experiment
+    # may claim less scatter than the best-informed (largest) design of it
+    for (k, _), emu in emulators.items():
+        if not emu.series:
+            others = [e.noise_variance() for (j, _), e in emulators.items()
+                      if j == k and e.log == emu.log and not e.series]  # fmt: skip
+            emu.noise_floor = max(others)
+    return RecordingModel(plans, free, emulators), {"quality": quality, "runs": n_total,
+                                                     "runs_executed": len(todo)}  # fmt: skip
+
+
+# --- the report ---------------------------------------------------------------
+
+
+def _data(model: RecordingModel) -> dsc.Data:
+    y, s, ex, grp, cond = [], [], [], [], []
+    for p in model.plans:
+        e = p.exp
+        if e.points is not None:
+            for pt in e.points:
+                y.append(pt.value)
+                s.append(pt.sigma)
+                ex.append(e.id)
+                grp.append(
+                    f"{e.id}@{_cond_label(pt.conditions)}" if pt.conditions else e.id
+                )
+                cond.append(dict(pt.conditions))
+        else:
+            sig = e.series.sigma
+            sig = sig if isinstance(sig, list) else [sig] * len(e.series.t)
+            for t, v, sg in zip(e.series.t, e.series.value, sig, strict=True):
+                y.append(v)
+                s.append(sg)
+                ex.append(e.id)
+                grp.append(e.id)
+                cond.append(dict(e.series.conditions, t=t))
+    return dsc.Data(
+        np.array(y, float), np.array(s, float), tuple(ex), tuple(grp), tuple(cond)
+    )
+
+
+def _params(
+    model: RecordingModel, theta: np.ndarray, sd: np.ndarray | None = None
+) -> dict:
+    out = {}
+    for j, p in enumerate(model.free):
+        v = float(p.from_unit(theta[j]))
+        row: dict[str, Any] = {"value": v}
+        if sd is not None and np.isfinite(sd[j]):
+            lo = float(p.from_unit(np.clip(theta[j] - 1.645 * sd[j], 0, 1)))
+            hi = float(p.from_unit(np.clip(theta[j] + 1.645 * sd[j], 0, 1)))
+            row["interval90"] = [lo, hi]
+        out[p.name] = row
+    return out
+
+
+def _fit_dict(model: RecordingModel, data: dsc.Data, f: dsc.Fit) -> dict[str, Any]:
+    return {"parameters": _params(model, f.theta, f.theta_sd()), "chi2": f.chi2,
+            "dof": f.dof, "p_value": f.p_value, "aic": f.aic, "bic": f.bic,
+            "residuals": dsc.residual_map(data, f)}  # fmt: skip
+
+
+def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
+           build: dict[str, Any], opts: DiagnosisOptions,
+           baseline_set: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
+    data = d.data
+    names = [p.name for p in model.free]
+    base = d.base
+
+    def drift_rows() -> list[dict[str, Any]]:
+        out = []
+        for row in d.drift:
+            pars = {}
+            for j, n in enumerate(names):
+                m = row["parameters"][n]
+                p = model.free[j]
+                pars[n] = {"value": float(p.from_unit(m["unit"])),
+                           "interval90": [float(p.from_unit(np.clip(m["unit"] - 1.645 * m["unit_sd"], 0, 1))),
+                                          float(p.from_unit(np.clip(m["unit"] + 1.645 * m["unit_sd"], 0, 1)))],
+                           "shift_sd": m["shift_sd"], "informed": m["informed"],
+                           "drifts": m["drifts"]}  # fmt: skip
+            out.append({**row, "parameters": pars})
+        return out
+
+    drifting = sorted({(r["experiment"], n) for r in d.drift for n, m in r["parameters"].items()
+                       if m["drifts"]})  # fmt: skip
+    worst = sorted(dsc.residual_map(data, base), key=lambda r: -abs(r["z_rms"]))
+    cands = []
+    for c in d.candidates:
+        eff = LIBRARY[c.effect]
+        phi_sd = c.fit.phi_sd()
+        corrected = {}
+        for j, n in enumerate(names):
+            p = model.free[j]
+            b, a = float(p.from_unit(base.theta[j])), float(p.from_unit(c.fit.theta[j]))
+            corrected[n] = {"baseline": b, "with_effect": a, "absorbed": b - a}
+        sc = {k: v for k, v in c.screen.items() if k != "visible"}
+        cands.append({
+            "effect": c.effect, "title": eff.title, "sort": eff.sort,
+            "description": eff.description,
+            "parameters": [
+                {"name": p.name, "unit": p.unit, "value": float(c.fit.phi[j]),
+                 "sd": float(phi_sd[j]),
+                 "interval90": list(c.interval90[j]) if c.interval90 else None}
+                for j, p in enumerate(eff.parameters)],
+            "screening": sc,
+            "refit": {"chi2": c.fit.chi2, "dof": c.fit.dof, "p_value": c.fit.p_value,
+                      "aic": c.fit.aic, "bic": c.fit.bic, "delta_chi2": c.delta_chi2,
+                      "lr_p_value": c.lr_p_value, "two_ln_bayes_factor": base.bic - c.fit.bic},
+            "held_out": {"delta_elpd": c.delta_elpd, "delta_elpd_se": c.delta_elpd_se},
+            "probability": c.probability,
+            "corrected_baseline": corrected,
+            "residuals": dsc.residual_map(data, c.fit),
+            "passes": c.passes, "reasons": c.reasons,
+        })  # fmt: skip
+    # pairwise distinguishability of the leading candidates' visible signatures
+    lead = d.candidates[: opts.top]
+    cos = []
+    for i, a in enumerate(lead):
+        for b in lead[i + 1 :]:
+            cos.append({"candidates": [a.effect, b.effect],
+                        "cosine": dsc.principal_cosine(a.screen["visible"], b.screen["visible"])})  # fmt: skip
+    after_name = d.verdict["effect"] if d.verdict["effect"] in LIBRARY else None
+    if d.verdict["effect"] == "indistinguishable":
+        after_name = d.verdict["candidates"][0]
+    after = next((c for c in d.candidates if c.effect == after_name), None)
+    verdict = dict(d.verdict)
+    if verdict["effect"] == "indistinguishable":
+        verdict["discriminating_point"] = _discriminating(
+            data, d, verdict["candidates"]
+        )
+    held = {("baseline" if k is None else k): v for k, v in d.held.items()}
+    return {
+        "schema": SCHEMA,
+        "recording": rec.name,
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "verdict": verdict,
+        "thresholds": d.thresholds,
+        "baseline": {
+            **_fit_dict(model, data, base),
+            "parameter_names": names,
+            "prior_set": dict(baseline_set) if baseline_set else None,
+        },
+        "located": {
+            "residuals": dsc.residual_map(data, base),
+            "worst": [w for w in worst if abs(w["z_rms"]) > 2.0][:10],
+            "drift": drift_rows(),
+            "drifting": [{"experiment": e, "parameter": n} for e, n in drifting],
+            "experiments_alone": {
+                e: {
+                    "chi2": f.chi2,
+                    "dof": f.dof,
+                    "p_value": f.p_value,
+                    "parameters": _params(model, f.theta),
+                }
+                for e, f in d.alone.items()
+            },
+            "incompatible_pairs": [p for p in d.pairs if not p["compatible"]],
+            "pairs": d.pairs,
+        },
+        "candidates": cands,
+        "distinguishability": cos,
+        "before": {"chi2": base.chi2, "dof": base.dof, "p_value": base.p_value},
+        "after": None
+        if after is None
+        else {
+            "effect": after.effect,
+            "chi2": after.fit.chi2,
+            "dof": after.fit.dof,
+            "p_value": after.fit.p_value,
+            "residuals": dsc.residual_map(data, after.fit),
+        },
+        "held_out": held,
+        "surrogates": build["quality"],
+        "provenance": {
+            "dem_runs": build["runs"],
+            "dem_runs_executed": build["runs_executed"],
+            "options": {
+                k: (list(v) if isinstance(v, tuple) else v)
+                for k, v in opts.__dict__.items()
+            },
+            "experiments": {p.exp.id: p.scenario for p in model.plans},
+            "versions": versions(),
+        },
+    }
+
+
+def _discriminating(
+    data: dsc.Data, d: dsc.Diagnosis, names: Sequence[str]
+) -> dict[str, Any]:
+    """The recorded point where the tied candidates' fitted predictions differ most
+    (in units of its σ): measure it again, more precisely, to separate them."""
+    fits = [c.fit for c in d.candidates if c.effect in names][:2]
+    diff = np.abs(fits[0].mean - fits[1].mean) / data.sigma
+    i = int(np.argmax(diff))
+    return {"experiment": data.experiment[i], "conditions": data.conditions[i],
+            "difference_sigma": float(diff[i]),
+            "predictions": {n: float(f.mean[i]) for n, f in zip(names, fits, strict=False)}}  # fmt: skip
+
+
+def load_recording(data: Any) -> Recording:
+    """Validate a ``millcal.recordings/1`` document; the error names the field."""
+    from pydantic import ValidationError
+
+    if not isinstance(data, Mapping):
+        raise ConfigError("a recording must be a JSON object")
+    try:
+        return Recording.model_validate(data)
+    except ValidationError as exc:
+        msgs = []
+        for err in exc.errors()[:5]:
+            loc = "".join(
+                f"[{p}]" if isinstance(p, int) else f".{p}" for p in err["loc"]
+            )
+            msgs.append(f"`{loc.lstrip('.') or 'recording'}`: {err['msg']}")
+        raise ConfigError("; ".join(msgs)) from None
+
+
+def run_diagnosis(
+    recording: Mapping[str, Any] | Recording,
+    baseline_set: Mapping[str, Any] | None = None,
+    options: DiagnosisOptions | None = None,
+    progress: Callable[[dict], None] | None = None,
+    execute: Executor | None = None,
+) -> dict[str, Any]:
+    """Diagnose a ``millcal.recordings/1`` document; return the ``millcal.diagnosis/1``
+    report. ``baseline_set`` (a ``millcal.calibrated/1`` document) fixes the
+    parameters it holds that the recording does not declare free."""
+    opts = options or DiagnosisOptions()
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    free_names = {p.name for p in rec.parameters if p.value is None}
+    if not free_names:
+        raise ConfigError(
+            "`parameters`: the recording declares no free baseline parameter"
+        )
+    fixed_extra: dict[str, float] = {}
+    if baseline_set:
+        pars = baseline_set.get("parameters")
+        if not isinstance(pars, Mapping):
+            raise ConfigError("`baseline.parameters` must map names to {value, ...}")
+        for n, v in pars.items():
+            if n not in free_names and any(p.name == n for p in rec.parameters):
+                fixed_extra[n] = float(v["value"] if isinstance(v, Mapping) else v)
+    kinds = {e.kind for e in rec.experiments}
+    names = opts.effects if opts.effects is not None else tuple(
+        e.name for e in LIBRARY.values() if set(e.kinds) & kinds)  # fmt: skip
+    names = tuple(n for n in names if set(LIBRARY[n].kinds) & kinds)
+    cache = RunCache(opts.cache_dir)
+    execute = execute or local_executor(opts.workers or os.cpu_count() or 1)
+    model, build = build_model(rec, opts, names, execute, cache, progress, fixed_extra)
+    data = _data(model)
+    if progress:
+        progress({"event": "analysis", "rows": data.n, "candidates": list(names)})
+    start = None
+    if baseline_set:
+        theta0 = np.full(model.n_theta, 0.5)
+        for j, p in enumerate(model.free):
+            v = (baseline_set.get("parameters") or {}).get(p.name)
+            if v is not None:
+                val = float(v["value"] if isinstance(v, Mapping) else v)
+                theta0[j] = float(
+                    np.clip(p.to_unit(min(max(val, p.lower), p.upper)), 0, 1)
+                )
+        start = dsc.fit(model, data, starts=[theta0], seed=opts.seed, n_random_starts=8)
+    diag = dsc.diagnose(model, data, names, [p.name for p in model.free], top=opts.top,
+                        seed=opts.seed, base=start)  # fmt: skip
+    return report(model, diag, rec, build, opts, baseline_set)
+
+
+def finite(obj: Any) -> Any:
+    """Replace non-finite floats by None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return finite(obj.item())
+    return obj
+
+
+__all__ = [
+    "SCHEMA",
+    "DiagnosisOptions",
+    "RunCache",
+    "finite",
+    "load_recording",
+    "run_diagnosis",
+]

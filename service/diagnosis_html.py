@@ -1,0 +1,268 @@
+"""A ``millcal.diagnosis/1`` report as one self-contained HTML page (inline SVG).
+
+The page shows the verdict, the residual map before and after, the parameter
+drift across conditions, the ranked candidates with their evidence, what the
+baseline parameters had absorbed, the fit of every experiment before and after,
+and the held-out predictions. No script and no external asset: it opens offline.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+
+def _e(x: Any) -> str:
+    return html.escape(str(x))
+
+
+def _num(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int | float):
+        if not math.isfinite(x):
+            return "–"
+        return f"{x:.{digits}g}"
+    return _e(x)
+
+
+def _z_colour(z: float | None) -> str:
+    """Blue (negative) through white to red (positive), saturating at |z| = 4."""
+    if z is None or not math.isfinite(z):
+        return "#eee"
+    t = max(-1.0, min(1.0, z / 4.0))
+    if t >= 0:
+        g = int(255 * (1 - t))
+        return f"rgb(255,{g},{g})"
+    g = int(255 * (1 + t))
+    return f"rgb({g},{g},255)"
+
+
+def residual_table(rows: Sequence[Mapping[str, Any]], title: str) -> str:
+    """Standardised residuals, one cell per experiment and condition."""
+    out = [f"<table class='zmap' aria-label='{_e(title)}'><caption>{_e(title)}</caption>",
+           "<tr><th>experiment</th><th>condition</th><th>observed</th><th>predicted</th>"
+           "<th>z</th></tr>"]  # fmt: skip
+    for r in rows:
+        cond = ", ".join(f"{k} = {v:g}" for k, v in r["conditions"].items() if k != "t")
+        z = r["z"] if r["n"] == 1 else r["z_rms"]
+        label = "z" if r["n"] == 1 else "rms z"
+        out.append(
+            f"<tr><td>{_e(r['experiment'])}</td><td>{_e(cond or 'series' if r['n'] > 1 else cond or '–')}</td>"
+            f"<td>{_num(r['observed'], 4)}</td><td>{_num(r['predicted'], 4)}</td>"
+            f"<td style='background:{_z_colour(z)}' title='{label}'>{_num(z, 2)}</td></tr>"
+        )
+    out.append("</table>")
+    return "".join(out)
+
+
+def svg_points(series: Sequence[Mapping[str, Any]], xlabel: str, ylabel: str,
+               width: int = 420, height: int = 260) -> str:  # fmt: skip
+    """A small scatter/line plot: each series has ``x``, ``y``, optional ``err``,
+    ``label``, ``colour`` and ``line`` (join the points)."""
+    xs = [x for s in series for x in s["x"]]
+    ys = [y for s in series for y, e in zip(s["y"], s.get("err") or [0] * len(s["y"]), strict=False)
+          for y in (y - e, y + e)]  # fmt: skip
+    if not xs or not ys:
+        return ""
+    x0, x1 = min(xs), max(xs)
+    y0, y1 = min(ys), max(ys)
+    if x1 == x0:
+        x0, x1 = x0 - 1, x1 + 1
+    if y1 == y0:
+        y0, y1 = y0 - 1, y1 + 1
+    pad = 0.08
+    x0, x1 = x0 - pad * (x1 - x0), x1 + pad * (x1 - x0)
+    y0, y1 = y0 - pad * (y1 - y0), y1 + pad * (y1 - y0)
+    L, R, T, B = 60, 10, 10, 40
+
+    def px(x: float) -> float:
+        return L + (x - x0) / (x1 - x0) * (width - L - R)
+
+    def py(y: float) -> float:
+        return height - B - (y - y0) / (y1 - y0) * (height - T - B)
+
+    parts = [f"<svg role='img' aria-label='{_e(ylabel)} against {_e(xlabel)}' "
+             f"viewBox='0 0 {width} {height}' width='{width}' height='{height}' "
+             "xmlns='http://www.w3.org/2000/svg' font-size='11'>",
+             f"<rect x='{L}' y='{T}' width='{width - L - R}' height='{height - T - B}' "
+             "fill='none' stroke='#999'/>"]  # fmt: skip
+    for k in range(5):
+        xv = x0 + (k + 0.5) / 5 * (x1 - x0)
+        yv = y0 + (k + 0.5) / 5 * (y1 - y0)
+        parts.append(
+            f"<text x='{px(xv):.1f}' y='{height - B + 14}' text-anchor='middle'>{xv:.3g}</text>"
+        )
+        parts.append(
+            f"<text x='{L - 4}' y='{py(yv) + 4:.1f}' text-anchor='end'>{yv:.4g}</text>"
+        )
+    parts.append(
+        f"<text x='{(L + width - R) / 2}' y='{height - 6}' text-anchor='middle'>{_e(xlabel)}</text>"
+    )
+    parts.append(f"<text x='12' y='{(T + height - B) / 2}' transform='rotate(-90 12 {(T + height - B) / 2})' "
+                 f"text-anchor='middle'>{_e(ylabel)}</text>")  # fmt: skip
+    for j, s in enumerate(series):
+        col = s.get("colour", ["#222", "#c33", "#36c", "#393"][j % 4])
+        pts = list(zip(s["x"], s["y"], strict=True))
+        if s.get("line") and len(pts) > 1:
+            d = " ".join(f"{px(x):.1f},{py(y):.1f}" for x, y in sorted(pts))
+            parts.append(
+                f"<polyline points='{d}' fill='none' stroke='{col}' stroke-width='1.5'/>"
+            )
+        for i, (x, y) in enumerate(pts):
+            if s.get("err"):
+                e = s["err"][i]
+                parts.append(f"<line x1='{px(x):.1f}' x2='{px(x):.1f}' y1='{py(y - e):.1f}' "
+                             f"y2='{py(y + e):.1f}' stroke='{col}'/>")  # fmt: skip
+            if not s.get("line") or len(pts) < 30:
+                parts.append(
+                    f"<circle cx='{px(x):.1f}' cy='{py(y):.1f}' r='3' fill='{col}'/>"
+                )
+        parts.append(
+            f"<text x='{L + 8}' y='{T + 14 + 13 * j}' fill='{col}'>{_e(s.get('label', ''))}</text>"
+        )
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def _x_of(conditions: Mapping[str, float]) -> tuple[str, float]:
+    keys = [k for k in conditions if k != "t"]
+    if "t" in conditions:
+        return "t [s]", float(conditions["t"])
+    if keys:
+        return keys[0], float(conditions[keys[0]])
+    return "point", 0.0
+
+
+def fit_plots(report: Mapping[str, Any]) -> str:
+    """Each experiment: recorded values ± σ, the baseline fit and the fit with the effect."""
+    before = report["baseline"]["residuals"]
+    after = (report.get("after") or {}).get("residuals")
+    out = []
+    for exp in dict.fromkeys(r["experiment"] for r in before):
+        rows = [r for r in before if r["experiment"] == exp]
+        xl = _x_of(rows[0]["conditions"])[0]
+        xs = [_x_of(r["conditions"])[1] for r in rows]
+        series = [
+            {"x": xs, "y": [r["observed"] for r in rows], "err": [r["sigma"] for r in rows],
+             "label": "recorded ± σ", "colour": "#222"},
+            {"x": xs, "y": [r["predicted"] for r in rows], "label": "baseline fit",
+             "colour": "#c33", "line": True},
+        ]  # fmt: skip
+        if after:
+            arows = [r for r in after if r["experiment"] == exp]
+            series.append({"x": xs, "y": [r["predicted"] for r in arows], "line": True,
+                           "label": f"with {report['after']['effect']}", "colour": "#36c"})  # fmt: skip
+        out.append(
+            f"<figure><figcaption>{_e(exp)}</figcaption>{svg_points(series, xl, 'value')}</figure>"
+        )
+    return "".join(out)
+
+
+def drift_plots(report: Mapping[str, Any]) -> str:
+    """Each parameter estimated per condition of each experiment, against the joint fit."""
+    rows = [r for r in report["located"]["drift"] if r["group"] != "all"]
+    if not rows:
+        return "<p>No experiment has more than one condition: no drift to show.</p>"
+    out = []
+    names = report["baseline"]["parameter_names"]
+    for n in names:
+        series = []
+        for j, exp in enumerate(dict.fromkeys(r["experiment"] for r in rows)):
+            er = [r for r in rows if r["experiment"] == exp]
+            xs = [_x_of(r["conditions"])[1] for r in er]
+            ys = [r["parameters"][n]["value"] for r in er]
+            err = [(r["parameters"][n]["interval90"][1] - r["parameters"][n]["interval90"][0]) / 2
+                   for r in er]  # fmt: skip
+            series.append({"x": xs, "y": ys, "err": err, "label": exp, "line": True,
+                           "colour": ["#c33", "#36c", "#393", "#a5a"][j % 4]})  # fmt: skip
+        joint = report["baseline"]["parameters"][n]["value"]
+        allx = [x for s in series for x in s["x"]]
+        series.append({"x": [min(allx), max(allx)], "y": [joint, joint], "line": True,
+                       "label": "joint fit", "colour": "#222"})  # fmt: skip
+        out.append(f"<figure><figcaption>{_e(n)} per condition</figcaption>"
+                   f"{svg_points(series, 'condition', n)}</figure>")  # fmt: skip
+    return "".join(out)
+
+
+def candidates_table(report: Mapping[str, Any]) -> str:
+    out = ["<table aria-label='candidates'><tr><th>effect</th><th>parameters (90 %)</th>"
+           "<th>Δχ²</th><th>LR p</th><th>χ² after</th><th>2 ln B</th><th>ΔELPD held-out</th>"
+           "<th>concealment</th><th>probability</th><th>named?</th></tr>"]  # fmt: skip
+    for c in report["candidates"]:
+        pars = "; ".join(
+            f"{p['name']} = {_num(p['value'])} {p['unit']}"
+            + (f" [{_num(p['interval90'][0])}, {_num(p['interval90'][1])}]" if p["interval90"] else "")
+            for p in c["parameters"])  # fmt: skip
+        r = c["refit"]
+        why = "yes" if c["passes"] else "no: " + "; ".join(c["reasons"])
+        out.append(
+            f"<tr><td>{_e(c['title'])}</td><td>{_e(pars)}</td><td>{_num(r['delta_chi2'])}</td>"
+            f"<td>{_num(r['lr_p_value'])}</td><td>{_num(r['chi2'])} / {r['dof']}</td>"
+            f"<td>{_num(r['two_ln_bayes_factor'])}</td>"
+            f"<td>{_num(c['held_out']['delta_elpd'])} ± {_num(c['held_out']['delta_elpd_se'])}</td>"
+            f"<td>{_num(c['screening']['concealment'])}</td><td>{_num(c['probability'])}</td>"
+            f"<td>{_e(why)}</td></tr>"
+        )
+    out.append("</table>")
+    return "".join(out)
+
+
+def absorbed_table(report: Mapping[str, Any]) -> str:
+    after = report.get("after")
+    if not after:
+        return "<p>No effect was modelled.</p>"
+    c = next(c for c in report["candidates"] if c["effect"] == after["effect"])
+    out = [f"<table aria-label='absorbed'><caption>baseline parameters without and with "
+           f"{_e(c['title'])}</caption><tr><th>parameter</th><th>baseline</th>"
+           "<th>with effect</th><th>absorbed</th></tr>"]  # fmt: skip
+    for n, v in c["corrected_baseline"].items():
+        out.append(
+            f"<tr><td>{_e(n)}</td><td>{_num(v['baseline'], 4)}</td>"
+            f"<td>{_num(v['with_effect'], 4)}</td><td>{_num(v['absorbed'], 3)}</td></tr>"
+        )
+    out.append("</table>")
+    return "".join(out)
+
+
+def render_html(report: Mapping[str, Any]) -> str:
+    """The whole report page."""
+    v = report["verdict"]
+    held = report.get("held_out") or {}
+    held_rows = "".join(
+        f"<tr><td>{_e(k)}</td><td>{_num(h['elpd'])}</td><td>{_num(h['rms_z'])}</td></tr>"
+        for k, h in held.items())  # fmt: skip
+    after = report.get("after")
+    pairs = report["located"]["incompatible_pairs"]
+    inc = ("".join(f"<li>{_e(' and '.join(p['experiments']))}: Δχ² = {_num(p['delta_chi2'])}, "
+                   f"p = {_num(p['p_value'])}</li>" for p in pairs)
+           or "<li>every pair of experiments can be fitted together</li>")  # fmt: skip
+    return f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>millcal diagnosis: {_e(report["recording"])}</title>
+<style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:1em auto;color:#111}}
+table{{border-collapse:collapse;margin:.5em 0}}td,th{{border:1px solid #bbb;padding:2px 6px;font-size:13px}}
+figure{{display:inline-block;margin:.4em}}.verdict{{font-size:1.15em;padding:.6em;border:2px solid #333}}
+caption{{text-align:left;font-weight:600}}</style></head><body>
+<h1>Diagnosis of {_e(report["recording"])}</h1>
+<p class="verdict"><strong>Verdict: {_e(v["effect"])}</strong>{" (" + _e(", ".join(v.get("candidates", []))) + ")" if v.get("candidates") else ""}. {_e(v["summary"])}</p>
+<h2>Baseline fit</h2>
+<p>χ² = {_num(report["before"]["chi2"])} on {report["before"]["dof"]} dof, p = {_num(report["before"]["p_value"])}.
+{"After modelling " + _e(after["effect"]) + f": χ² = {_num(after['chi2'])} on {after['dof']} dof, p = {_num(after['p_value'])}." if after else ""}</p>
+<h2>Where: residuals before and after</h2>
+<div style="display:flex;gap:1em;flex-wrap:wrap">{residual_table(report["baseline"]["residuals"], "baseline")}
+{residual_table(after["residuals"], "with " + after["effect"]) if after else ""}</div>
+<p>Experiments that cannot be fitted with one set of parameters:</p><ul>{inc}</ul>
+<h2>Parameter drift across conditions</h2>{drift_plots(report)}
+<h2>Candidates</h2>{candidates_table(report)}
+<h2>What the baseline had absorbed</h2>{absorbed_table(report)}
+<h2>Fit of every experiment</h2>{fit_plots(report)}
+<h2>Held-out conditions (leave one out)</h2>
+<table aria-label="held-out"><tr><th>model</th><th>ELPD</th><th>rms z</th></tr>{held_rows}</table>
+<h2>Thresholds (declared before the analysis)</h2><pre>{_e(report["thresholds"])}</pre>
+<p>DEM runs: {report["provenance"]["dem_runs"]} ({report["provenance"]["dem_runs_executed"]} run for this report).</p>
+</body></html>
+"""

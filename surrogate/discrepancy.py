@@ -1,0 +1,591 @@
+"""Locate a mismatch between simulation and recordings and name the missing physics.
+
+The simulator is seen through a :class:`Model`: the mean and variance of every
+recorded value at baseline parameters θ (unit cube) and, optionally, one
+candidate effect with its parameters φ (:mod:`surrogate.effects`). The method,
+every step of which is kept in the report:
+
+1. **baseline**: weighted least squares of θ to all recordings jointly, χ² on
+   ``n - p`` degrees of freedom and its p-value (the variance of a residual is
+   σ² of the recording plus the model's: surrogate and DEM seed scatter);
+2. **locate**: standardised residuals per experiment and condition; parameter
+   drift (θ refitted to each experiment and to each condition alone, with a
+   weak prior at the joint optimum); the pairs of experiments that cannot be
+   fitted together (likelihood-ratio test of a shared θ);
+3. **name**: each candidate's signature at the baseline optimum (change of every
+   value per unit φ), the part of it that no shift of θ can absorb
+   (``(I - H) s`` with ``H`` the projection on the span of ∂r/∂θ), its
+   concealment ``‖H s‖² / ‖s‖²`` and how much of the residual it explains;
+4. **model**: every candidate refitted jointly with θ; Δχ², AIC, BIC (2 ln B ≈
+   ΔBIC), a profile-likelihood 90 % interval of φ, the corrected θ, and the
+   leave-one-condition-out predictive density against the baseline's;
+5. **decide** with thresholds declared here, before any data are seen.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from scipy import optimize, stats
+
+from .effects import LIBRARY, Effect
+
+#: a mismatch is detected when the baseline χ² has p below this
+ALPHA_DETECT = 0.01
+#: family-wise level of the likelihood-ratio test that names an effect
+#: (Bonferroni over the candidates tried)
+ALPHA_NAME = 0.01
+#: an augmented fit explains the data when its χ² has p at least this
+ALPHA_ADEQUATE = 0.01
+#: two candidates are tied when their AIC differ by less than this
+#: (an evidence ratio below e)
+TIE_AIC = 2.0
+#: Δχ² of a profile-likelihood 90 % interval (one parameter)
+PROFILE_90 = float(stats.chi2.ppf(0.90, 1))
+#: weak prior of the drift fits: standard deviation in the unit cube
+DRIFT_PRIOR_SD = 0.3
+
+
+class Model(Protocol):
+    """The simulator's prediction of every recorded value."""
+
+    n_theta: int
+
+    def predict(
+        self,
+        theta: np.ndarray,
+        effect: str | None = None,
+        phi: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and variance of each value at ``theta`` (unit cube) with ``effect``
+        at parameters ``phi`` (physical units)."""
+        ...
+
+
+@dataclass(frozen=True)
+class Data:
+    """Recorded values: one row per point (or per sample of a series)."""
+
+    y: np.ndarray
+    sigma: np.ndarray
+    experiment: tuple[str, ...]
+    group: tuple[str, ...]  # one label per held-out unit: experiment and condition
+    conditions: tuple[dict[str, float], ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.y)
+
+
+@dataclass
+class Fit:
+    """A weighted least-squares fit of θ (and φ) to some of the rows."""
+
+    effect: str | None
+    theta: np.ndarray  # unit cube
+    phi: np.ndarray  # physical units
+    chi2: float
+    n: int
+    k: int
+    mean: np.ndarray  # all rows
+    sd: np.ndarray  # all rows: sqrt(σ² + model variance)
+    z: np.ndarray  # all rows: standardised residual (y - mean) / sd
+    jac: np.ndarray  # whitened Jacobian of the used rows in scaled coordinates
+    cov: np.ndarray  # covariance of (θ, φ scaled)
+    phi_scale: np.ndarray
+
+    @property
+    def dof(self) -> int:
+        return max(self.n - self.k, 1)
+
+    @property
+    def p_value(self) -> float:
+        return float(stats.chi2.sf(self.chi2, self.dof))
+
+    @property
+    def aic(self) -> float:
+        return self.chi2 + 2.0 * self.k
+
+    @property
+    def bic(self) -> float:
+        return self.chi2 + self.k * math.log(max(self.n, 2))
+
+    def theta_sd(self) -> np.ndarray:
+        p = len(self.theta)
+        return np.sqrt(np.maximum(np.diag(self.cov)[:p], 0.0))
+
+    def phi_sd(self) -> np.ndarray:
+        p = len(self.theta)
+        return np.sqrt(np.maximum(np.diag(self.cov)[p:], 0.0)) * self.phi_scale
+
+
+def _phi_scale(effect: Effect | None) -> np.ndarray:
+    if effect is None:
+        return np.zeros(0)
+    lo, hi = effect.bounds()
+    return np.maximum(np.abs(lo), np.abs(hi))
+
+
+def fit(
+    model: Model,
+    data: Data,
+    effect: str | None = None,
+    rows: np.ndarray | None = None,
+    starts: Sequence[np.ndarray] = (),
+    prior: tuple[np.ndarray, float] | None = None,
+    fixed_phi: dict[int, float] | None = None,
+    seed: int = 0,
+    n_random_starts: int = 6,
+) -> Fit:
+    """Fit θ (and φ of ``effect``) to ``rows`` of ``data`` by weighted least squares.
+
+    ``starts`` are initial points in the scaled coordinates ``[θ, φ / scale]``;
+    random starts are added. ``prior`` = (θ₀, sd) adds a Gaussian prior in the
+    unit cube; ``fixed_phi`` holds some φ components at given physical values.
+    """
+    eff = LIBRARY[effect] if effect else None
+    p = model.n_theta
+    scale = _phi_scale(eff)
+    q = len(scale)
+    rows = np.arange(data.n) if rows is None else np.asarray(rows)
+    fixed = dict(fixed_phi or {})
+    free_phi = [j for j in range(q) if j not in fixed]
+    lo = np.zeros(p + len(free_phi))
+    hi = np.ones(p + len(free_phi))
+    if eff is not None:
+        elo, ehi = eff.bounds()
+        for i, j in enumerate(free_phi):
+            lo[p + i], hi[p + i] = elo[j] / scale[j], ehi[j] / scale[j]
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        phi = np.zeros(q)
+        for j, v in fixed.items():
+            phi[j] = v
+        for i, j in enumerate(free_phi):
+            phi[j] = x[p + i] * scale[j]
+        return x[:p], phi
+
+    def predict(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        theta, phi = unpack(x)
+        return model.predict(theta, effect, phi if eff is not None else None)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        mean, var = predict(x)
+        r = (data.y[rows] - mean[rows]) / np.sqrt(data.sigma[rows] ** 2 + var[rows])
+        if prior is not None:
+            r = np.concatenate([r, (x[:p] - prior[0]) / prior[1]])
+        return r
+
+    rng = np.random.default_rng(seed)
+    x0s = [np.clip(np.asarray(s, float)[: len(lo)], lo, hi) for s in starts]
+    if prior is not None:
+        x0s.append(np.concatenate([prior[0], np.zeros(len(free_phi))]))
+    for _ in range(n_random_starts if not x0s or prior is None else 0):
+        x0s.append(rng.uniform(lo, hi))
+    if not x0s:
+        x0s.append((lo + hi) / 2)
+    best = None
+    for x0 in x0s:
+        x0 = np.clip(x0, lo, hi)
+        res = optimize.least_squares(
+            residual, x0, bounds=(lo, hi + 1e-12), diff_step=1e-3, max_nfev=200
+        )
+        if best is None or res.cost < best.cost:
+            best = res
+    x = best.x
+    mean, var = predict(x)
+    sd = np.sqrt(data.sigma**2 + var)
+    z = (data.y - mean) / sd
+    J = best.jac[: len(rows)]
+    try:
+        cov_free = np.linalg.pinv(best.jac.T @ best.jac)
+    except np.linalg.LinAlgError:
+        cov_free = np.full((len(x), len(x)), np.nan)
+    # covariance in (θ, all φ) with held components at 0 variance
+    cov = np.zeros((p + q, p + q))
+    idx = list(range(p)) + [p + j for j in free_phi]
+    cov[np.ix_(idx, idx)] = cov_free
+    theta, phi = unpack(x)
+    chi2 = float(np.sum(z[rows] ** 2))
+    return Fit(effect, theta, phi, chi2, len(rows), p + len(free_phi), mean, sd, z,
+               J, cov, scale)  # fmt: skip
+
+
+def _start(f: Fit) -> np.ndarray:
+    scale = f.phi_scale if len(f.phi_scale) else np.ones(0)
+    return np.concatenate([f.theta, f.phi / np.where(scale > 0, scale, 1.0)])
+
+
+# --- locate -----------------------------------------------------------------
+
+
+def residual_map(data: Data, f: Fit) -> list[dict[str, Any]]:
+    """Standardised residuals by experiment and condition."""
+    out = []
+    for e in dict.fromkeys(data.experiment):
+        idx = [i for i, x in enumerate(data.experiment) if x == e]
+        for g in dict.fromkeys(data.group[i] for i in idx):
+            rows = [i for i in idx if data.group[i] == g]
+            z = f.z[rows]
+            out.append({
+                "experiment": e, "group": g, "conditions": data.conditions[rows[0]],
+                "n": len(rows), "z": float(z[0]) if len(rows) == 1 else float(np.mean(z)),
+                "z_rms": float(np.sqrt(np.mean(z**2))),
+                "observed": float(np.mean(data.y[rows])),
+                "predicted": float(np.mean(f.mean[rows])),
+                "sigma": float(np.mean(f.sd[rows])),
+            })  # fmt: skip
+    return out
+
+
+def experiment_fits(model: Model, data: Data, base: Fit) -> dict[str, Fit]:
+    """θ fitted to each experiment alone."""
+    out = {}
+    for e in dict.fromkeys(data.experiment):
+        rows = np.array([i for i, x in enumerate(data.experiment) if x == e])
+        out[e] = fit(model, data, rows=rows, starts=[base.theta], n_random_starts=3)
+    return out
+
+
+def incompatible_pairs(
+    model: Model, data: Data, alone: dict[str, Fit]
+) -> list[dict[str, Any]]:
+    """Likelihood-ratio test of a shared θ for each pair of experiments."""
+    names = list(alone)
+    out = []
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            rows = np.array([k for k, x in enumerate(data.experiment) if x in (a, b)])
+            joint = fit(model, data, rows=rows,
+                        starts=[alone[a].theta, alone[b].theta], n_random_starts=2)  # fmt: skip
+            d = max(joint.chi2 - alone[a].chi2 - alone[b].chi2, 0.0)
+            p = float(stats.chi2.sf(d, model.n_theta))
+            out.append({"experiments": [a, b], "delta_chi2": d, "p_value": p,
+                        "compatible": p >= ALPHA_DETECT})  # fmt: skip
+    return out
+
+
+def drift(
+    model: Model, data: Data, base: Fit, names: Sequence[str]
+) -> list[dict[str, Any]]:
+    """θ refitted to each experiment and to each condition of an experiment alone,
+    with a weak prior at the joint optimum (so an under-determined subset stays put).
+
+    A parameter *drifts* in a group when the group's estimate moves from the
+    joint one by more than 2 of its own standard deviations and the data (not
+    the prior) set it (posterior sd below 0.7 of the prior's).
+    """
+    groups: list[tuple[str, str, np.ndarray]] = []
+    for e in dict.fromkeys(data.experiment):
+        idx = [i for i, x in enumerate(data.experiment) if x == e]
+        groups.append((e, "all", np.array(idx)))
+        labels = list(dict.fromkeys(data.group[i] for i in idx))
+        if len(labels) > 1:
+            for g in labels:
+                groups.append((e, g, np.array([i for i in idx if data.group[i] == g])))
+    out = []
+    for e, g, rows in groups:
+        f = fit(model, data, rows=rows, prior=(base.theta, DRIFT_PRIOR_SD))
+        sd = f.theta_sd()
+        moves = {}
+        for j, name in enumerate(names):
+            shift = (f.theta[j] - base.theta[j]) / max(sd[j], 1e-9)
+            informed = sd[j] < 0.7 * DRIFT_PRIOR_SD
+            moves[name] = {"unit": float(f.theta[j]), "unit_sd": float(sd[j]),
+                           "shift_sd": float(shift), "informed": bool(informed),
+                           "drifts": bool(informed and abs(shift) > 2.0)}  # fmt: skip
+        out.append({"experiment": e, "group": g,
+                    "conditions": data.conditions[rows[0]] if g != "all" else {},
+                    "parameters": moves})  # fmt: skip
+    return out
+
+
+# --- name -------------------------------------------------------------------
+
+
+def signature(model: Model, data: Data, base: Fit, effect: str) -> np.ndarray:
+    """Whitened change of every row per reference magnitude of each φ component,
+    at the baseline optimum: columns ``(m(θ̂, φ_ref e_j) - m(θ̂, 0)) / sd``."""
+    eff = LIBRARY[effect]
+    q = eff.n_params
+    m0, _ = model.predict(base.theta, effect, np.zeros(q))
+    cols = []
+    for j, par in enumerate(eff.parameters):
+        phi = np.zeros(q)
+        phi[j] = par.reference
+        m1, _ = model.predict(base.theta, effect, phi)
+        cols.append((m1 - m0) / base.sd)
+    return np.column_stack(cols)
+
+
+def _orth(a: np.ndarray) -> np.ndarray:
+    if a.size == 0:
+        return a
+    u, s, _ = np.linalg.svd(a, full_matrices=False)
+    keep = s > 1e-10 * max(s.max(), 1e-300)
+    return u[:, keep]
+
+
+def screen(
+    data: Data, base: Fit, jac_theta: np.ndarray, sig: np.ndarray
+) -> dict[str, Any]:
+    """Concealment and explanatory power of one signature (linearised).
+
+    ``jac_theta`` is ∂r/∂θ (whitened rows); ``sig`` the whitened signature.
+    """
+    Q = _orth(jac_theta)
+    absorbed = Q @ (Q.T @ sig) if Q.size else np.zeros_like(sig)
+    visible = sig - absorbed
+    total = float(np.sum(sig**2))
+    conceal = float(np.sum(absorbed**2) / total) if total > 0 else 1.0
+    r = base.z.copy()
+    U = _orth(visible)
+    explained = float(np.sum((U.T @ r) ** 2)) if U.size else 0.0
+    rr = float(np.sum(r**2))
+    return {
+        "signature_norm": math.sqrt(total),
+        "visible_norm": math.sqrt(float(np.sum(visible**2))),
+        "concealment": conceal,
+        "cosine_with_residual": math.sqrt(explained / rr) if rr > 0 else 0.0,
+        "linear_delta_chi2": explained,
+        "visible": visible,
+    }
+
+
+def principal_cosine(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest cosine between the column spaces of ``a`` and ``b``."""
+    qa, qb = _orth(a), _orth(b)
+    if not qa.size or not qb.size:
+        return 0.0
+    return float(np.linalg.svd(qa.T @ qb, compute_uv=False).max())
+
+
+# --- model ------------------------------------------------------------------
+
+
+def profile_interval(
+    model: Model, data: Data, f: Fit, j: int, level_delta: float = PROFILE_90,
+    points: int = 15,
+) -> tuple[float, float]:  # fmt: skip
+    """Profile-likelihood interval of component ``j`` of φ (physical units)."""
+    eff = LIBRARY[f.effect]
+    lo, hi = eff.bounds()
+
+    def chi2_at(v: float) -> float:
+        g = fit(model, data, f.effect, starts=[_start(f)], fixed_phi={j: v},
+                n_random_starts=0)  # fmt: skip
+        return g.chi2
+
+    def edge(direction: int) -> float:
+        end = hi[j] if direction > 0 else lo[j]
+        grid = np.linspace(f.phi[j], end, points)[1:]
+        prev = f.phi[j]
+        for v in grid:
+            if chi2_at(v) - f.chi2 > level_delta:
+                # the crossing lies between prev and v: bisect a little
+                a, b = prev, v
+                for _ in range(4):
+                    m = 0.5 * (a + b)
+                    if chi2_at(m) - f.chi2 > level_delta:
+                        b = m
+                    else:
+                        a = m
+                return float(0.5 * (a + b))
+            prev = v
+        return float(end)
+
+    return edge(-1), edge(+1)
+
+
+def held_out(
+    model: Model, data: Data, fits: dict[str | None, Fit]
+) -> dict[str | None, dict[str, Any]]:
+    """Leave-one-condition-out prediction of each model: refit without a group,
+    predict it; log predictive density and standardised error per group."""
+    groups = list(dict.fromkeys(data.group))
+    out: dict[str | None, dict[str, Any]] = {}
+    for name, f in fits.items():
+        lpd, zrms = [], []
+        for g in groups:
+            test = np.array([i for i, x in enumerate(data.group) if x == g])
+            train = np.array([i for i, x in enumerate(data.group) if x != g])
+            h = fit(
+                model, data, name, rows=train, starts=[_start(f)], n_random_starts=0
+            )
+            z = h.z[test]
+            s = h.sd[test]
+            lpd.append(float(np.sum(-0.5 * z**2 - np.log(s * math.sqrt(2 * math.pi)))))
+            zrms.append(float(np.sqrt(np.mean(z**2))))
+        out[name] = {"groups": groups, "lpd": lpd, "z_rms": zrms,
+                     "elpd": float(np.sum(lpd)),
+                     "rms_z": float(np.sqrt(np.mean(np.square(zrms))))}  # fmt: skip
+    return out
+
+
+@dataclass
+class Candidate:
+    """One effect tried: its linear screening, its refit and the evidence."""
+
+    effect: str
+    screen: dict[str, Any]
+    fit: Fit
+    delta_chi2: float
+    lr_p_value: float
+    interval90: list[tuple[float, float]] = field(default_factory=list)
+    delta_elpd: float = float("nan")
+    delta_elpd_se: float = float("nan")
+    excludes_zero: bool = False
+    passes: bool = False
+    probability: float = 0.0
+    reasons: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Diagnosis:
+    data: Data
+    base: Fit
+    alone: dict[str, Fit]
+    pairs: list[dict[str, Any]]
+    drift: list[dict[str, Any]]
+    candidates: list[Candidate]
+    held: dict[str | None, dict[str, Any]]
+    verdict: dict[str, Any]
+    thresholds: dict[str, float]
+
+
+def diagnose(
+    model: Model,
+    data: Data,
+    effects: Sequence[str],
+    theta_names: Sequence[str],
+    top: int = 3,
+    seed: int = 0,
+    base: Fit | None = None,
+) -> Diagnosis:
+    """Run the whole analysis: baseline, locate, name, model, decide."""
+    if base is None:
+        base = fit(model, data, seed=seed, n_random_starts=8)
+    alone = experiment_fits(model, data, base) if len(set(data.experiment)) > 1 else {}
+    pairs = incompatible_pairs(model, data, alone) if alone else []
+    drifts = drift(model, data, base, theta_names)
+    jac_theta = -base.jac  # rows of all data (base uses every row)
+    K = max(len(effects), 1)
+
+    cands: list[Candidate] = []
+    for e in effects:
+        sig = signature(model, data, base, e)
+        sc = screen(data, base, jac_theta, sig)
+        eff = LIBRARY[e]
+        starts = [np.concatenate([base.theta, np.zeros(eff.n_params)])]
+        ref = np.array([par.reference for par in eff.parameters]) / _phi_scale(eff)
+        starts.append(np.concatenate([base.theta, ref]))
+        starts.append(np.concatenate([base.theta, -ref]))
+        f = fit(model, data, e, starts=starts, n_random_starts=2, seed=seed)
+        d = max(base.chi2 - f.chi2, 0.0)
+        cands.append(Candidate(e, sc, f, d, float(stats.chi2.sf(d, eff.n_params))))
+    cands.sort(key=lambda c: c.fit.aic)
+
+    # evidence for the leading candidates: intervals and held-out prediction
+    lead = cands[:top]
+    for c in lead:
+        c.interval90 = [profile_interval(model, data, c.fit, j)
+                        for j in range(LIBRARY[c.effect].n_params)]  # fmt: skip
+        c.excludes_zero = any(not (a <= 0.0 <= b) for a, b in c.interval90)
+    held = held_out(model, data, {None: base, **{c.effect: c.fit for c in lead}})
+    for c in lead:
+        d = np.array(held[c.effect]["lpd"]) - np.array(held[None]["lpd"])
+        c.delta_elpd = float(d.sum())
+        c.delta_elpd_se = (
+            float(math.sqrt(len(d)) * d.std(ddof=1)) if len(d) > 1 else 0.0
+        )
+    aics = np.array([base.aic] + [c.fit.aic for c in cands])
+    w = np.exp(-0.5 * (aics - aics.min()))
+    w /= w.sum()
+    for c, wk in zip(cands, w[1:], strict=True):
+        c.probability = float(wk)
+
+    verdict = decide(base, cands, K)
+    for c in lead:
+        c.passes = (
+            c.effect in verdict.get("candidates", []) or c.effect == verdict["effect"]
+        )
+    return Diagnosis(data, base, alone, pairs, drifts, cands, held, verdict,
+                     thresholds=thresholds())  # fmt: skip
+
+
+def thresholds() -> dict[str, float]:
+    return {"alpha_detect": ALPHA_DETECT, "alpha_name": ALPHA_NAME,
+            "alpha_adequate": ALPHA_ADEQUATE, "tie_aic": TIE_AIC,
+            "profile_delta_chi2_90": PROFILE_90}  # fmt: skip
+
+
+def decide(base: Fit, cands: Sequence[Candidate], n_tried: int) -> dict[str, Any]:
+    """The verdict, by the thresholds declared at the top of this module.
+
+    * ``none``: the baseline fits (p ≥ ALPHA_DETECT) and no candidate's
+      likelihood-ratio test clears ALPHA_NAME / n_tried;
+    * an effect: its likelihood-ratio test clears ALPHA_NAME / n_tried, its
+      90 % interval excludes "absent", the augmented fit is adequate
+      (p ≥ ALPHA_ADEQUATE) and it predicts held-out conditions better than the
+      baseline (ΔELPD > 0);
+    * ``indistinguishable``: more than one candidate passes and their AIC lie
+      within TIE_AIC of the best;
+    * ``unexplained``: a mismatch is detected but no candidate passes.
+    """
+    level = ALPHA_NAME / max(n_tried, 1)
+    detected = base.p_value < ALPHA_DETECT or any(c.lr_p_value < level for c in cands)
+    for c in cands:
+        c.reasons = []
+        if c.lr_p_value >= level:
+            c.reasons.append(f"likelihood-ratio p = {c.lr_p_value:.3g} ≥ {level:.3g}")
+        if c.interval90 and not c.excludes_zero:
+            c.reasons.append("the 90 % interval includes 'absent'")
+        if not c.interval90:
+            c.reasons.append("not among the leading candidates")
+        if c.fit.p_value < ALPHA_ADEQUATE:
+            c.reasons.append(
+                f"the augmented fit still misfits (p = {c.fit.p_value:.3g})"
+            )
+        if not c.delta_elpd > 0:
+            c.reasons.append("no better on held-out conditions")
+    passing = [c for c in cands if not c.reasons]
+    base_line = {"chi2": base.chi2, "dof": base.dof, "p_value": base.p_value}
+    if not detected:
+        return {"effect": "none", "detected": False, **base_line,
+                "summary": f"the baseline fits the recordings (χ² = {base.chi2:.1f} on "
+                f"{base.dof} dof, p = {base.p_value:.3g}); no candidate is needed"}  # fmt: skip
+    if not passing:
+        best = cands[0].effect if cands else None
+        return {"effect": "unexplained", "detected": True, "closest": best, **base_line,
+                "summary": f"mismatch detected (χ² = {base.chi2:.1f} on {base.dof} dof, "
+                f"p = {base.p_value:.3g}) but no candidate explains it"
+                + (f"; the closest, {best}, fails: {'; '.join(cands[0].reasons)}"
+                   if best else "")}  # fmt: skip
+    best = min(passing, key=lambda c: c.fit.aic)
+    tied = [c for c in passing if c.fit.aic - best.fit.aic < TIE_AIC]
+    if len(tied) > 1:
+        names = [c.effect for c in tied]
+        return {"effect": "indistinguishable", "detected": True, "candidates": names,
+                **base_line,
+                "separate_by": {c.effect: LIBRARY[c.effect].separating_experiments
+                                for c in tied},
+                "summary": f"mismatch detected; {' and '.join(names)} explain it equally "
+                f"well (AIC within {TIE_AIC})"}  # fmt: skip
+    eff = LIBRARY[best.effect]
+    par = ", ".join(
+        f"{p.name} = {v:.3g} {p.unit} [{a:.3g}, {b:.3g}]"
+        for p, v, (a, b) in zip(
+            eff.parameters, best.fit.phi, best.interval90, strict=True
+        )
+    )
+    return {"effect": best.effect, "detected": True, **base_line,
+            "probability": best.probability,
+            "summary": f"mismatch detected (χ² = {base.chi2:.1f} on {base.dof} dof, "
+            f"p = {base.p_value:.3g}); best explanation: {eff.title}, {par} (90 %); "
+            f"χ² after = {best.fit.chi2:.1f} on {best.fit.dof} dof; "
+            f"ΔELPD held-out = {best.delta_elpd:.1f} ± {best.delta_elpd_se:.1f}; "
+            f"2 ln B ≈ {base.bic - best.fit.bic:.1f}"}  # fmt: skip
