@@ -142,6 +142,17 @@ class Plan:
         return self.exp.kind
 
     @property
+    def empty(self) -> bool:
+        """A mill with neither balls nor powder: the charge draws no power at all,
+        so every recorded watt is the machine's own (no DEM is needed)."""
+        sc = self.scenario
+        return (
+            sc["scenario"] == "planetary_mill"
+            and int(sc.get("n_balls", 7)) == 0
+            and sc.get("powder") is None
+        )
+
+    @property
     def dim(self) -> int:
         return len(self.theta_idx) + len(self.cond_names)
 
@@ -267,6 +278,16 @@ class Emulator:
                 x.append(self.phi_unit(0.0 if phi is None else phi))
             rows.append(x)
         return np.array(rows, float).reshape(len(conds), self.dim)
+
+    def set_empty(self) -> None:
+        """The charge of an empty bowl: exactly zero, with no scatter."""
+        n = len(self.plan.times) if self.plan.times is not None else 1
+        self.series = self.plan.times is not None
+        self.constant = True
+        self.mu = np.zeros(n)
+        self.const_var = np.zeros(n)
+        self.quality = [{"component": 0, "q2": None, "noise_std": 0.0, "ok": True,
+                         "warnings": [], "constant": True, "empty": True}]  # fmt: skip
 
     def fit(self, X: np.ndarray, Y: np.ndarray, seed: int) -> None:
         """``Y`` is (runs,) for points or (runs, times) for a series."""
@@ -434,6 +455,9 @@ def build_model(
         tuple[int, str | None], list[tuple[np.ndarray, dict, float, dict]]
     ] = {}
     for k, plan in enumerate(plans):
+        if plan.empty:
+            designs[(k, None)] = []
+            continue
         variants: list[Effect | None] = [None] + [
             LIBRARY[e] for e in effects if _changes(plan, LIBRARY[e])
         ]
@@ -512,6 +536,16 @@ def build_model(
         plan = plans[k]
         eff = LIBRARY[ename] if ename else None
         emu = Emulator(plan, eff)
+        if plan.empty:
+            emu.set_empty()
+            emulators[(k, None)] = emu
+            quality.setdefault(plan.exp.id, {})["baseline"] = {
+                "runs": 0,
+                "inputs": 0,
+                "log": False,
+                "components": emu.quality,
+            }
+            continue
         all_rows = list(rows) if eff is None else designs[(k, None)] + list(rows)
         X, Y = [], []
         for theta, cond, phi, cfg in all_rows:

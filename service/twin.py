@@ -62,9 +62,20 @@ def make_recording(
     rng = np.random.default_rng(seed)
     lib = LIBRARY.get(effect) if effect else None
     jobs, where = [], []
+    preset: dict[int, dict] = {}
     for k, plan in enumerate(plans):
         conds = plan.row_conditions if plan.times is None else [plan.row_conditions[0]]
         for i, c in enumerate(conds):
+            if plan.empty:  # the charge of an empty bowl draws no power
+                out = {"value": 0.0}
+                if plan.times is not None:
+                    out = {
+                        "t": list(map(float, plan.times)),
+                        "value": [0.0] * len(plan.times),
+                    }
+                preset[len(where)] = out
+                where.append((k, i))
+                continue
             cfg = _config(plan, free, unit, c, None, 0.0, seed + 7 * k + i,
                           [p.fields for p in free_p])  # fmt: skip
             if (
@@ -75,12 +86,15 @@ def make_recording(
                 cfg = lib.apply(cfg, plan.kind, list(phi))
             jobs.append((f"twin{k}/{i}", cfg, _observables(plan.kind)))
             where.append((k, i))
-    outs: list[dict | None] = [None] * len(jobs)
+    ran: list[dict | None] = [None] * len(jobs)
 
     def done(j: int, out: dict) -> None:
-        outs[j] = out
+        ran[j] = out
 
-    (execute or local_executor(os.cpu_count() or 1))(jobs, done)
+    if jobs:
+        (execute or local_executor(os.cpu_count() or 1))(jobs, done)
+    it = iter(ran)
+    outs = [preset[j] if j in preset else next(it) for j in range(len(where))]
     doc = copy.deepcopy(dict(template))
     if name:
         doc["name"] = name

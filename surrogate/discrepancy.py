@@ -343,7 +343,9 @@ def screen(
     total = float(np.sum(sig**2))
     conceal = float(np.sum(absorbed**2) / total) if total > 0 else 1.0
     r = base.z.copy()
-    U = _orth(visible)
+    # a signature the parameters absorb entirely leaves only round-off visible
+    seen = float(np.sum(visible**2)) > 1e-16 * max(total, 1e-300)
+    U = _orth(visible) if seen else np.zeros((len(r), 0))
     explained = float(np.sum((U.T @ r) ** 2)) if U.size else 0.0
     rr = float(np.sum(r**2))
     return {

@@ -46,7 +46,7 @@ MAGNITUDES = {
     "air_drag": ([2.0], [6.0]),
     "drive_losses": ([0.002, 5e-5], [0.005, 2e-4]),
 }
-OUT_OF_LIBRARY = {"power_meter_gain": [0.25]}
+OUT_OF_LIBRARY = {"power_meter_gain": [0.35]}
 EFFECTS_FAST = ("cohesion", "wall_friction", "size_distribution", "drive_losses")
 
 

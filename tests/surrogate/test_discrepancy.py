@@ -1,0 +1,158 @@
+"""The missing-physics analysis on an analytic simulator (no DEM): a known
+effect hidden in noisy data is found and named, null data are left alone, and
+an effect outside the library is called unexplained."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from surrogate import discrepancy as dsc
+from surrogate.effects import LIBRARY, first_order_lag
+
+RPM = (10.0, 20.0, 35.0)
+HEIGHTS = (0.016, 0.032)
+MILL = (200.0, 300.0, 400.0)
+
+
+class ToyModel:
+    """Drum angle, poured density and mill power as smooth functions of two
+    baseline parameters (friction-like t0, density-like t1) plus cohesion."""
+
+    n_theta = 2
+
+    def __init__(self) -> None:
+        self.rows = (
+            [("drum", {"rpm": r}) for r in RPM]
+            + [("pour", {"cylinder_height": h}) for h in HEIGHTS]
+            + [("mill", {"disk_rpm": r}) for r in MILL]
+            + [("empty", {"disk_rpm": r}) for r in (200.0, 400.0)]
+        )
+
+    def charge(self, theta, cohesion: float) -> np.ndarray:
+        t0, t1 = theta
+        c = cohesion / 5.0e4
+        out = []
+        for exp, cond in self.rows:
+            if exp == "drum":
+                r = cond["rpm"]
+                out.append(28 + 12 * t0 + 0.08 * r + 2.5 * c * (1.4 - r / 35.0))
+            elif exp == "pour":
+                h = cond["cylinder_height"]
+                out.append(1900 + 500 * t1 - 150 * t0 - c * (60 - 1200 * h))
+            elif exp == "mill":
+                out.append(
+                    (0.25 + 0.1 * t0 + 0.05 * t1) * (cond["disk_rpm"] / 200) ** 3.2
+                )
+            else:
+                out.append(0.0)
+        return np.array(out)
+
+    def predict(self, theta, effect=None, phi=None):
+        coh = float(phi[0]) if effect == "cohesion" else 0.0
+        mean = self.charge(theta, coh)
+        if effect == "drive_losses":
+            idx = [i for i, (e, _) in enumerate(self.rows) if e in ("mill", "empty")]
+            conds = [self.rows[i][1] for i in idx]
+            mean[idx] = LIBRARY["drive_losses"].observe(
+                mean[idx], "mill_power", conds, phi
+            )
+        return mean, np.full(len(mean), 1e-8)
+
+
+SIGMA = {"drum": 0.5, "pour": 8.0, "mill": 0.03, "empty": 0.02}
+
+
+def toy_data(model: ToyModel, values: np.ndarray, seed: int) -> dsc.Data:
+    rng = np.random.default_rng(seed)
+    sig = np.array([SIGMA[e] if e != "mill" else SIGMA[e] * v
+                    for (e, _), v in zip(model.rows, values, strict=True)])  # fmt: skip
+    sig = np.maximum(sig, 0.01)
+    y = values + rng.normal(0, sig)
+    groups = tuple(f"{e}@{next(iter(c.values())):g}" for e, c in model.rows)
+    return dsc.Data(y, sig, tuple(e for e, _ in model.rows), groups,
+                    tuple(dict(c) for _, c in model.rows))  # fmt: skip
+
+
+EFFECTS = ("cohesion", "drive_losses")
+THETA = np.array([0.4, 0.6])
+
+
+def run(values: np.ndarray, seed: int) -> dsc.Diagnosis:
+    model = ToyModel()
+    return dsc.diagnose(model, toy_data(model, values, seed), EFFECTS, ["t0", "t1"],
+                        top=2, seed=seed)  # fmt: skip
+
+
+def test_null_data_name_no_effect_in_at_least_19_of_20():
+    verdicts = [run(ToyModel().charge(THETA, 0.0), seed).verdict["effect"]
+                for seed in range(20)]  # fmt: skip
+    flagged = [v for v in verdicts if v != "none"]
+    assert len(flagged) <= 1, verdicts
+    assert not [v for v in flagged if v in LIBRARY], verdicts  # never a wrong name
+
+
+def test_drive_losses_are_found_and_measured():
+    model = ToyModel()
+    values = model.predict(THETA, "drive_losses", [0.004, 1e-4])[0]
+    d = run(values, 5)
+    assert d.verdict["effect"] == "drive_losses", d.verdict
+    best = next(c for c in d.candidates if c.effect == "drive_losses")
+    lo, hi = best.interval90[0]
+    assert lo <= 0.004 <= hi
+    assert best.fit.p_value > 0.01
+    assert best.delta_elpd > 0
+
+
+def test_cohesion_is_named_and_the_absorbed_friction_given_back():
+    model = ToyModel()
+    values = model.charge(THETA, 1.0e5)
+    d = run(values, 7)
+    assert d.verdict["effect"] == "cohesion", d.verdict
+    best = next(c for c in d.candidates if c.effect == "cohesion")
+    # the baseline raised friction to mimic cohesion; the augmented fit gives it back
+    assert abs(best.fit.theta[0] - THETA[0]) < abs(d.base.theta[0] - THETA[0])
+    lo, hi = best.interval90[0]
+    assert lo <= 1.0e5 <= hi
+
+
+def test_effect_outside_the_library_is_unexplained():
+    model = ToyModel()
+    values = model.charge(THETA, 0.0)
+    mill = [i for i, (e, _) in enumerate(model.rows) if e == "mill"]
+    values[mill] *= 1.3  # a power meter reading 30 % high: no candidate models a gain
+    d = run(values, 9)
+    assert d.verdict["effect"] == "unexplained", d.verdict
+
+
+def test_signature_in_the_span_of_the_parameters_is_fully_concealed():
+    model = ToyModel()
+    data = toy_data(model, model.charge(THETA, 0.0), 1)
+    base = dsc.fit(model, data, seed=1)
+    J = -base.jac
+    sc = dsc.screen(data, base, J, J @ np.array([[1.0], [2.0]]))
+    assert sc["concealment"] == pytest.approx(1.0, abs=1e-9)
+    assert sc["linear_delta_chi2"] == pytest.approx(0.0, abs=1e-9)
+    other = np.zeros((data.n, 1))
+    other[-1] = 1.0  # only the empty bowl sees it: nothing absorbs it
+    assert dsc.screen(data, base, J, other)["concealment"] < 0.01
+
+
+def test_first_order_lag_matches_the_step_response():
+    t = np.linspace(0.0, 5.0, 501)
+    y = (t >= 1.0).astype(float)
+    tau, delay = 0.5, 0.3
+    out = first_order_lag(t, y, tau, delay)
+    expect = np.where(t >= 1.3, 1.0 - np.exp(-(t - 1.3) / tau), 0.0)
+    assert np.max(np.abs(out - expect)) < 0.02
+    assert first_order_lag(t, y, 0.0, 0.0) == pytest.approx(y)
+
+
+def test_decision_thresholds_are_declared():
+    th = dsc.thresholds()
+    assert th["alpha_detect"] == 0.01
+    assert th["tie_aic"] == 2.0
+    assert th["profile_delta_chi2_90"] == pytest.approx(2.7055, abs=1e-3)
+    assert not math.isnan(th["alpha_name"])
