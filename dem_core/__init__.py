@@ -1,6 +1,7 @@
 """dem_core: a compact Hertz–Mindlin DEM engine for spheres, in Numba."""
 
 from .contact import CohesionModel, RollingModel
+from .drag import Gas
 from .errors import (
     ConfigError,
     DangerousStepWarning,
@@ -32,6 +33,7 @@ __all__ = [
     "CylinderRegion",
     "DangerousStepWarning",
     "EnergyReport",
+    "Gas",
     "ImpactStats",
     "Interaction",
     "Material",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from ._jit import njit
+from .drag import gas_drag
 from .forces import pair_forces, wall_candidates, wall_forces
 from .neighbors import build_pairs, merge_history
 from .walls import wall_frames
@@ -34,13 +35,18 @@ def body_acceleration(t, gravity, shake_acc, shake_omega):
 def compute_forces(
     t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
     mat_id, gravity,
-    shake_acc, shake_omega,
+    shake_acc, shake_omega, gas_density, gas_viscosity,
     pair_i, pair_j, n_pairs, hist,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, flags, periodic_axis, period_len,
     overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
-    """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...)."""
+    """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...).
+
+    With ``gas_density > 0`` the drag of a still gas (``drag.gas_drag``) is
+    added and its work booked in ``diss[6]``; without, the drag pass is skipped
+    as a whole.
+    """
     n = pos.shape[0]
     ax, ay, az = body_acceleration(t, gravity, shake_acc, shake_omega)
     for i in range(n):
@@ -66,6 +72,11 @@ def compute_forces(
         rolling_model, cohesion_model, flags, overlap_limit, dt,
         force, torque, diss, wall_work, impact_class, impact_stats,
     )  # fmt: skip
+    if gas_density > 0.0:
+        diss[6] += gas_drag(
+            vel, vel_est, radius, gas_density, gas_viscosity, (flags & 2) != 0, dt,
+            force,
+        )  # fmt: skip
     if st1 != 0:
         return st1, bad1
     return st2, bad2
@@ -113,7 +124,7 @@ def run_chunk(
     n_steps, step0, dt, resume_after_drift,
     pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
     inv_inertia, mat_id,
-    gravity, shake_acc, shake_omega, domain_lo, domain_hi,
+    gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
     meta, cell_of, cell_start, cell_sorted, pos_build,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
@@ -130,7 +141,8 @@ def run_chunk(
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
     after an overflow, ``counts[3]`` the number of wall candidates, ``counts[4]``
-    the number of dangerous steps (a particle moved more than half the skin). ``diss[5]`` accumulates the work of the body force [J].
+    the number of dangerous steps (a particle moved more than half the skin). ``diss[5]`` accumulates the work of the body force [J], ``diss[6]`` the
+    work dissipated by gas drag [J] (when ``gas_density > 0``).
 
     Returns
     -------
@@ -216,7 +228,8 @@ def run_chunk(
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
-            gravity, shake_acc, shake_omega, pair_i, pair_j, counts[0], hist,
+            gravity, shake_acc, shake_omega, gas_density, gas_viscosity,
+            pair_i, pair_j, counts[0], hist,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,

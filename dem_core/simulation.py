@@ -13,6 +13,7 @@ import numpy as np
 
 from ._validate import array_field, in_range, positive, vector3
 from .contact import CohesionModel, RollingModel
+from .drag import Gas, relaxation_time
 from .errors import (
     ConfigError,
     DangerousStepWarning,
@@ -237,6 +238,7 @@ class EnergyReport:
 
 
 HIST_COLS = 15  # contact history columns (see contact.hertz_mindlin; 14: contact live)
+N_DISS = 7  # energy books: the five dissipation channels, body work, drag
 
 ProgressFn = Callable[["Simulation"], bool | None]
 
@@ -273,6 +275,10 @@ class Simulation:
         Verlet skin [m]; default 0.2 × the smallest diameter.
     periodic : Periodic, optional
     shake : Shake, optional
+    gas : Gas, optional
+        A still gas (at rest in the lab frame) whose Schiller–Naumann drag acts
+        on every particle; its work is booked as the ``drag`` dissipation
+        channel. None (default): no gas, and no drag pass in the step.
     domain : (lo, hi) 3-vectors, optional
         A particle leaving this box stops the run; by default the box of the
         initial particles and walls enlarged by its size (at least 0.5 m).
@@ -311,6 +317,7 @@ class Simulation:
         skin: float | None = None,
         periodic: Periodic | None = None,
         shake: Shake | None = None,
+        gas: Gas | None = None,
         domain: tuple[Sequence[float], Sequence[float]] | None = None,
         overlap_limit: float = 0.5,
         timestep_policy: TimestepPolicy | None = None,
@@ -362,6 +369,11 @@ class Simulation:
         self.shake = shake
         self._shake_acc = np.asarray(shake.amplitude) if shake else np.zeros(3)
         self._shake_omega = 2.0 * math.pi * shake.frequency if shake else 0.0
+        if gas is not None and not isinstance(gas, Gas):
+            raise ConfigError(f"`gas` must be a Gas or None; got {gas!r}")
+        self.gas = gas
+        self._gas_density = 0.0 if gas is None else gas.density
+        self._gas_viscosity = 1.0 if gas is None else gas.viscosity
         self.periodic = periodic
         self.hierarchical_grid = bool(hierarchical_grid)
         self.track_energy = bool(track_energy)
@@ -403,15 +415,24 @@ class Simulation:
             impact_speed,
             self.policy,
         )
+        # the explicit drag update needs dt well below the relaxation time m/k
+        tau_drag, drag_of = self._drag_time(radii, impact_speed)
         if isinstance(dt, str):
             if dt != "auto":
                 raise ConfigError(
                     f"`dt` must be a number of seconds or 'auto'; got {dt!r}"
                 )
-            self.dt = self.timestep.auto
+            self.dt = min(self.timestep.auto, 0.25 * tau_drag)
         else:
             self.dt = positive("dt", dt)
             check_timestep(self.dt, self.timestep, self.policy)
+            if self.dt > 0.5 * tau_drag:
+                raise ConfigError(
+                    f"time step {self.dt:.3g} s exceeds half the gas-drag relaxation "
+                    f"time {tau_drag:.3g} s of the {drag_of} particles (`gas.viscosity` "
+                    f"{self.gas.viscosity:g} Pa·s); use `dt` <= {0.5 * tau_drag:.3g} s "
+                    "or dt='auto'"
+                )
 
         self._pp = np.ascontiguousarray(self.table.values)
         self._cohesion = int(
@@ -431,13 +452,26 @@ class Simulation:
         self._check_wall_overlaps()
         self._setup_domain(domain)
         self._setup_neighbors()
-        # normal damping, tangential damping, sliding, rolling, spring release, body work
-        self.diss = np.zeros(6)
+        # normal damping, tangential damping, sliding, rolling, spring release,
+        # body work, drag
+        self.diss = np.zeros(N_DISS)
         self.wall_work = np.zeros(len(self.walls))
         self._initial_forces()
         self.initial_energy = self.energy().total
 
     # ------------------------------------------------------------------ setup
+    def _drag_time(self, radii: Mapping[int, tuple[float, float]], speed: float):
+        """Shortest gas-drag relaxation time m/k [s] (smallest particle of each
+        material at the expected impact speed) and its material; inf without gas."""
+        best, name = math.inf, ""
+        if self.gas is not None:
+            for k, (r_min, _) in radii.items():
+                mat = self.table.materials[k]
+                tau = relaxation_time(self.gas, r_min, mat.density, speed)
+                if tau < best:
+                    best, name = tau, f"{2 * r_min:.3g} m {mat.name!r}"
+        return best, name
+
     def _check_wall_overlaps(self) -> None:
         wall_frames(0.0, self._walls.geom, self._walls.motion, self._frame)
         for w, wall in enumerate(self.walls):
@@ -560,14 +594,15 @@ class Simulation:
         self.torque = np.zeros((self.n, 3))
         self._vel_est = self.vel.copy()
         self._omega_est = self.omega.copy()
-        scratch_diss = np.zeros(6)
+        scratch_diss = np.zeros(N_DISS)
         scratch_work = np.zeros(len(self.walls))
         hist = b.hist.copy()
         wall_hist = self.wall_hist.copy()
         status, bad = compute_forces(
             self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
             self.radius, self.mass,
-            self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega, b.pair_i,
+            self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega,
+            self._gas_density, self._gas_viscosity, b.pair_i,
             b.pair_j, int(b.counts[0]), hist, self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
             self._walls.static, self._cand_i, self._cand_w, int(b.counts[3]), wall_hist,
@@ -612,7 +647,9 @@ class Simulation:
             getattr(self, name)[:] = state[name]
         self._pos_build[:] = state["pos_build"]
         self.wall_hist[:] = state["wall_hist"]
-        self.diss[:] = state["diss"]
+        diss = np.asarray(state["diss"])  # states saved before the drag channel have 6
+        self.diss[:] = 0.0
+        self.diss[: diss.shape[0]] = diss
         self.wall_work[:] = state["wall_work"]
         n = len(state["pair_i"])
         if n > self._buf.pair_i.shape[0]:
@@ -754,7 +791,8 @@ class Simulation:
                 self.pos, self.vel, self.omega, self._vel_est, self._omega_est,
                 self.force, self.torque, self.radius,
                 self.mass, self.inv_mass, self.inv_inertia, self.mat_id,
-                self.gravity, self._shake_acc, self._shake_omega, self.domain_lo, self.domain_hi,
+                self.gravity, self._shake_acc, self._shake_omega, self._gas_density,
+                self._gas_viscosity, self.domain_lo, self.domain_hi,
                 self.level, self.level_cell, self.skin, ax, plo, plen,
                 self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
                 b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
@@ -871,6 +909,15 @@ class Simulation:
         ke_r = 0.5 * float(
             np.sum(inertia * np.einsum("ij,ij->i", self.omega, self.omega))
         )
+        dissipation = {
+            "normal_damping": float(self.diss[0]),
+            "tangential_damping": float(self.diss[1]),
+            "sliding": float(self.diss[2]),
+            "rolling": float(self.diss[3]),
+            "spring_release": float(self.diss[4]),
+        }
+        if self.gas is not None:
+            dissipation["drag"] = float(self.diss[6])
         return EnergyReport(
             kinetic_translational=ke_t,
             kinetic_rotational=ke_r,
@@ -881,13 +928,7 @@ class Simulation:
                 for name, w in zip(self._walls.names, self.wall_work, strict=True)
             },
             body_work=float(self.diss[5]),
-            dissipation={
-                "normal_damping": float(self.diss[0]),
-                "tangential_damping": float(self.diss[1]),
-                "sliding": float(self.diss[2]),
-                "rolling": float(self.diss[3]),
-                "spring_release": float(self.diss[4]),
-            },
+            dissipation=dissipation,
             initial_total=getattr(self, "initial_energy", 0.0),
             tracked=self.track_energy,
         )
