@@ -19,6 +19,9 @@ density is adjusted (fixed-point steps ρ_p = target / φ, since the packing
 fraction φ hardly depends on ρ_p) until the simulated bulk density matches
 the target within ``density_tolerance`` (relative; the fill-to-fill scatter
 of φ, a few 0.1 %, sets how tight that can be).
+
+With ``gas`` (``density`` [kg/m³], ``viscosity`` [Pa·s]) the particles pour and
+settle through a still gas that drags on each of them (``dem_core.drag``).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .._validate import in_range, positive
+from ..drag import Gas
 from ..errors import ConfigError
 from ..insertion import CylinderRegion, poured_fill
 from ..materials import Interaction, Material
@@ -46,6 +50,7 @@ from .common import (
     PhaseClock,
     ProgressFn,
     TimeStepSpec,
+    check_gas,
     settle,
 )
 from .config import to_dict
@@ -65,6 +70,7 @@ class BulkDensityConfig:
     particle_particle: Interaction = SEED_POWDER_POWDER
     particle_wall: Interaction = SEED_POWDER_STEEL
     rolling_model: Literal["none", "cdt", "epsd"] = "cdt"
+    gas: Gas | None = None
     time_step: TimeStepSpec = field(default_factory=TimeStepSpec)
     pour_height: float = 0.01
     pour_solid_fraction: float = 0.2
@@ -79,6 +85,7 @@ class BulkDensityConfig:
     seed: int = 1
 
     def __post_init__(self) -> None:
+        check_gas(self.gas)
         positive("cylinder_diameter", self.cylinder_diameter)
         positive("cylinder_height", self.cylinder_height)
         d_max = self.particle.size.d_max
@@ -194,7 +201,7 @@ def build(config: BulkDensityConfig) -> Simulation:
     return Simulation(
         Particles(pos, radius, pmat.name, velocity=vel), [pmat, wmat],
         {(pmat.name, pmat.name): c.particle_particle, (pmat.name, wmat.name): c.particle_wall},
-        walls, model=ContactModel(rolling=c.rolling_model), dt=ts.dt, impact_speed=impact,
+        walls, model=ContactModel(rolling=c.rolling_model), gas=c.gas, dt=ts.dt, impact_speed=impact,
         track_energy=False, timestep_policy=ts.policy,
         domain=((-2 * R, -2 * R, -R), (2 * R, 2 * R, top + 2 * R)),
     )  # fmt: skip

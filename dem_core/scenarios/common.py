@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .._validate import in_range, non_negative, positive
+from ..drag import Gas
 from ..errors import ConfigError
 from ..materials import Interaction, Material
 from ..simulation import Simulation
@@ -172,6 +173,15 @@ class TimeStepSpec:
             return material
         return dataclasses.replace(
             material, young_modulus=material.young_modulus * self.young_modulus_scale
+        )
+
+
+def check_gas(gas: Any) -> None:
+    """Refuse a ``gas`` field that is neither None nor a :class:`~dem_core.Gas`."""
+    if gas is not None and not isinstance(gas, Gas):
+        raise ConfigError(
+            "`gas` must be null (no gas) or an object with `density` [kg/m³] and "
+            f"`viscosity` [Pa·s]; got {gas!r}"
         )
 
 

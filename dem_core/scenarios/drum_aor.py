@@ -24,6 +24,9 @@ chord (toe and shoulder left out; the chord is where a first fit meets the
 drum circle, so the window does not jump from frame to frame); the angle of
 repose is that line's inclination. The result gives its mean and standard deviation over the frames,
 the Froude number and the flow regime.
+
+With ``gas`` (``density`` [kg/m³], ``viscosity`` [Pa·s]) a still gas, at rest in
+the lab frame, drags on every particle in all phases (``dem_core.drag``).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .._validate import in_range, positive
+from ..drag import Gas
 from ..errors import ConfigError
 from ..insertion import CylinderRegion, insert_random
 from ..materials import Interaction, Material
@@ -57,6 +61,7 @@ from .common import (
     PhaseClock,
     ProgressFn,
     TimeStepSpec,
+    check_gas,
     settle,
 )
 from .config import to_dict
@@ -81,6 +86,7 @@ class DrumAoRConfig:
     particle_drum: Interaction = SEED_POWDER_STEEL
     particle_end_wall: Interaction | None = None
     rolling_model: Literal["none", "cdt", "epsd"] = "cdt"
+    gas: Gas | None = None
     time_step: TimeStepSpec = field(
         default_factory=lambda: TimeStepSpec(steps_per_contact=12.0)
     )
@@ -97,6 +103,7 @@ class DrumAoRConfig:
     seed: int = 1
 
     def __post_init__(self) -> None:
+        check_gas(self.gas)
         positive("drum_diameter", self.drum_diameter)
         positive("drum_depth", self.drum_depth)
         in_range("fill_fraction", self.fill_fraction, 0.0, 0.7, lo_open=True)
@@ -237,7 +244,7 @@ def build(config: DrumAoRConfig) -> tuple[Simulation, dict[str, Any]]:
     impact = max(math.sqrt(2.0 * 9.81 * c.drum_diameter), 2.0 * omega * R)
     sim = Simulation(
         Particles(pos, radius, pmat.name), materials, inter, walls,
-        model=ContactModel(rolling=c.rolling_model), dt=ts.dt, impact_speed=impact,
+        model=ContactModel(rolling=c.rolling_model), gas=c.gas, dt=ts.dt, impact_speed=impact,
         periodic=periodic, track_energy=False, timestep_policy=ts.policy,
     )  # fmt: skip
     return sim, {"drum_volume": drum_volume, "omega": omega}

@@ -24,6 +24,10 @@ The charge starts at rest, the mill starts impulsively; after
 - specific impact energy: normal impact energy of ball impacts per unit time
   and unit charge mass [W/kg] (Mio et al.).
 
+With ``gas`` (``density`` [kg/m³], ``viscosity`` [Pa·s]) a still gas, at rest in
+the lab frame (not carried round by the bowl), drags on every ball and grain;
+its work appears as the ``drag`` channel of the energy balance.
+
 The seed's own step (1.01e-4 s) is refused by the time-step guard for these
 steel balls; run with ``time_step.dt = "auto"`` or give a stated
 ``time_step.young_modulus_scale``: the result records which.
@@ -39,6 +43,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .._validate import in_range, positive
+from ..drag import Gas
 from ..errors import ConfigError
 from ..insertion import CylinderRegion, insert_random
 from ..materials import Interaction, Material
@@ -53,6 +58,7 @@ from .common import (
     PhaseClock,
     ProgressFn,
     TimeStepSpec,
+    check_gas,
 )
 from .config import to_dict
 
@@ -95,6 +101,7 @@ class PlanetaryMillConfig:
     ball_wall: Interaction = SEED_STEEL_STEEL
     powder: PowderCharge | None = None
     rolling_model: Literal["none", "cdt", "epsd"] = "cdt"
+    gas: Gas | None = None
     time_step: TimeStepSpec = field(default_factory=TimeStepSpec)
     warmup_revolutions: float = 2.0
     measure_revolutions: float = 5.0
@@ -102,6 +109,7 @@ class PlanetaryMillConfig:
     seed: int = 1
 
     def __post_init__(self) -> None:
+        check_gas(self.gas)
         in_range("disk_rpm", self.disk_rpm, 0.0, 1500.0, lo_open=True)
         in_range("ratio", self.ratio, -5.0, 5.0)
         positive("orbit_radius", self.orbit_radius)
@@ -298,7 +306,7 @@ def build(config: PlanetaryMillConfig) -> tuple[Simulation, list[list[str]]]:
     span = c.orbit_radius + c.bowl_diameter
     sim = Simulation(
         Particles(np.concatenate(positions), np.concatenate(radii), mats), materials, inter,
-        walls, model=ContactModel(rolling=c.rolling_model), dt=ts.dt, impact_speed=impact,
+        walls, model=ContactModel(rolling=c.rolling_model), gas=c.gas, dt=ts.dt, impact_speed=impact,
         timestep_policy=ts.policy, track_energy=True, impact_classes=classes,
         domain=((-span, -span, -0.5 * H), (span, span, 1.5 * H)),
     )  # fmt: skip

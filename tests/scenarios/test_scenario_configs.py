@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dem_core import ConfigError
+from dem_core import ConfigError, Gas
 from dem_core.scenarios import SCENARIOS, load_config, to_dict
 from dem_core.scenarios.common import SizeDistribution
 
@@ -24,8 +24,29 @@ def test_defaults_round_trip_through_json(name):
 
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.json")), ids=lambda p: p.stem)
 def test_shipped_examples_load(path):
-    cfg = load_config(json.loads(path.read_text()))
-    assert to_dict(cfg) == json.loads(path.read_text())
+    """An example loads to exactly what it says; fields it leaves out (added
+    to the configs after it was written) hold their defaults."""
+    data = json.loads(path.read_text())
+    cfg = load_config(data)
+    dumped = to_dict(cfg)
+    assert {k: dumped[k] for k in data} == data
+    defaults = to_dict(load_config({"scenario": data["scenario"]}))
+    assert {k: v for k, v in dumped.items() if k not in data} == {
+        k: v for k, v in defaults.items() if k not in data
+    }
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_gas_round_trips_and_partial_gas_takes_air_defaults(name):
+    cfg = load_config({"scenario": name, "gas": {"density": 1.1, "viscosity": 2e-5}})
+    assert cfg.gas == Gas(density=1.1, viscosity=2e-5)
+    data = json.loads(json.dumps(to_dict(cfg)))
+    assert data["gas"] == {"density": 1.1, "viscosity": 2e-5}
+    assert load_config(data) == cfg
+    assert load_config({"scenario": name}).gas is None
+    assert to_dict(load_config({"scenario": name}))["gas"] is None
+    air = load_config({"scenario": name}, ["gas.density=1.3"]).gas
+    assert air == Gas(density=1.3)  # the viscosity of air by default
 
 
 def test_overrides_set_nested_fields():
@@ -65,6 +86,12 @@ BAD = [
     ("planetary_mill", {"bowls": 3}, "`bowls` must be 1 or 2"),
     ("planetary_mill", {"disk_rpm": 0}, "`disk_rpm` must be in (0, 1500]"),
     ("planetary_mill", {"time_step": {"young_modulus_scale": 2}}, "`time_step.young_modulus_scale` must be in (0, 1]"),
+    ("drum_aor", {"gas": {"density": -1.2}}, "`gas.density` must be in (0, 100]; got -1.2"),
+    ("bulk_density", {"gas": {"density": -1.2, "viscosity": 1.8e-5}}, "`gas.density` must be in (0, 100]"),
+    ("planetary_mill", {"gas": {"density": -1.2}}, "`gas.density` must be in (0, 100]"),
+    ("planetary_mill", {"gas": {"viscosity": 0.0}}, "`gas.viscosity` must be in (0, 1]"),
+    ("planetary_mill", {"gas": {"pressure": 1e5}}, "unknown field 'pressure' in `gas`"),
+    ("drum_aor", {"gas": "air"}, "`gas` must be an object"),
 ]  # fmt: skip
 
 

@@ -121,3 +121,18 @@ def test_mill_with_a_powder_charge_books_every_contact_type():
     }
     assert result.impacts["ball-powder"]["count"] > 0
     assert result.energy_balance["relative_residual"] < 0.01
+
+
+def test_mill_in_a_dense_gas_books_the_drag_and_its_energy_balance_closes():
+    """A still gas in the lab frame (dense, so that its drag is a visible
+    share of the losses): the balance over the window includes the drag
+    channel and still closes within 1 %."""
+    cfg = load_config(
+        {"scenario": "planetary_mill", "disk_rpm": 300.0, "warmup_revolutions": 0.5,
+         "measure_revolutions": 1.0, "seed": 2, "gas": {"density": 50.0, "viscosity": 1e-3}},
+    )  # fmt: skip
+    result = run_scenario(cfg)
+    balance = result.energy_balance
+    assert balance["dissipation_J"]["drag"] > 0.05 * balance["dissipated_J"]
+    assert balance["relative_residual"] < 0.01
+    assert result.power_w > 0.0
