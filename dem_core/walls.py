@@ -10,6 +10,15 @@ while the bowl spins. The wall velocity at a point ``x`` is::
     v(x) = orbit_omega × (c(t) - orbit_center) + spin × (x - c(t))
 
 where ``c(t)`` is the body origin at time ``t``.
+
+A motion may start gradually: its angular velocities (orbit and spin alike, so
+a planetary bowl keeps its ratio to the disk) are scaled by ``s(t)``, which
+rises linearly from 0 at ``ramp_start`` to 1 at ``ramp_start + ramp_time``
+(0 before the start, 1 after the ramp). The angles turned are the integral of
+the scaled speeds, ``θ(t) = |ω| τ(t)`` with ``τ = ∫ s dt`` (``τ = u²/(2 T)``
+during the ramp, ``u - T/2`` after it, ``u = t - ramp_start``), so the wall
+velocity stays the time derivative of the wall position throughout. The
+default (no ramp, start 0) is ``s = 1``, ``τ = t``.
 """
 
 from __future__ import annotations
@@ -21,7 +30,7 @@ from enum import IntEnum
 import numpy as np
 
 from ._jit import njit
-from ._validate import finite, positive, unit3, vector3
+from ._validate import finite, non_negative, positive, unit3, vector3
 from .errors import ConfigError
 
 
@@ -34,7 +43,9 @@ class WallKind(IntEnum):
 
 # Layout of the packed arrays
 GEOM_SLOTS = 9  # p (3, relative to body origin), n or axis (3), radius, z_lo, z_hi
-MOTION_SLOTS = 12  # origin (3), orbit_center (3), orbit_omega (3), spin (3)
+MOTION_SLOTS = (
+    14  # origin (3), orbit_center (3), orbit_omega (3), spin (3), ramp start, ramp time
+)
 FRAME_SLOTS = 15  # world p (3), n (3), centre c (3), v_c (3), spin (3)
 
 
@@ -52,26 +63,48 @@ class Motion:
         A point on the orbit (sun) axis [m].
     orbit_omega : 3-vector
         Angular velocity of the body origin about the orbit axis [rad/s].
+    ramp_start : float
+        Time [s] at which the motion starts (the wall is at rest before).
+    ramp_time : float
+        Duration [s] of the linear speed ramp from rest to ``spin`` and
+        ``orbit_omega``; 0: an impulsive start.
     """
 
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     spin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     orbit_center: tuple[float, float, float] = (0.0, 0.0, 0.0)
     orbit_omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ramp_start: float = 0.0
+    ramp_time: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("origin", "spin", "orbit_center", "orbit_omega"):
             object.__setattr__(
                 self, name, vector3(f"motion.{name}", getattr(self, name))
             )
+        for name in ("ramp_start", "ramp_time"):
+            object.__setattr__(
+                self, name, non_negative(f"motion.{name}", getattr(self, name))
+            )
 
     @classmethod
-    def rotation(cls, center, axis, omega: float) -> Motion:
-        """Turn about the axis through ``center`` along ``axis`` at ``omega`` [rad/s]."""
+    def rotation(
+        cls,
+        center,
+        axis,
+        omega: float,
+        *,
+        ramp_start: float = 0.0,
+        ramp_time: float = 0.0,
+    ) -> Motion:
+        """Turn about the axis through ``center`` along ``axis`` at ``omega``
+        [rad/s], reached from rest over ``ramp_time`` [s] from ``ramp_start`` [s]."""
         a = np.asarray(unit3("motion.axis", axis))
         return cls(
             origin=vector3("motion.center", center),
             spin=tuple(finite("omega", omega) * a),
+            ramp_start=ramp_start,
+            ramp_time=ramp_time,
         )
 
     @classmethod
@@ -83,6 +116,9 @@ class Motion:
         orbit_radius: float,
         ratio: float = -2.0,
         phase: float = 0.0,
+        *,
+        ramp_start: float = 0.0,
+        ramp_time: float = 0.0,
     ) -> Motion:
         """A planetary-mill bowl.
 
@@ -99,6 +135,10 @@ class Motion:
             turns at -2Ω relative to the disk and -Ω in the lab frame).
         phase : float
             Angular position of the bowl at ``t = 0`` [rad].
+        ramp_start, ramp_time : float
+            The disk starts from rest at ``ramp_start`` [s] and reaches Ω
+            linearly over ``ramp_time`` [s]; the bowl keeps its ratio to the
+            disk at every instant.
         """
         o = np.asarray(vector3("motion.sun_center", sun_center))
         k = np.asarray(unit3("motion.sun_axis", sun_axis))
@@ -118,12 +158,21 @@ class Motion:
             spin=tuple((1.0 + rat) * om * k),
             orbit_center=tuple(o),
             orbit_omega=tuple(om * k),
+            ramp_start=ramp_start,
+            ramp_time=ramp_time,
         )
 
     def pack(self) -> np.ndarray:
         """Return the motion as a ``(MOTION_SLOTS,)`` array."""
         return np.array(
-            [*self.origin, *self.orbit_center, *self.orbit_omega, *self.spin]
+            [
+                *self.origin,
+                *self.orbit_center,
+                *self.orbit_omega,
+                *self.spin,
+                self.ramp_start,
+                self.ramp_time,
+            ]
         )
 
 
@@ -314,17 +363,31 @@ def _rotate(vx, vy, vz, ox, oy, oz, t):
 
 
 @njit
+def motion_clock(t, ramp_start, ramp_time):
+    """``(τ, s)`` at time ``t`` [s]: the speed scale ``s`` in [0, 1] of a motion
+    ramped from rest at ``ramp_start`` over ``ramp_time`` [s], and its integral
+    ``τ = ∫ s dt`` [s] (the time the full-speed motion would need to turn as far)."""
+    u = t - ramp_start
+    if u < 0.0:
+        return 0.0, 0.0
+    if u < ramp_time:
+        return 0.5 * u * u / ramp_time, u / ramp_time
+    return u - 0.5 * ramp_time, 1.0
+
+
+@njit
 def wall_frames(t, geom, motion, frame):
     """Write each wall's world-frame geometry and kinematics at time ``t`` (out: frame)."""
     for w in range(geom.shape[0]):
         o0x, o0y, o0z = motion[w, 0], motion[w, 1], motion[w, 2]
         ocx, ocy, ocz = motion[w, 3], motion[w, 4], motion[w, 5]
+        tau, scale = motion_clock(t, motion[w, 12], motion[w, 13])
         gx, gy, gz = motion[w, 6], motion[w, 7], motion[w, 8]
         sx, sy, sz = motion[w, 9], motion[w, 10], motion[w, 11]
-        rx, ry, rz = _rotate(o0x - ocx, o0y - ocy, o0z - ocz, gx, gy, gz, t)
+        rx, ry, rz = _rotate(o0x - ocx, o0y - ocy, o0z - ocz, gx, gy, gz, tau)
         cx, cy, cz = ocx + rx, ocy + ry, ocz + rz
-        px, py, pz = _rotate(geom[w, 0], geom[w, 1], geom[w, 2], sx, sy, sz, t)
-        nx, ny, nz = _rotate(geom[w, 3], geom[w, 4], geom[w, 5], sx, sy, sz, t)
+        px, py, pz = _rotate(geom[w, 0], geom[w, 1], geom[w, 2], sx, sy, sz, tau)
+        nx, ny, nz = _rotate(geom[w, 3], geom[w, 4], geom[w, 5], sx, sy, sz, tau)
         frame[w, 0] = cx + px
         frame[w, 1] = cy + py
         frame[w, 2] = cz + pz
@@ -334,12 +397,12 @@ def wall_frames(t, geom, motion, frame):
         frame[w, 6] = cx
         frame[w, 7] = cy
         frame[w, 8] = cz
-        frame[w, 9] = gy * rz - gz * ry
-        frame[w, 10] = gz * rx - gx * rz
-        frame[w, 11] = gx * ry - gy * rx
-        frame[w, 12] = sx
-        frame[w, 13] = sy
-        frame[w, 14] = sz
+        frame[w, 9] = scale * (gy * rz - gz * ry)
+        frame[w, 10] = scale * (gz * rx - gx * rz)
+        frame[w, 11] = scale * (gx * ry - gy * rx)
+        frame[w, 12] = scale * sx
+        frame[w, 13] = scale * sy
+        frame[w, 14] = scale * sz
 
 
 @njit

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from dem_core import (
+    ConfigError,
     ContactModel,
     Cylinder,
     Interaction,
@@ -161,3 +162,70 @@ def test_wall_frame_moves_with_wall_velocity(ratio):
         v = sim.wall_velocity(1, p[None, :], t)[0]
         np.testing.assert_allclose(dp, v, rtol=0, atol=1e-7 * np.linalg.norm(v))
         np.testing.assert_allclose(sim.wall_frame(t)[1, 3:6], -k, atol=1e-12)
+
+
+RAMP = 0.4  # s
+RAMP_TIMES = [0.0, 0.013, 0.1, 0.25, 0.399, 0.4, 0.41, 1.7]
+
+
+def ramp_clock(t, start=0.0, ramp=RAMP):
+    """Analytic speed scale s(t) and turned time τ(t) = ∫ s dt of a linear ramp."""
+    u = t - start
+    if u < 0:
+        return 0.0, 0.0
+    if u < ramp:
+        return u / ramp, 0.5 * u * u / ramp
+    return 1.0, u - 0.5 * ramp
+
+
+def ramped_bowl(ratio=-2.0, start=0.0):
+    mot = Motion.planetary(
+        (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), OMEGA_P7, R_ORBIT, ratio=ratio,
+        ramp_start=start, ramp_time=RAMP,
+    )  # fmt: skip
+    c0 = np.asarray(mot.origin)
+    k = np.array([0.0, 0.0, 1.0])
+    walls = [
+        Cylinder(tuple(c0), tuple(k), 0.025, "steel", z_range=(0.0, 0.03), motion=mot, name="bowl"),
+        Plane(tuple(c0 + 0.03 * k + [0.01, -0.004, 0.0]), tuple(-k), "steel", radius=0.025,
+              motion=mot, name="lid"),
+    ]  # fmt: skip
+    return one_ball_sim(walls, c0 + 0.015 * k), c0, k
+
+
+@pytest.mark.parametrize("start", [0.0, 0.3])
+def test_ramped_planetary_bowl_turns_by_the_integral_of_its_speed(start):
+    """Disk speed rising linearly from 0 to Ω over 0.4 s from ``start``: the
+    bowl centre has turned by Ω τ(t), τ = ∫ s dt, and the wall velocity is
+    s(t) × the full-speed kinematics (the bowl keeps ratio -2 to the disk)."""
+    sim, c0, k = ramped_bowl(start=start)
+    for t in [start + x for x in RAMP_TIMES] + [0.5 * start]:
+        s, tau = ramp_clock(t, start)
+        c = rotate(c0, k, OMEGA_P7 * tau)
+        np.testing.assert_allclose(sim.wall_frame(t)[0, 6:9], c, rtol=0, atol=1e-14)
+        pts = sample_points(c, seed=int(t * 1000))
+        expected = s * (np.cross(OMEGA_P7 * k, c) - OMEGA_P7 * np.cross(k, pts - c))
+        for w in (0, 1):
+            np.testing.assert_allclose(
+                sim.wall_velocity(w, pts, t), expected, rtol=0, atol=1e-12
+            )
+
+
+@pytest.mark.parametrize("ratio", [-2.0, 1.5])
+def test_ramped_wall_frame_moves_with_wall_velocity(ratio):
+    """During and after the ramp the lid's body-fixed point has dp/dt = v(p)
+    (central difference), so contact velocities match the moving surface."""
+    sim, _, _ = ramped_bowl(ratio=ratio)
+    h = 1e-6
+    for t in [0.013, 0.1, 0.25, 0.399, 0.41, 1.7]:
+        p = sim.wall_frame(t)[1, :3]
+        dp = (sim.wall_frame(t + h)[1, :3] - sim.wall_frame(t - h)[1, :3]) / (2 * h)
+        v = sim.wall_velocity(1, p[None, :], t)[0]
+        np.testing.assert_allclose(dp, v, rtol=0, atol=1e-6 * np.linalg.norm(v))
+
+
+def test_motion_ramp_values_are_validated():
+    with pytest.raises(ConfigError, match=r"`motion\.ramp_time` must be in"):
+        Motion.rotation((0, 0, 0), (0, 1, 0), 1.0, ramp_time=-1.0)
+    with pytest.raises(ConfigError, match=r"`motion\.ramp_start` must be finite"):
+        Motion(ramp_start=math.inf)
