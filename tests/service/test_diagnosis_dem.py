@@ -1,0 +1,89 @@
+"""The diagnosis on real (small) DEM: twin recordings with and without drive
+losses, the command line with its HTML report, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from service.cli import main
+from service.diagnosis import DiagnosisOptions, finite, load_recording, run_diagnosis
+from service.twin import case_seed, make_recording
+from surrogate.effects import VERDICTS
+
+ROOT = Path(__file__).resolve().parents[2]
+TEMPLATE = json.loads(
+    (ROOT / "examples/recordings/p7_twin_template_fast.json").read_text()
+)
+THETA = {"sliding_friction": 0.5, "particle_density": 4100.0, "ball_restitution": 0.8}
+EFFECTS = ("cohesion", "drive_losses")
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> str:
+    return str(tmp_path_factory.mktemp("dem-cache"))
+
+
+def diagnose(rec: dict, cache: str) -> dict:
+    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
+                            cache_dir=cache, workers=2)  # fmt: skip
+    return finite(run_diagnosis(rec, options=opts))
+
+
+def test_hidden_drive_losses_are_named(cache):
+    rec, answer = make_recording(TEMPLATE, THETA, "drive_losses", [0.004, 1e-4],
+                                 seed=case_seed("test-drive"))  # fmt: skip
+    assert answer["effect"] == "drive_losses"
+    assert "drive_losses" not in json.dumps(rec)  # the recording does not tell
+    rep = diagnose(rec, cache)
+    assert rep["schema"] == "millcal.diagnosis/1"
+    assert rep["verdict"]["effect"] == "drive_losses", rep["verdict"]
+    assert rep["after"]["chi2"] < rep["before"]["chi2"] / 5
+    empty = [r for r in rep["located"]["residuals"] if r["experiment"] == "mill-empty"]
+    assert min(r["z"] for r in empty) > 2  # located: the empty bowl draws power
+    best = next(c for c in rep["candidates"] if c["effect"] == "drive_losses")
+    assert best["held_out"]["delta_elpd"] > 0
+
+
+def test_null_recording_names_nothing(cache):
+    rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed("test-null"))
+    rep = diagnose(rec, cache)
+    assert rep["verdict"]["effect"] == "none", rep["verdict"]
+    assert (
+        rep["provenance"]["dem_runs_executed"] == 0
+    )  # every design came from the cache
+
+
+def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
+    rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed("test-cli"))
+    src = tmp_path / "rec.json"
+    src.write_text(json.dumps(rec))
+    out, page = tmp_path / "report.json", tmp_path / "report.html"
+    rc = main(["diagnose", str(src), "-o", str(out), "--html", str(page), "--quiet",
+               "--effects", ",".join(EFFECTS), "--runs-per-dim", "3", "--cache", cache])  # fmt: skip
+    assert rc == 0
+    rep = json.loads(out.read_text())
+    assert rep["verdict"]["effect"] in VERDICTS
+    text = page.read_text()
+    assert "Verdict" in text
+    assert "<svg" in text
+
+
+def test_bad_recordings_name_the_field(tmp_path):
+    bad = json.loads(json.dumps(TEMPLATE))
+    bad["experiments"][0]["points"][0]["sigma"] = -1
+    with pytest.raises(Exception, match=r"experiments\[0\]\.points\[0\]\.sigma"):
+        load_recording(bad)
+    bad = json.loads(json.dumps(TEMPLATE))
+    bad["experiments"][0]["points"][0]["conditions"] = {"no_such_field": 1.0}
+    with pytest.raises(Exception, match="no_such_field"):
+        run_diagnosis(bad, options=DiagnosisOptions(effects=EFFECTS))
+    with pytest.raises(Exception, match="effects"):
+        DiagnosisOptions(effects=("gremlins",))
+    src = tmp_path / "r.json"
+    src.write_text("{not json")
+    with pytest.raises(SystemExit) as exc:
+        main(["diagnose", str(src)])
+    assert exc.value.code == 2
