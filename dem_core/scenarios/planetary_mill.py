@@ -10,9 +10,12 @@ a closed cylinder of inner diameter 42 mm and inner height 32.5 mm
 (7700 kg/m³, E = 1.8e11 Pa, ν = 0.27) and optionally a powder charge, with the
 seed's Table 1 contact parameters. Gravity acts along -z.
 
-The charge starts at rest, the mill starts impulsively; after
-``warmup_revolutions`` of the disk the run is measured over
-``measure_revolutions``:
+The charge starts at rest and the mill starts impulsively, or, with
+``spin_up_s`` > 0, from rest: the disk speed then rises linearly from 0 to
+``disk_rpm`` over ``spin_up_s`` seconds, the bowl keeping its ratio to the disk
+at every instant (the wall angles are the integral of the ramped speed, see
+``walls.Motion``). After the ramp (if any) and ``warmup_revolutions`` of the
+disk at full speed the run is measured over ``measure_revolutions``:
 
 - power drawn: the rate of work done by the bowl walls on the charge
   (time average and a series of ``series_points_per_revolution`` per revolution);
@@ -23,6 +26,14 @@ The charge starts at rest, the mill starts impulsively; after
 - ball speeds relative to the bowl (its rigid-body velocity at the ball);
 - specific impact energy: normal impact energy of ball impacts per unit time
   and unit charge mass [W/kg] (Mio et al.).
+
+With a spin-up the result also carries the start-up power trace
+``spinup_t``, ``spinup_power_w``: the power the bowl walls deliver to the
+charge, averaged over intervals from t = 0 through the ramp and the warm-up
+(each value is stamped with the end of its interval, as ``power_t`` is). The
+intervals are ``1/series_points_per_revolution`` of a revolution at the final
+speed, shortened during the ramp so that it gets at least 50 of them. It can
+be compared with a recorded power-versus-time trace of a mill start-up.
 
 With ``gas`` (``density`` [kg/m³], ``viscosity`` [Pa·s]) a still gas, at rest in
 the lab frame (not carried round by the bowl), drags on every ball and grain;
@@ -103,6 +114,7 @@ class PlanetaryMillConfig:
     rolling_model: Literal["none", "cdt", "epsd"] = "cdt"
     gas: Gas | None = None
     time_step: TimeStepSpec = field(default_factory=TimeStepSpec)
+    spin_up_s: float = 0.0
     warmup_revolutions: float = 2.0
     measure_revolutions: float = 5.0
     series_points_per_revolution: int = 20
@@ -156,6 +168,7 @@ class PlanetaryMillConfig:
             self.powder is not None and self.powder.particle.material.name in names
         ):
             raise ConfigError("ball, bowl and powder materials need distinct names")
+        in_range("spin_up_s", self.spin_up_s, 0.0, 60.0)
         in_range("warmup_revolutions", self.warmup_revolutions, 0.0, 1000.0)
         in_range("measure_revolutions", self.measure_revolutions, 0.1, 10000.0)
         if (
@@ -180,7 +193,11 @@ class PlanetaryMillConfig:
 
 @dataclass(frozen=True)
 class PlanetaryMillResult:
-    """What a mill run measured (W, J, s, m/s)."""
+    """What a mill run measured (W, J, s, m/s).
+
+    ``spinup_t`` [s] and ``spinup_power_w`` [W], the start-up power trace, are
+    None unless the config has ``spin_up_s`` > 0.
+    """
 
     power_w: float
     power_per_bowl_w: float
@@ -210,6 +227,8 @@ class PlanetaryMillResult:
     cpu_s: float
     warnings: list[str]
     config: dict[str, Any]
+    spinup_t: list[float] | None = None
+    spinup_power_w: list[float] | None = None
     scenario: str = "planetary_mill"
 
 
@@ -270,8 +289,9 @@ def build(config: PlanetaryMillConfig) -> tuple[Simulation, list[list[str]]]:
     for b in range(c.bowls):
         phase = math.pi * b
         motion = Motion.planetary(
-            (0.0, 0.0, 0.0), UP, c.disk_omega, c.orbit_radius, c.ratio, phase
-        )
+            (0.0, 0.0, 0.0), UP, c.disk_omega, c.orbit_radius, c.ratio, phase,
+            ramp_time=c.spin_up_s,
+        )  # fmt: skip
         cx, cy = c.orbit_radius * math.cos(phase), c.orbit_radius * math.sin(phase)
         names = [f"bowl{b}", f"bowl{b}_floor", f"bowl{b}_lid"]
         walls += [
@@ -323,14 +343,21 @@ def run(
     notes: list[str] = []
     sim, groups = build(c)
     T = 60.0 / c.disk_rpm
-    clock = PhaseClock(progress, (c.warmup_revolutions + c.measure_revolutions) * T)
-    clock.phase = "warmup"
-    if c.warmup_revolutions > 0:
-        sim.run(c.warmup_revolutions * T, progress=clock)
-    clock.phase = "measure"
+    clock = PhaseClock(
+        progress, c.spin_up_s + (c.warmup_revolutions + c.measure_revolutions) * T
+    )
     bowl_walls = [
         k for k, w in enumerate(sim.walls) if any(w.name in g for g in groups)
     ]
+    spinup_t = spinup_p = None
+    if c.spin_up_s > 0:
+        clock.phase = "spin-up"
+        spinup_t, spinup_p = _spin_up_series(sim, c, bowl_walls, clock)
+    else:
+        clock.phase = "warmup"
+        if c.warmup_revolutions > 0:
+            sim.run(c.warmup_revolutions * T, progress=clock)
+    clock.phase = "measure"
     start = sim.energy()
     t0 = sim.time
     sim.reset_impacts()
@@ -421,7 +448,53 @@ def run(
         cpu_s=time.process_time() - cpu0,
         warnings=notes,
         config=to_dict(c),
+        spinup_t=spinup_t,
+        spinup_power_w=spinup_p,
     )
+
+
+def spin_up_sample_times(config: PlanetaryMillConfig) -> np.ndarray:
+    """Ends of the averaging intervals [s] of the start-up power trace.
+
+    From t = 0 through the ramp and the warm-up: intervals of
+    ``1/series_points_per_revolution`` revolution at the final speed, during
+    the ramp shortened where needed so that it holds at least 50 of them.
+    """
+    c = config
+    T = 60.0 / c.disk_rpm
+    gap = T / c.series_points_per_revolution
+    ramp = c.spin_up_s
+    n_ramp = max(50, math.ceil(ramp / gap - 1e-9))
+    ends = [ramp * np.arange(1, n_ramp + 1) / n_ramp]
+    warm = c.warmup_revolutions * T
+    if warm > 0:
+        n_warm = max(1, math.ceil(warm / gap - 1e-9))
+        ends.append(ramp + warm * np.arange(1, n_warm + 1) / n_warm)
+    return np.concatenate(ends)
+
+
+def _spin_up_series(
+    sim: Simulation, c: PlanetaryMillConfig, bowl_walls: list[int], clock: PhaseClock
+) -> tuple[list[float], list[float]]:
+    """Run through the ramp and the warm-up, sampling the bowl power [W].
+
+    Each interval ends at the step nearest its planned end; intervals that
+    would hold no step (planned shorter than ``dt``) are merged into the next.
+    """
+    times: list[float] = []
+    powers: list[float] = []
+    work_prev = float(np.sum(sim.wall_work[bowl_walls]))
+    t_prev = sim.time
+    for end in spin_up_sample_times(c):
+        target = round(end / sim.dt)
+        if target <= sim.step:
+            continue
+        sim.run(steps=target - sim.step, progress=clock)
+        work = float(np.sum(sim.wall_work[bowl_walls]))
+        times.append(sim.time)
+        powers.append((work - work_prev) / (sim.time - t_prev))
+        work_prev, t_prev = work, sim.time
+    return times, powers
 
 
 def _bowl_of_particles(sim: Simulation, groups: list[list[str]]) -> np.ndarray:

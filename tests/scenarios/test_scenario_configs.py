@@ -92,6 +92,8 @@ BAD = [
     ("planetary_mill", {"gas": {"viscosity": 0.0}}, "`gas.viscosity` must be in (0, 1]"),
     ("planetary_mill", {"gas": {"pressure": 1e5}}, "unknown field 'pressure' in `gas`"),
     ("drum_aor", {"gas": "air"}, "`gas` must be an object"),
+    ("planetary_mill", {"spin_up_s": -1.0}, "`spin_up_s` must be in [0, 60]; got -1.0"),
+    ("planetary_mill", {"spin_up_s": 61}, "`spin_up_s` must be in [0, 60]"),
 ]  # fmt: skip
 
 
