@@ -240,6 +240,23 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
 # --- emulators ----------------------------------------------------------------
 
 
+def replicate_variance(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Pooled variance of runs with identical inputs (other seeds), per column of
+    ``Y``; zero when the design has no replicates."""
+    groups: dict[bytes, list[int]] = {}
+    for i, row in enumerate(np.round(np.asarray(X, float), 12)):
+        groups.setdefault(row.tobytes(), []).append(i)
+    Y = np.asarray(Y, float).reshape(len(X), -1)
+    ss = np.zeros(Y.shape[1])
+    dof = 0
+    for idx in groups.values():
+        if len(idx) > 1:
+            block = Y[idx]
+            ss += np.sum((block - block.mean(axis=0)) ** 2, axis=0)
+            dof += len(idx) - 1
+    return ss / dof if dof else ss
+
+
 class Emulator:
     """Kriging of one experiment's observable over [θ_e, conditions, (φ)].
 
@@ -257,9 +274,7 @@ class Emulator:
         self.quality: list[dict[str, Any]] = []
         self.n_runs = 0
         self.log = False
-        self.noise_floor = (
-            0.0  # variance (model units) from the experiment's other designs
-        )
+        self.replicate_sd: list[float] = []
 
     @property
     def dim(self) -> int:
@@ -320,13 +335,17 @@ class Emulator:
             self.basis = np.ones((1, 1))
             scores = C
             self.resid_var = np.zeros(1)
+        rep_var = replicate_variance(X, scores)
+        self.replicate_sd = [float(math.sqrt(v)) for v in rep_var]
         self.models = []
         for j in range(scores.shape[1]):
-            m = KrigingModel(name=f"{self.plan.exp.id}[{j}]", seed=seed + j, restarts=3)
+            m = KrigingModel(name=f"{self.plan.exp.id}[{j}]", seed=seed + j, restarts=3,
+                             min_noise_variance=float(rep_var[j]))  # fmt: skip
             m.fit(X, scores[:, j])
             self.models.append(m)
             q = m.quality
             self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
+                                 "replicate_sd": self.replicate_sd[j],
                                  "ok": q.ok, "warnings": list(q.warnings)})  # fmt: skip
 
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -349,7 +368,7 @@ class Emulator:
         m = self.models[0]
         mean, sd = m.predict(X)
         mean = mean + self.mu[0]
-        var = sd**2 + max(m.noise_variance(), self.noise_floor)
+        var = sd**2 + m.noise_variance()
         if self.log:
             mean = np.exp(mean)
             var = var * mean**2  # the delta method
@@ -394,12 +413,17 @@ class RecordingModel:
         return np.concatenate(means), np.concatenate(vars_)
 
     def _obs_conditions(self, p: Plan) -> list[dict[str, float]]:
+        """Each row's conditions with the disk speed it ran at: during a spin-up
+        (``spin_up_s``) the speed ramps linearly from rest."""
         full = effective(p.scenario)
+        ramp = float(full.get("spin_up_s") or 0.0)
         out = []
         for c in p.row_conditions:
             row = dict(c)
             if "disk_rpm" not in row and "disk_rpm" in full:
                 row["disk_rpm"] = float(full["disk_rpm"])
+            if "t" in row and ramp > 0 and "disk_rpm" in row:
+                row["disk_rpm"] *= min(max(row["t"] / ramp, 0.0), 1.0)
             out.append(row)
         return out
 
@@ -495,8 +519,8 @@ def build_model(
                 )
                 rows.append((theta, cond, phi, cfg))
             if eff is None and d:
-                # replicates (same inputs, other seeds) show the kriging the seed scatter
-                for r in range(max(2, n // 6)):
+                # replicates (same inputs, other seeds) measure the seed scatter
+                for r in range(max(3, n // 4)):
                     theta, cond, phi, _ = rows[r]
                     cfg = _config(
                         plan, free, theta, cond, None, 0.0, opts.seed + 1 + r, fields
@@ -563,13 +587,6 @@ def build_model(
             "log": emu.log,
             "components": emu.quality,
         }
-    # a design fits its seed scatter from few runs; no variant of an experiment
-    # may claim less scatter than the best-informed (largest) design of it
-    for (k, _), emu in emulators.items():
-        if not emu.series:
-            others = [e.noise_variance() for (j, _), e in emulators.items()
-                      if j == k and e.log == emu.log and not e.series]  # fmt: skip
-            emu.noise_floor = max(others)
     return RecordingModel(plans, free, emulators), {"quality": quality, "runs": n_total,
                                                      "runs_executed": len(todo)}  # fmt: skip
 

@@ -108,11 +108,15 @@ def make_recording(
             value = np.interp(plan.times, out["t"], out["value"])
             conds = plan.row_conditions
         full_conds = [dict(c) for c in conds]
-        if "disk_rpm" not in full_conds[0] and plan.kind.startswith("mill"):
+        if plan.kind.startswith("mill"):
             from surrogate.effects import effective
 
-            rpm = float(effective(plan.scenario)["disk_rpm"])
-            full_conds = [dict(c, disk_rpm=rpm) for c in full_conds]
+            full = effective(plan.scenario)
+            ramp = float(full.get("spin_up_s") or 0.0)
+            for c in full_conds:
+                c.setdefault("disk_rpm", float(full["disk_rpm"]))
+                if "t" in c and ramp > 0:
+                    c["disk_rpm"] *= min(max(c["t"] / ramp, 0.0), 1.0)
         if lib is not None and lib.sort == "observation" and plan.kind in lib.kinds:
             value = lib.observe(value, plan.kind, full_conds, list(phi))
         if effect in OUT_OF_LIBRARY and plan.kind in OUT_OF_LIBRARY[effect][0]:

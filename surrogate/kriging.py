@@ -59,7 +59,12 @@ class FitQuality:
 
 
 class KrigingModel:
-    """A Gaussian-process model of one observable over the unit cube."""
+    """A Gaussian-process model of one observable over the unit cube.
+
+    ``min_noise_variance`` (output units²) is a lower bound of the white-noise
+    term, e.g. the seed scatter measured by replicate runs; the fitted bound
+    is half of it, to leave room for the estimate's own uncertainty.
+    """
 
     def __init__(
         self,
@@ -70,8 +75,10 @@ class KrigingModel:
         q2_min: float = 0.8,
         name: str = "observable",
         trend: bool = True,
+        min_noise_variance: float = 0.0,
     ) -> None:
         self.noise = noise
+        self.min_noise_variance = min_noise_variance
         self.trend = trend
         self.restarts = restarts
         self.seed = seed
@@ -104,7 +111,11 @@ class KrigingModel:
                 1.0, (1e-3, 1e2)
             )
         if self.noise:
-            kernel = kernel + WhiteKernel(1e-2, (1e-8, 1.0))
+            # a seed scatter measured by replicate runs bounds the noise from below
+            # (in normalised units), so the model cannot explain scatter as signal
+            sd = float(np.std(y)) or 1.0
+            lo = min(max(1e-8, 0.5 * self.min_noise_variance / sd**2), 0.5)
+            kernel = kernel + WhiteKernel(max(1e-2, 2 * lo), (lo, 1.0))
         self.gp = GaussianProcessRegressor(
             kernel=kernel, normalize_y=True, n_restarts_optimizer=self.restarts,
             random_state=self.seed, alpha=1e-10,

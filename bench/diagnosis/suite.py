@@ -45,6 +45,7 @@ MAGNITUDES = {
     "size_distribution": ([0.15], [0.3]),
     "air_drag": ([2.0], [6.0]),
     "drive_losses": ([0.002, 5e-5], [0.005, 2e-4]),
+    "sensor_lag": ([0.1, 0.05], [0.3, 0.1]),
 }
 OUT_OF_LIBRARY = {"power_meter_gain": [0.35]}
 EFFECTS_FAST = ("cohesion", "wall_friction", "size_distribution", "drive_losses")
