@@ -17,6 +17,9 @@ ROOT = Path(__file__).resolve().parents[2]
 TEMPLATE = json.loads(
     (ROOT / "examples/recordings/p7_twin_template_fast.json").read_text()
 )
+for _exp in TEMPLATE["experiments"]:  # shorter mill runs keep the test quick
+    if _exp["kind"] == "mill_power":
+        _exp["setup"].update(bowls=1, warmup_revolutions=1.0, measure_revolutions=3.0)
 THETA = {"sliding_friction": 0.5, "particle_density": 4100.0, "ball_restitution": 0.8}
 EFFECTS = ("cohesion", "drive_losses")
 
