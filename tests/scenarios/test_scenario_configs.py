@@ -24,16 +24,9 @@ def test_defaults_round_trip_through_json(name):
 
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.json")), ids=lambda p: p.stem)
 def test_shipped_examples_load(path):
-    """An example loads to exactly what it says; fields it leaves out (added
-    to the configs after it was written) hold their defaults."""
+    """An example is a complete config: it loads to exactly what it says."""
     data = json.loads(path.read_text())
-    cfg = load_config(data)
-    dumped = to_dict(cfg)
-    assert {k: dumped[k] for k in data} == data
-    defaults = to_dict(load_config({"scenario": data["scenario"]}))
-    assert {k: v for k, v in dumped.items() if k not in data} == {
-        k: v for k, v in defaults.items() if k not in data
-    }
+    assert to_dict(load_config(data)) == data
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
