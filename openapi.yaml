@@ -220,6 +220,7 @@ paths:
           - enum:
             - simulate
             - campaign
+            - diagnosis
             type: string
           - type: 'null'
           title: Kind
@@ -1170,6 +1171,350 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorOut'
+  /api/v1/diagnoses:
+    post:
+      tags:
+      - diagnoses
+      summary: Create Diagnosis
+      operationId: create_diagnosis_api_v1_diagnoses_post
+      parameters:
+      - name: idempotency-key
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 200
+          - type: 'null'
+          title: Idempotency-Key
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DiagnosisRequest'
+      responses:
+        '201':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Created'
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+    get:
+      tags:
+      - diagnoses
+      summary: List Diagnoses
+      operationId: list_diagnoses_api_v1_diagnoses_get
+      parameters:
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          description: page size
+          default: 50
+          title: Limit
+        description: page size
+      - name: offset
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 1000000000
+          minimum: 0
+          description: items to skip
+          default: 0
+          title: Offset
+        description: items to skip
+      - name: recording_id
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: integer
+            maximum: 9007199254740992
+            minimum: 1
+          - type: 'null'
+          title: Recording Id
+      - name: state
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - enum:
+            - queued
+            - running
+            - succeeded
+            - failed
+            - cancelled
+            type: string
+          - type: 'null'
+          title: State
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Page'
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/diagnoses/{diagnosis_id}:
+    get:
+      tags:
+      - diagnoses
+      summary: Get Diagnosis
+      operationId: get_diagnosis_api_v1_diagnoses__diagnosis_id__get
+      parameters:
+      - name: diagnosis_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Diagnosis Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DiagnosisOut'
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/diagnoses/{diagnosis_id}/report.html:
+    get:
+      tags:
+      - diagnoses
+      summary: Diagnosis Html
+      operationId: diagnosis_html_api_v1_diagnoses__diagnosis_id__report_html_get
+      parameters:
+      - name: diagnosis_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Diagnosis Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            text/html:
+              schema:
+                type: string
+        '401':
+          description: missing or wrong bearer token
+          content:
+            text/html:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            text/html:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            text/html:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            text/html:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            text/html:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/diagnoses/{diagnosis_id}/cancel:
+    post:
+      tags:
+      - diagnoses
+      summary: Cancel Diagnosis
+      operationId: cancel_diagnosis_api_v1_diagnoses__diagnosis_id__cancel_post
+      parameters:
+      - name: diagnosis_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Diagnosis Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DiagnosisOut'
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
 components:
   schemas:
     BaselineParameter:
@@ -1228,6 +1573,128 @@ components:
       - id
       - created
       title: Created
+    DiagnosisOut:
+      properties:
+        id:
+          type: integer
+          title: Id
+        recording_id:
+          type: integer
+          title: Recording Id
+        parameter_set_id:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Parameter Set Id
+        job_id:
+          type: integer
+          title: Job Id
+        state:
+          type: string
+          title: State
+        progress:
+          type: number
+          title: Progress
+        verdict:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Verdict
+          description: the verdict's effect, once done
+        created:
+          type: number
+          title: Created
+        phase:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Phase
+        error:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Error
+        finished:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Finished
+        options:
+          additionalProperties: true
+          type: object
+          title: Options
+        report:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Report
+          description: the `millcal.diagnosis/1` report, once succeeded
+      type: object
+      required:
+      - id
+      - recording_id
+      - job_id
+      - state
+      - progress
+      - created
+      - options
+      title: DiagnosisOut
+    DiagnosisRequest:
+      properties:
+        recording_id:
+          type: integer
+          maximum: 9007199254740992.0
+          minimum: 1.0
+          title: Recording Id
+          description: a stored recording
+        parameter_set_id:
+          anyOf:
+          - type: integer
+            maximum: 9007199254740992.0
+            minimum: 1.0
+          - type: 'null'
+          title: Parameter Set Id
+          description: 'a stored calibrated set: the baseline it fixes and starts from'
+        effects:
+          anyOf:
+          - items:
+              type: string
+            type: array
+            maxItems: 100
+            minItems: 1
+          - type: 'null'
+          title: Effects
+          description: 'names of candidate effects (`surrogate.effects.LIBRARY`) to try; default: every
+            one that acts on the recording''s experiments'
+        runs_per_dim:
+          type: integer
+          maximum: 100.0
+          minimum: 2.0
+          title: Runs Per Dim
+          description: baseline DEM runs per surrogate input
+          default: 5
+        seed:
+          type: integer
+          maximum: 2147483647.0
+          minimum: 0.0
+          title: Seed
+          default: 1
+        idempotency_key:
+          anyOf:
+          - type: string
+            maxLength: 200
+            minLength: 1
+          - type: 'null'
+          title: Idempotency Key
+          description: the same key again returns the first diagnosis (as the `Idempotency-Key` header
+            does)
+      additionalProperties: false
+      type: object
+      required:
+      - recording_id
+      title: DiagnosisRequest
+      description: A diagnosis of a stored recording, optionally against a stored calibrated set.
     ErrorOut:
       properties:
         detail:

@@ -11,13 +11,20 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request
+from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
+from fastapi.responses import (
+    FileResponse,
+    HTMLResponse,
+    JSONResponse,
+    PlainTextResponse,
+)
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 import dem_core
 from dem_core import ConfigError
+from surrogate.effects import LIBRARY
 from surrogate.space import SpaceError
 
 from .queue import IdempotencyConflictError, JobQueue
@@ -100,8 +107,76 @@ class Created(BaseModel):
     created: bool
 
 
+#: ids are sqlite integers; larger numbers cannot name a row
+MAX_ID = 2**53
+
+
+class DiagnosisRequest(Strict):
+    """A diagnosis of a stored recording, optionally against a stored calibrated set."""
+
+    recording_id: int = Field(ge=1, le=MAX_ID, description="a stored recording")
+    parameter_set_id: int | None = Field(
+        None, ge=1, le=MAX_ID,
+        description="a stored calibrated set: the baseline it fixes and starts from",
+    )  # fmt: skip
+    effects: list[str] | None = Field(
+        None, min_length=1, max_length=100,
+        description="names of candidate effects (`surrogate.effects.LIBRARY`) to try; "
+        "default: every one that acts on the recording's experiments",
+    )  # fmt: skip
+    runs_per_dim: int = Field(
+        5, ge=2, le=100, description="baseline DEM runs per surrogate input"
+    )
+    seed: int = Field(1, ge=0, le=2**31 - 1)
+    idempotency_key: str | None = Field(
+        None, min_length=1, max_length=200,
+        description="the same key again returns the first diagnosis (as the "
+        "`Idempotency-Key` header does)",
+    )  # fmt: skip
+
+    @field_validator("effects")
+    @classmethod
+    def _known(cls, v: list[str] | None) -> list[str] | None:
+        if v is None:
+            return v
+        bad = [e for e in v if e not in LIBRARY]
+        if bad:
+            raise ValueError(f"unknown {bad}; the library has {sorted(LIBRARY)}")
+        if len(set(v)) != len(v):
+            raise ValueError("each effect may be named once")
+        return v
+
+    def options(self) -> dict[str, Any]:
+        """The options part of the job payload."""
+        return {"effects": self.effects, "runs_per_dim": self.runs_per_dim,
+                "seed": self.seed}  # fmt: skip
+
+
+class DiagnosisSummary(BaseModel):
+    id: int
+    recording_id: int
+    parameter_set_id: int | None = None
+    job_id: int
+    state: str
+    progress: float
+    verdict: str | None = Field(None, description="the verdict's effect, once done")
+    created: float
+
+
+class DiagnosisOut(DiagnosisSummary):
+    phase: str | None = None
+    error: str | None = None
+    finished: float | None = None
+    options: dict[str, Any]
+    report: dict[str, Any] | None = Field(
+        None, description="the `millcal.diagnosis/1` report, once succeeded"
+    )
+
+
 Limit = Annotated[int, Query(ge=1, le=500, description="page size")]
 Offset = Annotated[int, Query(ge=0, le=10**9, description="items to skip")]
+DiagnosisId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
+JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 def create_app(
@@ -213,8 +288,8 @@ def create_app(
     @app.get(f"{API}/jobs", tags=["jobs"], dependencies=R)
     def list_jobs(
         q: Q, limit: Limit = 50, offset: Offset = 0,
-        state: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
-        kind: Literal["simulate", "campaign"] | None = None,
+        state: JobState | None = None,
+        kind: Literal["simulate", "campaign", "diagnosis"] | None = None,
     ) -> Page:  # fmt: skip
         jobs, total = q.list(state=state, kind=kind, limit=limit, offset=offset)
         return Page(
@@ -273,6 +348,17 @@ def create_app(
         from .campaign import load_campaign
 
         c = load_campaign(body)
+        key = idempotency_key and f"campaign:{idempotency_key}"
+        earlier = q.con.execute(
+            "SELECT kind, payload FROM jobs WHERE idempotency_key = ?", (key,)
+        ).fetchone()
+        if earlier is not None:  # the same request again: its first campaign
+            first = loads(earlier["payload"])
+            if earlier["kind"] != "campaign" or dumps(first["campaign"]) != dumps(body):
+                raise HTTPException(
+                    409, f"idempotency key {key!r} was used for another request"
+                )
+            return Created(id=first["campaign_id"], created=False)
         with Transaction(q.con):
             cur = q.con.execute(
                 "INSERT INTO campaigns (name, body, created) VALUES (?, ?, ?)",
@@ -281,15 +367,11 @@ def create_app(
             cid = int(cur.lastrowid)
         try:
             job, created = q.submit("campaign", {"campaign": body, "campaign_id": cid},
-                                    idempotency_key=idempotency_key and f"campaign:{idempotency_key}")  # fmt: skip
+                                    idempotency_key=key)  # fmt: skip
         except IdempotencyConflictError as exc:
             q.con.execute("DELETE FROM campaigns WHERE id = ?", (cid,))
             raise HTTPException(409, str(exc)) from None
-        if not created:  # the same request again: keep the first campaign
-            q.con.execute("DELETE FROM campaigns WHERE id = ?", (cid,))
-            cid = job.payload["campaign_id"]
-        else:
-            q.con.execute("UPDATE campaigns SET job_id = ? WHERE id = ?", (job.id, cid))
+        q.con.execute("UPDATE campaigns SET job_id = ? WHERE id = ?", (job.id, cid))
         return Created(id=cid, created=created)
 
     @app.get(f"{API}/campaigns", tags=["campaigns"], dependencies=R)
@@ -416,6 +498,164 @@ def create_app(
             "recording": loads(row["body"]),
         }
 
+    # ------------------------------------------------------------ diagnoses
+    def document(q: JobQueue, table: str, field: str, row_id: int) -> dict[str, Any]:
+        row = q.con.execute(
+            f"SELECT body FROM {table} WHERE id = ?", (row_id,)
+        ).fetchone()
+        if row is None:
+            what = table[:-1].replace("_", " ")
+            raise HTTPException(404, f"`{field}`: no {what} {row_id}")
+        return loads(row["body"])
+
+    def check_diagnosis(q: JobQueue, body: DiagnosisRequest) -> None:
+        """Refuse now what the worker would refuse later; the error names the field."""
+        from .diagnosis import load_recording, plan_experiments
+        from .worker import diagnosis_options
+
+        doc = document(q, "recordings", "recording_id", body.recording_id)
+        if body.parameter_set_id is not None:
+            baseline = document(
+                q, "parameter_sets", "parameter_set_id", body.parameter_set_id
+            )
+            check_baseline(baseline, body.parameter_set_id)
+        diagnosis_options(body.options())
+        try:
+            rec = load_recording(doc)
+            if not any(p.value is None for p in rec.parameters):
+                raise ConfigError(
+                    "`parameters`: the recording declares no free baseline parameter"
+                )
+            plan_experiments(rec, {})
+        except ConfigError as exc:
+            raise ConfigError(
+                f"`recording_id`: recording {body.recording_id} cannot be diagnosed: {exc}"
+            ) from None
+        kinds = {e.kind for e in rec.experiments}
+        if body.effects and not any(
+            set(LIBRARY[e].kinds) & kinds for e in body.effects
+        ):
+            raise ConfigError(
+                f"`effects`: none of {body.effects} acts on this recording's experiments "
+                f"({sorted(kinds)})"
+            )  # fmt: skip
+
+    def diagnosis_out(q: JobQueue, row, full: bool = False) -> dict[str, Any]:
+        info = loads(row["progress_info"]) or {}
+        out = {
+            "id": row["id"], "recording_id": row["recording_id"],
+            "parameter_set_id": row["parameter_set_id"], "job_id": row["job_id"],
+            "state": row["state"], "progress": row["progress"], "verdict": row["verdict"],
+            "created": row["created"],
+        }  # fmt: skip
+        if full:
+            report = q.con.execute(
+                "SELECT report FROM diagnoses WHERE id = ?", (row["id"],)
+            ).fetchone()["report"]
+            out.update(phase=info.get("phase"), error=row["error"], finished=row["finished"],
+                       options=loads(row["options"]), report=loads(report))  # fmt: skip
+        return out
+
+    DIAGNOSES = (
+        "SELECT d.id, d.recording_id, d.parameter_set_id, d.job_id, d.options, d.verdict,"
+        " d.created, d.finished, j.state, j.progress, j.progress_info, j.error"
+        " FROM diagnoses d JOIN jobs j ON j.id = d.job_id"
+    )
+
+    def diagnosis_row(q: JobQueue, diagnosis_id: int):
+        row = q.con.execute(f"{DIAGNOSES} WHERE d.id = ?", (diagnosis_id,)).fetchone()
+        if row is None:
+            raise HTTPException(404, f"no diagnosis {diagnosis_id}")
+        return row
+
+    @app.post(f"{API}/diagnoses", tags=["diagnoses"], status_code=201, dependencies=W)
+    def create_diagnosis(
+        body: DiagnosisRequest, q: Q,
+        idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+    ) -> Created:  # fmt: skip
+        key = body.idempotency_key or idempotency_key
+        if (
+            body.idempotency_key
+            and idempotency_key
+            and body.idempotency_key != idempotency_key
+        ):
+            raise ConfigError(
+                "`idempotency_key` differs from the `Idempotency-Key` header"
+            )
+        check_diagnosis(q, body)
+        payload = {"recording_id": body.recording_id,
+                   "parameter_set_id": body.parameter_set_id, "options": body.options()}  # fmt: skip
+        try:
+            job, created = q.submit("diagnosis", payload,
+                                    idempotency_key=key and f"diagnosis:{key}")  # fmt: skip
+        except IdempotencyConflictError as exc:
+            raise HTTPException(409, str(exc)) from None
+        with Transaction(q.con):
+            q.con.execute(
+                "INSERT INTO diagnoses (recording_id, parameter_set_id, job_id, options, created)"
+                " VALUES (?, ?, ?, ?, ?) ON CONFLICT(job_id) DO NOTHING",
+                (body.recording_id, body.parameter_set_id, job.id, dumps(payload["options"]),
+                 job.created),
+            )  # fmt: skip
+            row = q.con.execute(
+                "SELECT id FROM diagnoses WHERE job_id = ?", (job.id,)
+            ).fetchone()
+        return Created(id=row["id"], created=created)
+
+    @app.get(f"{API}/diagnoses", tags=["diagnoses"], dependencies=R)
+    def list_diagnoses(
+        q: Q, limit: Limit = 50, offset: Offset = 0,
+        recording_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
+        state: JobState | None = None,
+    ) -> Page:  # fmt: skip
+        where, args = [], []
+        for col, val in (("d.recording_id", recording_id), ("j.state", state)):
+            if val is not None:
+                where.append(f"{col} = ?")
+                args.append(val)
+        clause = (" WHERE " + " AND ".join(where)) if where else ""
+        total = q.con.execute(
+            f"SELECT COUNT(*) FROM diagnoses d JOIN jobs j ON j.id = d.job_id{clause}",
+            args,
+        ).fetchone()[0]
+        rows = q.con.execute(
+            f"{DIAGNOSES}{clause} ORDER BY d.id DESC LIMIT ? OFFSET ?",
+            [*args, limit, offset],
+        ).fetchall()
+        return Page(
+            items=[diagnosis_out(q, r) for r in rows],
+            total=total,
+            limit=limit,
+            offset=offset,
+        )
+
+    @app.get(f"{API}/diagnoses/{{diagnosis_id}}", tags=["diagnoses"], dependencies=R)
+    def get_diagnosis(diagnosis_id: DiagnosisId, q: Q) -> DiagnosisOut:
+        return DiagnosisOut(
+            **diagnosis_out(q, diagnosis_row(q, diagnosis_id), full=True)
+        )
+
+    @app.get(f"{API}/diagnoses/{{diagnosis_id}}/report.html", tags=["diagnoses"],
+             dependencies=R, response_class=HTMLResponse)  # fmt: skip
+    def diagnosis_html(diagnosis_id: DiagnosisId, q: Q) -> HTMLResponse:
+        from .diagnosis_html import render_html
+
+        out = diagnosis_out(q, diagnosis_row(q, diagnosis_id), full=True)
+        if out["state"] != "succeeded" or out["report"] is None:
+            raise HTTPException(
+                409, f"diagnosis {diagnosis_id} is {out['state']}; it has no report yet"
+            )
+        return HTMLResponse(render_html(out["report"]))
+
+    @app.post(
+        f"{API}/diagnoses/{{diagnosis_id}}/cancel", tags=["diagnoses"], dependencies=W
+    )
+    def cancel_diagnosis(diagnosis_id: DiagnosisId, q: Q) -> DiagnosisOut:
+        q.cancel(diagnosis_row(q, diagnosis_id)["job_id"])
+        return DiagnosisOut(
+            **diagnosis_out(q, diagnosis_row(q, diagnosis_id), full=True)
+        )
+
     # ------------------------------------------------------------ dashboard
     if DASHBOARD.is_dir():
         app.mount("/static", StaticFiles(directory=DASHBOARD), name="static")
@@ -425,6 +665,23 @@ def create_app(
             return FileResponse(DASHBOARD / "index.html")
 
     return app
+
+
+def check_baseline(doc: Any, set_id: int) -> None:
+    """A calibrated set used as a diagnosis baseline maps names to numbers or
+    ``{"value": number, ...}``; otherwise the error names ``parameter_set_id``."""
+    pars = doc.get("parameters") if isinstance(doc, dict) else None
+    ok = isinstance(pars, dict) and all(
+        _number(v.get("value") if isinstance(v, dict) else v) for v in pars.values()
+    )
+    if not ok:
+        raise ConfigError(
+            f"`parameter_set_id`: set {set_id} does not map parameter names to values"
+        )
+
+
+def _number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
 
 
 def liggghts_table(name: str, version: int, doc: dict[str, Any]) -> str:

@@ -2,7 +2,8 @@
 
 Tables: ``jobs`` (the durable queue, see :mod:`service.queue`), ``events``
 (what happened to each job), ``workers`` (heartbeats), ``recordings``,
-``campaigns`` and ``parameter_sets`` (calibrated sets, versioned by name).
+``campaigns``, ``parameter_sets`` (calibrated sets, versioned by name) and
+``diagnoses`` (a recording's diagnosis job, its verdict and its report).
 Every connection sets WAL, foreign keys and a busy timeout, so several worker
 processes and the API can share the file.
 """
@@ -84,6 +85,18 @@ CREATE TABLE IF NOT EXISTS parameter_sets (
     created REAL NOT NULL,
     UNIQUE (name, version)
 );
+CREATE TABLE IF NOT EXISTS diagnoses (
+    id INTEGER PRIMARY KEY,
+    recording_id INTEGER NOT NULL REFERENCES recordings(id),
+    parameter_set_id INTEGER REFERENCES parameter_sets(id),
+    job_id INTEGER NOT NULL UNIQUE REFERENCES jobs(id),
+    options TEXT NOT NULL,
+    verdict TEXT,
+    report TEXT,
+    created REAL NOT NULL,
+    finished REAL
+);
+CREATE INDEX IF NOT EXISTS diagnoses_recording ON diagnoses (recording_id, id);
 """
 
 

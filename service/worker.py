@@ -11,6 +11,13 @@ Job kinds:
   already done and goes on. While it waits for its children the campaign's
   worker runs queued children itself, so one worker is enough. The calibrated
   set is stored in ``parameter_sets``.
+- ``diagnosis``: the missing-physics diagnosis of a stored recording (payload
+  ``{"recording_id": n, "parameter_set_id": m | null, "options": {"effects",
+  "runs_per_dim", "seed"}}``). Its DEM runs execute in the worker (or on its
+  Dask cluster) and are cached in ``<db dir>/dem-cache``, so later diagnoses of
+  the same set-ups reuse them; the lease is renewed from a thread while the
+  analysis, which reports no progress, runs. The report is stored in
+  ``diagnoses``.
 
 Bad input (a :class:`~dem_core.ConfigError`) fails a job at once; any other
 exception is a crash and the job is retried with back-off. A job whose lease
@@ -23,6 +30,8 @@ import contextlib
 import os
 import signal
 import socket
+import sqlite3
+import threading
 import time
 import traceback
 import uuid
@@ -34,7 +43,7 @@ from dem_core import ConfigError
 from surrogate.space import SpaceError
 
 from .queue import FINAL, Job, JobQueue
-from .store import Transaction, dumps, now
+from .store import Transaction, dumps, loads, now
 
 
 class PermanentError(Exception):
@@ -259,9 +268,152 @@ def store_parameter_set(
     return int(cur.lastrowid)
 
 
+class KeepAlive:
+    """Renews a job's lease from a thread of its own (with its own connection) while
+    a step that reports no progress runs. ``check()`` raises :class:`JobStopped`
+    once a renewal found the job cancelled or its lease lost."""
+
+    def __init__(
+        self, db: str, job_id: int, token: str, lease_s: float, every_s: float
+    ) -> None:
+        self.db, self.job_id, self.token = db, job_id, token
+        self.lease_s, self.every_s = lease_s, every_s
+        self.state = "ok"
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def __enter__(self) -> KeepAlive:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        queue = JobQueue(self.db, create=False)
+        try:
+            while self.state == "ok" and not self._stop.wait(self.every_s):
+                with contextlib.suppress(sqlite3.Error):  # a busy database: next time
+                    self.state = queue.heartbeat(
+                        self.job_id, self.token, lease_s=self.lease_s
+                    )
+        finally:
+            queue.close()
+
+    def check(self) -> None:
+        if self.state != "ok":
+            raise JobStopped(self.state)
+
+
+def dem_cache_dir(db: str) -> str | None:
+    """The folder of cached diagnosis DEM runs, next to the database file."""
+    if db == ":memory:":
+        return None
+    return str(Path(db).resolve().parent / "dem-cache")
+
+
+def diagnosis_options(options: dict[str, Any], cache_dir: str | None = None):
+    """The :class:`~service.diagnosis.DiagnosisOptions` of a ``diagnosis`` payload."""
+    from .diagnosis import DiagnosisOptions
+
+    effects = options.get("effects")
+    return DiagnosisOptions(
+        runs_per_dim=options.get("runs_per_dim", 5), seed=options.get("seed", 1),
+        workers=1, effects=None if effects is None else tuple(effects), cache_dir=cache_dir,
+    )  # fmt: skip
+
+
+def stored_document(queue: JobQueue, table: str, row_id: int) -> dict[str, Any]:
+    """The JSON body of row ``row_id`` of ``recordings`` or ``parameter_sets``."""
+    if table not in ("recordings", "parameter_sets"):
+        raise ValueError(f"no documents in {table!r}")
+    row = queue.con.execute(
+        f"SELECT body FROM {table} WHERE id = ?", (row_id,)
+    ).fetchone()
+    if row is None:
+        raise ConfigError(f"no {table[:-1].replace('_', ' ')} {row_id}")
+    return loads(row["body"])
+
+
+def diagnosis_progress(info: dict) -> tuple[float | None, dict[str, Any]]:
+    """A diagnosis progress event as (job progress, progress info): the DEM runs
+    fill 0 to 0.9 of the bar, the analysis the rest."""
+    event = info.get("event")
+    rest = {k: v for k, v in info.items() if k != "event"}
+    if event == "run done":
+        frac = 0.9 * info["done"] / max(1, info["of"])
+        return frac, {"phase": "dem", "runs_done": info["done"], "of": info["of"]}
+    if event == "dem":
+        return (0.0 if info.get("to_run") else 0.9), {"phase": "dem", **rest}
+    if event == "analysis":
+        return 0.9, {"phase": "analysis", **rest}
+    return None, {"phase": str(event), **rest}
+
+
+def run_diagnosis_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
+    """Diagnose a stored recording; the report goes to ``diagnoses``."""
+    from .campaign import local_executor
+    from .diagnosis import finite, load_recording, run_diagnosis
+
+    queue, payload = worker.queue, job.payload
+    recording = load_recording(
+        stored_document(queue, "recordings", payload["recording_id"])
+    )
+    set_id = payload.get("parameter_set_id")
+    baseline = stored_document(queue, "parameter_sets", set_id) if set_id else None
+    opts = diagnosis_options(payload.get("options") or {}, dem_cache_dir(queue.path))
+    if worker.dask is not None:
+        from .executors import dask_executor
+
+        execute = dask_executor(worker.dask)
+    else:
+        execute = local_executor(1)
+    with KeepAlive(queue.path, job.id, job.lease_token, worker.lease_s,
+                   worker.heartbeat_s) as alive:  # fmt: skip
+
+        def progress(info: dict) -> None:
+            alive.check()
+            frac, shown = diagnosis_progress(info)
+            beat(frac, shown, force=info.get("event") != "run done")
+
+        report = finite(run_diagnosis(recording, baseline, opts, progress, execute))
+        alive.check()
+    diagnosis_id = store_diagnosis(queue, job, report)
+    return {"diagnosis_id": diagnosis_id, "schema": report["schema"],
+            "verdict": report["verdict"]}  # fmt: skip
+
+
+def store_diagnosis(queue: JobQueue, job: Job, report: dict[str, Any]) -> int | None:
+    """Save the report of diagnosis job ``job`` while it holds its lease; the
+    diagnosis id, or None when the lease is gone (another worker owns the job)."""
+    p = job.payload
+    with Transaction(queue.con):
+        held = queue.con.execute(
+            "SELECT 1 FROM jobs WHERE id = ? AND lease_token = ? AND state = 'running'",
+            (job.id, job.lease_token),
+        ).fetchone()
+        if held is None:
+            return None
+        queue.con.execute(
+            "INSERT INTO diagnoses (recording_id, parameter_set_id, job_id, options, verdict,"
+            " report, created, finished) VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(job_id)"
+            " DO UPDATE SET verdict = excluded.verdict, report = excluded.report,"
+            " finished = excluded.finished",
+            (p["recording_id"], p.get("parameter_set_id"), job.id,
+             dumps(p.get("options") or {}), report["verdict"]["effect"], dumps(report),
+             job.created, now()),
+        )  # fmt: skip
+        row = queue.con.execute(
+            "SELECT id FROM diagnoses WHERE job_id = ?", (job.id,)
+        ).fetchone()
+    return int(row["id"])
+
+
 HANDLERS: dict[str, Callable[[Worker, Job, Heartbeat], Any]] = {
     "simulate": run_simulate,
     "campaign": run_campaign_job,
+    "diagnosis": run_diagnosis_job,
 }
 
 
