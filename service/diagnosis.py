@@ -221,6 +221,7 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
                 raise ConfigError(
                     f"`{where}`: condition {c!r} is not a field of the {sc['scenario']} scenario"
                 )
+        for c in names:
             if any(c not in r for r in rows):
                 raise ConfigError(f"`{where}`: every point must give condition {c!r}")
         levels = {c: sorted({float(r[c]) for r in rows}) for c in names}
