@@ -769,6 +769,75 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorOut'
+  /api/v1/campaigns/{campaign_id}/runs:
+    get:
+      tags:
+      - campaigns
+      summary: Campaign Runs
+      description: 'The campaign''s DEM runs so far (its child jobs): state, run kind, free
+
+        parameters and observed outputs of each; counts by state; `eta_s`, an upper
+
+        estimate of the time the rest of the budget takes; `latest`, the last
+
+        calibration step the campaign reported.'
+      operationId: campaign_runs_api_v1_campaigns__campaign_id__runs_get
+      parameters:
+      - name: campaign_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Campaign Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Campaign Runs Api V1 Campaigns  Campaign Id  Runs Get
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
   /api/v1/parameter-sets:
     get:
       tags:
@@ -978,6 +1047,270 @@ paths:
           description: invalid input; `detail` names the field
           content:
             text/plain:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/parameter-sets/{set_id}/surrogates:
+    get:
+      tags:
+      - parameter-sets
+      summary: Set Surrogates
+      description: 'The campaign''s kriging surrogates refitted from the set''s stored runs: per
+
+        observable, every run''s value with its leave-one-out prediction and standard
+
+        deviation, Q², the LOO rms error and the fitted seed scatter.'
+      operationId: set_surrogates_api_v1_parameter_sets__set_id__surrogates_get
+      parameters:
+      - name: set_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Set Id
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Set Surrogates Api V1 Parameter Sets  Set Id  Surrogates Get
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/parameter-sets/{set_id}/response-surface:
+    get:
+      tags:
+      - parameter-sets
+      summary: Set Response Surface
+      description: 'An observable''s surrogate mean and standard deviation on an n × n grid over
+
+        two free parameters (rows follow `y`, columns `x`), with the targets measured
+
+        at the same conditions.'
+      operationId: set_response_surface_api_v1_parameter_sets__set_id__response_surface_get
+      parameters:
+      - name: set_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Set Id
+      - name: observable
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 200
+          description: e.g. `drum:aor`
+          title: Observable
+        description: e.g. `drum:aor`
+      - name: x
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 200
+          description: free parameter on the x axis
+          title: X
+        description: free parameter on the x axis
+      - name: y
+        in: query
+        required: true
+        schema:
+          type: string
+          maxLength: 200
+          description: free parameter on the y axis
+          title: Y
+        description: free parameter on the y axis
+      - name: n
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 60
+          minimum: 5
+          description: grid points per axis
+          default: 25
+          title: N
+        description: grid points per axis
+      - name: at
+        in: query
+        required: false
+        schema:
+          type: array
+          items:
+            type: string
+          maxItems: 50
+          description: 'NAME=VALUE: the other free parameters (default: the best set) and conditions (default:
+            the observable''s first target)'
+          default: []
+          title: At
+        description: 'NAME=VALUE: the other free parameters (default: the best set) and conditions (default:
+          the observable''s first target)'
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Set Response Surface Api V1 Parameter Sets  Set Id  Response Surface Get
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/parameter-sets/{set_id}/posterior:
+    get:
+      tags:
+      - parameter-sets
+      summary: Set Posterior
+      description: 'Posterior samples of the campaign''s last calibration step, replayed from the
+
+        stored runs with that step''s seed; `reproduces_stored_best` says whether the
+
+        replay gives the stored best set.'
+      operationId: set_posterior_api_v1_parameter_sets__set_id__posterior_get
+      parameters:
+      - name: set_id
+        in: path
+        required: true
+        schema:
+          type: integer
+          maximum: 9007199254740992
+          minimum: 1
+          title: Set Id
+      - name: n
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 2000
+          minimum: 10
+          description: samples returned
+          default: 500
+          title: N
+        description: samples returned
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Set Posterior Api V1 Parameter Sets  Set Id  Posterior Get
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
               schema:
                 $ref: '#/components/schemas/ErrorOut'
   /api/v1/recordings:
@@ -1485,6 +1818,63 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/DiagnosisOut'
+        '401':
+          description: missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '404':
+          description: no such object
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '409':
+          description: conflict with the object's state or an idempotency key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '413':
+          description: request body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+        '422':
+          description: invalid input; `detail` names the field
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorOut'
+  /api/v1/effects:
+    get:
+      tags:
+      - diagnoses
+      summary: Effects
+      description: The candidate effects a diagnosis can try (`surrogate.effects.LIBRARY`).
+      operationId: effects_api_v1_effects_get
+      parameters:
+      - name: authorization
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Authorization
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  type: object
+                  additionalProperties: true
+                title: Response Effects Api V1 Effects Get
         '401':
           description: missing or wrong bearer token
           content:

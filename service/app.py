@@ -27,7 +27,8 @@ from dem_core import ConfigError
 from surrogate.effects import LIBRARY
 from surrogate.space import SpaceError
 
-from .queue import IdempotencyConflictError, JobQueue
+from . import insight
+from .queue import FINAL, STATES, IdempotencyConflictError, Job, JobQueue
 from .recordings import Recording
 from .store import Transaction, dumps, loads, now
 
@@ -176,6 +177,8 @@ class DiagnosisOut(DiagnosisSummary):
 Limit = Annotated[int, Query(ge=1, le=500, description="page size")]
 Offset = Annotated[int, Query(ge=0, le=10**9, description="items to skip")]
 DiagnosisId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
+SetId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
+CampaignId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
@@ -409,6 +412,36 @@ def create_app(
             q.cancel(row["job_id"])
         return campaign_out(q, row)
 
+    @app.get(
+        f"{API}/campaigns/{{campaign_id}}/runs", tags=["campaigns"], dependencies=R
+    )
+    def campaign_runs(campaign_id: CampaignId, q: Q) -> dict[str, Any]:
+        """The campaign's DEM runs so far (its child jobs): state, run kind, free
+        parameters and observed outputs of each; counts by state; `eta_s`, an upper
+        estimate of the time the rest of the budget takes; `latest`, the last
+        calibration step the campaign reported."""
+        row = campaign_row(q, campaign_id)
+        body = loads(row["body"])
+        job = q.get(row["job_id"]) if row["job_id"] else None
+        children = q.con.execute(
+            "SELECT * FROM jobs WHERE parent_id = ? ORDER BY id", (row["job_id"],)
+        ).fetchall() if job else []  # fmt: skip
+        runs = insight.campaign_runs(body, [Job.from_row(r) for r in children])
+        counts = {s: sum(r["state"] == s for r in runs) for s in STATES}
+        info = (job.progress_info or {}) if job else {}
+        live = job is not None and job.state not in FINAL
+        return {
+            "campaign_id": campaign_id, "state": job.state if job else "unknown",
+            "budget": body.get("budget"), "counts": counts,
+            "eta_s": insight.campaign_eta(body.get("budget"), runs) if live else None,
+            "parameters": [{k: p.get(k) for k in ("name", "lower", "upper", "scale")}
+                           for p in body.get("parameters", [])],
+            "latest": {k: info.get(k) for k in ("iteration", "runs", "best", "chi2",
+                                                 "posterior_doubt", "max_std_over_sigma")}
+            if "iteration" in info else None,
+            "runs": runs,
+        }  # fmt: skip
+
     # ------------------------------------------------------------ parameter sets
     def set_out(row, full: bool = False) -> dict[str, Any]:
         body = loads(row["body"])
@@ -418,6 +451,8 @@ def create_app(
             "passed": body.get("passed"),
             "parameters": {k: v.get("value") for k, v in body.get("parameters", {}).items()},
         }  # fmt: skip
+        if isinstance(body, dict):
+            out.update(insight.set_summary(body))
         if full:
             out["document"] = body
         return out
@@ -461,6 +496,50 @@ def create_app(
         if format == "json":
             return JSONResponse(body)
         return PlainTextResponse(liggghts_table(row["name"], row["version"], body))
+
+    def refit(set_id: int, q: JobQueue, view, *args):
+        """A view of a stored set's surrogates; 409 when the set cannot be refitted."""
+        body = set_row(q, set_id)["body"]
+        try:
+            return view(body, *args)
+        except insight.NoProvenanceError as exc:
+            raise HTTPException(409, f"parameter set {set_id}: {exc}") from None
+
+    @app.get(f"{API}/parameter-sets/{{set_id}}/surrogates", tags=["parameter-sets"],
+             dependencies=R)  # fmt: skip
+    def set_surrogates(set_id: SetId, q: Q) -> dict[str, Any]:
+        """The campaign's kriging surrogates refitted from the set's stored runs: per
+        observable, every run's value with its leave-one-out prediction and standard
+        deviation, Q², the LOO rms error and the fitted seed scatter."""
+        return refit(set_id, q, insight.loo)
+
+    @app.get(f"{API}/parameter-sets/{{set_id}}/response-surface", tags=["parameter-sets"],
+             dependencies=R)  # fmt: skip
+    def set_response_surface(
+        set_id: SetId, q: Q,
+        observable: Annotated[str, Query(max_length=200, description="e.g. `drum:aor`")],
+        x: Annotated[str, Query(max_length=200, description="free parameter on the x axis")],
+        y: Annotated[str, Query(max_length=200, description="free parameter on the y axis")],
+        n: Annotated[int, Query(ge=5, le=60, description="grid points per axis")] = 25,
+        at: Annotated[list[str], Query(max_length=50, description="NAME=VALUE: the other "
+                      "free parameters (default: the best set) and conditions (default: "
+                      "the observable's first target)")] = [],  # noqa: B006
+    ) -> dict[str, Any]:  # fmt: skip
+        """An observable's surrogate mean and standard deviation on an n × n grid over
+        two free parameters (rows follow `y`, columns `x`), with the targets measured
+        at the same conditions."""
+        return refit(set_id, q, insight.response_surface, observable, x, y, n, at)
+
+    @app.get(f"{API}/parameter-sets/{{set_id}}/posterior", tags=["parameter-sets"],
+             dependencies=R)  # fmt: skip
+    def set_posterior(
+        set_id: SetId, q: Q,
+        n: Annotated[int, Query(ge=10, le=2000, description="samples returned")] = 500,
+    ) -> dict[str, Any]:  # fmt: skip
+        """Posterior samples of the campaign's last calibration step, replayed from the
+        stored runs with that step's seed; `reproduces_stored_best` says whether the
+        replay gives the stored best set."""
+        return refit(set_id, q, insight.posterior, n)
 
     # ------------------------------------------------------------ recordings
     @app.post(f"{API}/recordings", tags=["recordings"], status_code=201, dependencies=W)
@@ -655,6 +734,17 @@ def create_app(
         return DiagnosisOut(
             **diagnosis_out(q, diagnosis_row(q, diagnosis_id), full=True)
         )
+
+    @app.get(f"{API}/effects", tags=["diagnoses"], dependencies=R)
+    def effects() -> list[dict[str, Any]]:
+        """The candidate effects a diagnosis can try (`surrogate.effects.LIBRARY`)."""
+        return [
+            {"name": e.name, "title": e.title, "sort": e.sort, "kinds": list(e.kinds),
+             "description": e.description,
+             "parameters": [{"name": p.name, "unit": p.unit, "lower": p.lower,
+                             "upper": p.upper} for p in e.parameters]}
+            for e in LIBRARY.values()
+        ]  # fmt: skip
 
     # ------------------------------------------------------------ dashboard
     if DASHBOARD.is_dir():
