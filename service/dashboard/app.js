@@ -1,38 +1,121 @@
-// millcal dashboard: reads the public API every few seconds (no external scripts).
-const api = (path) => fetch(`/api/v1${path}`).then((r) => (r.ok ? r.json() : Promise.reject(r.status)));
-const esc = (s) => String(s ?? "").replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
-const bar = (f) => `<span class="bar"><i style="width:${Math.round(100 * (f || 0))}%"></i></span> ${Math.round(100 * (f || 0))} %`;
-const fmt = (v) => (typeof v === "number" ? Number(v.toPrecision(4)) : v);
+// millcal dashboard: a hash router over the views, the token field and the polling loop.
+// Everything comes from the API under /api/v1; no external script or asset is loaded.
+import { get, message, token } from "./api.js";
+import * as actions from "./views/actions.js";
+import * as campaigns from "./views/campaigns.js";
+import * as diagnoses from "./views/diagnoses.js";
+import * as jobs from "./views/jobs.js";
+import * as overview from "./views/overview.js";
+import * as sets from "./views/sets.js";
 
-function rows(id, html) { document.querySelector(`#${id} tbody`).innerHTML = html.join(""); }
+const ROUTES = [
+  [/^\/?$/, overview.page],
+  [/^\/sets$/, sets.list],
+  [/^\/sets\/(\d+)$/, sets.detail],
+  [/^\/campaigns$/, campaigns.list],
+  [/^\/campaigns\/(\d+)$/, campaigns.detail],
+  [/^\/jobs$/, jobs.list],
+  [/^\/jobs\/(\d+)$/, jobs.detail],
+  [/^\/diagnoses$/, diagnoses.list],
+  [/^\/diagnoses\/(\d+)$/, diagnoses.detail],
+  [/^\/actions$/, actions.page],
+];
+const POLL_MS = 3000;
+const view = document.getElementById("view");
+let current = null; // {generation, refresh}
+let generation = 0;
 
-async function refresh() {
-  try {
-    const h = await api("/health");
-    document.getElementById("health").textContent = `v${h.version} · ${h.status}`;
-    const m = await api("/metrics");
-    document.getElementById("metrics").innerHTML = [
-      ["queued", m.queue_depth], ["running", m.running], ["succeeded", m.jobs.succeeded],
-      ["failed", m.jobs.failed], ["workers alive", m.workers_alive],
-      ["jobs / min", fmt(m.throughput_jobs_per_min)],
-    ].map(([k, v]) => `<div class="card">${k}<b>${esc(v)}</b></div>`).join("");
-    const c = await api("/campaigns?limit=20");
-    rows("campaigns", c.items.map((x) => `<tr><td>${x.id}</td><td>${esc(x.name)}</td>
-      <td class="${x.state}">${x.state}</td><td>${bar(x.progress)}</td><td>${x.runs_done}/${x.runs_submitted}</td>
-      <td>${x.budget}</td><td>${x.parameter_set_ids.join(", ")}</td></tr>`));
-    const s = await api("/parameter-sets?limit=20");
-    rows("sets", s.items.map((x) => `<tr><td>${x.id}</td><td>${esc(x.name)}</td><td>${x.version}</td>
-      <td>${x.passed ? "yes" : "no"}</td>
-      <td>${Object.entries(x.parameters).map(([k, v]) => `${esc(k)} = ${fmt(v)}`).join("<br>")}</td>
-      <td><a href="/api/v1/parameter-sets/${x.id}/export?format=json">json</a> ·
-          <a href="/api/v1/parameter-sets/${x.id}/export?format=liggghts">liggghts</a></td></tr>`));
-    const j = await api("/jobs?limit=30");
-    rows("jobs", j.items.map((x) => `<tr><td>${x.id}</td><td>${x.kind}</td><td class="${x.state}">${x.state}</td>
-      <td>${bar(x.progress)}</td><td>${esc(x.phase)}</td><td>${x.attempts}</td><td>${esc(x.worker)}</td>
-      <td>${esc(x.error)}</td></tr>`));
-  } catch (e) {
-    document.getElementById("health").textContent = `unreachable (${e})`;
+/** The route of the location hash: [view function, path arguments, query]. */
+function route() {
+  const [path, search] = location.hash.replace(/^#/, "").split("?");
+  const query = Object.fromEntries(new URLSearchParams(search || ""));
+  for (const [re, fn] of ROUTES) {
+    const m = path.match(re);
+    if (m) return [fn, m.slice(1), query];
+  }
+  return [null, [], query];
+}
+
+async function show() {
+  const gen = ++generation;
+  const [fn, args, query] = route();
+  const path = location.hash.replace(/^#/, "").split("?")[0] || "/";
+  for (const a of document.querySelectorAll("header nav a")) {
+    const href = a.getAttribute("href").slice(1);
+    const active = href === "/" ? path === "/" : path.startsWith(href);
+    if (active) a.setAttribute("aria-current", "page");
+    else a.removeAttribute("aria-current");
+  }
+  view.innerHTML = "";
+  view.setAttribute("aria-busy", "true");
+  const ctx = { root: view, alive: () => gen === generation, query, go: (hash) => (location.hash = hash) };
+  current = { generation: gen, refresh: null };
+  if (!fn) {
+    view.innerHTML = `<h2>Not found</h2>${message("No page here; pick a section above.", "error")}`;
+  } else {
+    try {
+      const handle = await fn(ctx, args, query);
+      if (ctx.alive()) current.refresh = handle && handle.refresh;
+    } catch (e) {
+      if (ctx.alive()) view.innerHTML += message(`Could not load this page: ${e.message}`, "error");
+    }
+  }
+  view.removeAttribute("aria-busy");
+  const heading = view.querySelector("h2");
+  if (heading && gen > 1) {
+    heading.tabIndex = -1;
+    heading.focus({ preventScroll: true });
   }
 }
-refresh();
-setInterval(refresh, 3000);
+
+let polling = false;
+async function poll() {
+  if (polling || document.visibilityState !== "visible" || !current || !current.refresh) return;
+  polling = true;
+  const gen = current.generation;
+  try {
+    await current.refresh();
+  } catch (e) {
+    if (gen === generation) document.getElementById("health").textContent = `refresh failed: ${e.message}`;
+  } finally {
+    polling = false;
+  }
+}
+
+async function health() {
+  const el = document.getElementById("health");
+  try {
+    const h = await get("/health");
+    el.textContent = `API ${h.status} · v${h.version}`;
+    el.className = "ok";
+  } catch (e) {
+    el.textContent = `API unreachable (${e.message})`;
+    el.className = "error";
+  }
+}
+
+function tokenForm() {
+  const form = document.getElementById("token-form");
+  const input = document.getElementById("token");
+  const status = document.getElementById("token-state");
+  const say = () => (status.textContent = token.get() ? "token set for this tab" : "no token: read only");
+  input.value = token.get();
+  form.addEventListener("submit", (e) => {
+    e.preventDefault();
+    token.set(input.value.trim());
+    say();
+  });
+  document.getElementById("token-forget").addEventListener("click", () => {
+    token.set("");
+    input.value = "";
+    say();
+  });
+  say();
+}
+
+tokenForm();
+window.addEventListener("hashchange", show);
+show();
+health();
+setInterval(poll, POLL_MS);
+setInterval(health, 15000);
