@@ -52,7 +52,7 @@ class DiagnosisOptions:
     """How much DEM a diagnosis spends and which candidates it tries."""
 
     runs_per_dim: int = 5
-    effect_runs_per_dim: int = 3
+    effect_runs_per_dim: int = 4
     seed: int = 1
     workers: int = 0
     effects: tuple[str, ...] | None = None  # None: every applicable effect
@@ -781,6 +781,27 @@ def _discriminating(
             "predictions": {n: float(f.mean[i]) for n, f in zip(names, fits, strict=False)}}  # fmt: skip
 
 
+#: a surrogate that explains less than this share of its runs' variance
+#: (leave-one-out Q²) cannot carry an attribution
+Q2_ATTRIBUTION = 0.5
+
+
+def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
+    """Effects whose surrogate, in some experiment, fails leave-one-out validation."""
+    out: dict[str, str] = {}
+    for exp, variants in quality.items():
+        for name, q in variants.items():
+            if name == "baseline":
+                continue
+            q2s = [c["q2"] for c in q["components"] if c.get("q2") is not None]
+            if q2s and min(q2s) < Q2_ATTRIBUTION:
+                out[name] = (
+                    f"its surrogate of {exp!r} is not good enough (leave-one-out Q² = "
+                    f"{min(q2s):.2f} < {Q2_ATTRIBUTION}); add DEM runs (effect_runs_per_dim)"
+                )
+    return out
+
+
 def load_recording(data: Any) -> Recording:
     """Validate a ``millcal.recordings/1`` document; the error names the field."""
     from pydantic import ValidationError
@@ -845,8 +866,9 @@ def run_diagnosis(
                     np.clip(p.to_unit(min(max(val, p.lower), p.upper)), 0, 1)
                 )
         start = dsc.fit(model, data, starts=[theta0], seed=opts.seed, n_random_starts=8)
+    unreliable = unreliable_effects(build["quality"])
     diag = dsc.diagnose(model, data, names, [p.name for p in model.free], top=opts.top,
-                        seed=opts.seed, base=start)  # fmt: skip
+                        seed=opts.seed, base=start, unreliable=unreliable)  # fmt: skip
     return report(model, diag, rec, build, opts, baseline_set)
 
 

@@ -39,8 +39,9 @@ ALPHA_DETECT = 0.01
 #: family-wise level of the likelihood-ratio test that names an effect
 #: (Bonferroni over the candidates tried)
 ALPHA_NAME = 0.01
-#: an augmented fit explains the data when its χ² has p at least this
-ALPHA_ADEQUATE = 0.01
+#: an augmented fit explains the data when its χ² has p at least this (lower
+#: than ALPHA_DETECT: the surrogates' own error is only partly in their variance)
+ALPHA_ADEQUATE = 0.001
 #: two candidates are tied when their AIC differ by less than this
 #: (an evidence ratio below e)
 TIE_AIC = 2.0
@@ -467,8 +468,13 @@ def diagnose(
     top: int = 3,
     seed: int = 0,
     base: Fit | None = None,
+    unreliable: dict[str, str] | None = None,
 ) -> Diagnosis:
-    """Run the whole analysis: baseline, locate, name, model, decide."""
+    """Run the whole analysis: baseline, locate, name, model, decide.
+
+    ``unreliable`` maps effects whose surrogates failed their own validation to
+    the reason; such an effect is refitted and shown but never named.
+    """
     if base is None:
         base = fit(model, data, seed=seed, n_random_starts=8)
     alone = experiment_fits(model, data, base) if len(set(data.experiment)) > 1 else {}
@@ -510,7 +516,7 @@ def diagnose(
     for c, wk in zip(cands, w[1:], strict=True):
         c.probability = float(wk)
 
-    verdict = decide(base, cands, K)
+    verdict = decide(base, cands, K, unreliable or {})
     for c in lead:
         c.passes = (
             c.effect in verdict.get("candidates", []) or c.effect == verdict["effect"]
@@ -525,7 +531,12 @@ def thresholds() -> dict[str, float]:
             "profile_delta_chi2_90": PROFILE_90}  # fmt: skip
 
 
-def decide(base: Fit, cands: Sequence[Candidate], n_tried: int) -> dict[str, Any]:
+def decide(
+    base: Fit,
+    cands: Sequence[Candidate],
+    n_tried: int,
+    unreliable: dict[str, str] | None = None,
+) -> dict[str, Any]:
     """The verdict, by the thresholds declared at the top of this module.
 
     * ``none``: the baseline fits (p ≥ ALPHA_DETECT) and no candidate's
@@ -554,6 +565,8 @@ def decide(base: Fit, cands: Sequence[Candidate], n_tried: int) -> dict[str, Any
             )
         if not c.delta_elpd > 0:
             c.reasons.append("no better on held-out conditions")
+        if c.effect in (unreliable or {}):
+            c.reasons.append(unreliable[c.effect])
     passing = [c for c in cands if not c.reasons]
     base_line = {"chi2": base.chi2, "dof": base.dof, "p_value": base.p_value}
     if not detected:

@@ -280,7 +280,7 @@ LIBRARY: dict[str, Effect] = {
             title="wall friction other than declared",
             sort="constitutive",
             kinds=("drum_aor", "bulk_density", "mill_power", "mill_power_series"),
-            parameters=(EffectParameter("wall_friction_shift", "-", -0.4, 0.4, 0.2),),
+            parameters=(EffectParameter("wall_friction_shift", "-", -0.3, 0.3, 0.15),),
             description="the particle–wall sliding friction differs from the declared "
             "value by φ (clipped at 0)",
             separating_experiments="the same test with a second wall material, or "

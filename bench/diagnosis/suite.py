@@ -41,7 +41,7 @@ TEMPLATES = {
 #: effect -> two magnitudes (φ), small and large
 MAGNITUDES = {
     "cohesion": ([4.0e4], [1.2e5]),
-    "wall_friction": ([-0.25], [-0.4]),
+    "wall_friction": ([-0.1], [-0.2]),
     "size_distribution": ([0.15], [0.3]),
     "air_drag": ([2.0], [6.0]),
     "drive_losses": ([0.002, 5e-5], [0.005, 2e-4]),
@@ -110,7 +110,7 @@ def _analyse_one(args: tuple[str, str, bool]) -> str:
 
     path, cache, fast = args
     rec = json.loads(Path(path).read_text())
-    opts = DiagnosisOptions(runs_per_dim=4 if fast else 5, effect_runs_per_dim=3,
+    opts = DiagnosisOptions(runs_per_dim=4 if fast else 5, effect_runs_per_dim=4,
                             workers=1, cache_dir=cache,
                             effects=EFFECTS_FAST if fast else None)  # fmt: skip
     t0 = time.time()
@@ -139,7 +139,7 @@ def analyse(out: Path, fast: bool, workers: int) -> None:
     names = EFFECTS_FAST if fast else tuple(
         n for n, e in LIBRARY.items() if set(e.kinds) & kinds)  # fmt: skip
     opts = DiagnosisOptions(
-        runs_per_dim=4 if fast else 5, effect_runs_per_dim=3, cache_dir=cache
+        runs_per_dim=4 if fast else 5, effect_runs_per_dim=4, cache_dir=cache
     )
     t0 = time.time()
     build_model(rec0, opts, names, local_executor(workers), RunCache(cache),
