@@ -37,6 +37,9 @@ ROOT = Path(__file__).resolve().parents[2]
 TEMPLATES = {
     "full": ROOT / "examples/recordings/p7_twin_template.json",
     "fast": ROOT / "examples/recordings/p7_twin_template_fast.json",
+    # poured density alone, particle density known: cohesion and a size spread
+    # both loosen the pour, and these data cannot tell them apart
+    "confusable": ROOT / "examples/recordings/pour_only_template.json",
 }
 #: effect -> two magnitudes (φ), small and large
 MAGNITUDES = {
@@ -78,6 +81,9 @@ def cases(fast: bool, n_null: int) -> list[dict]:
             )
     for e, phi in OUT_OF_LIBRARY.items():
         out.append({"label": f"outside-{e}", "effect": e, "phi": phi, "theta": theta()})
+    for e, phi in (("cohesion", [1.2e5]), ("size_distribution", [0.3])):
+        out.append({"label": f"confusable-{e}", "effect": e, "phi": phi,
+                    "theta": {"sliding_friction": 0.5}, "template": "confusable"})  # fmt: skip
     return out
 
 
@@ -94,7 +100,12 @@ def generate(out: Path, fast: bool, n_null: int) -> None:
         path = out / "recordings" / f"{blind}.json"
         if not path.exists():
             t0 = time.time()
-            rec, _ans = make_recording(tpl, c["theta"], c["effect"], c["phi"],
+            t = (
+                json.loads(TEMPLATES[c["template"]].read_text())
+                if "template" in c
+                else tpl
+            )
+            rec, _ans = make_recording(t, c["theta"], c["effect"], c["phi"],
                                       seed=case_seed(c["label"]), name=blind)  # fmt: skip
             path.write_text(json.dumps(rec, indent=1))
             print(
