@@ -17,7 +17,13 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(BIN)/millcal serve
 
+# the browser tests drive Debian's chromium; as root with apt-get it is installed when
+# missing (quietly; without it those tests skip)
 test: $(STAMP)
+	@[ -x /usr/bin/chromium ] || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		echo "installing chromium for the dashboard's browser tests" && \
+		{ apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+		>/dev/null 2>&1; } || true
 	$(BIN)/ruff check .
 	$(BIN)/pytest
 

@@ -59,6 +59,20 @@ export async function download(path, filename) {
   setTimeout(() => URL.revokeObjectURL(url), 10000);
 }
 
+/** Open what GET path answers in a new tab; with a token it travels in the header
+ * (a plain link cannot send it when reads need a token). */
+export async function openPage(path) {
+  const tab = window.open("", "_blank");
+  try {
+    const r = await fetch(BASE + path, { headers: headers() });
+    if (!r.ok) await answer(r);
+    tab.location = URL.createObjectURL(await r.blob());
+  } catch (e) {
+    tab.close();
+    throw e;
+  }
+}
+
 // ------------------------------------------------------------------ formatting
 const ENTITIES = { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" };
 

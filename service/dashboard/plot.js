@@ -233,7 +233,7 @@ export function heatmap(xs, ys, z, o = {}) {
     const w = f.X(ex[j + 1]) - x;
     const h = f.Y(ey[i]) - y;
     const tip = `${o.xlabel} = ${fmt(xs[j])}, ${o.ylabel} = ${fmt(ys[i])}: ${o.zlabel || "value"} = ${fmt(v)}${o.tip ? o.tip(i, j) : ""}`;
-    f.parts.push(`<rect x="${x.toFixed(1)}" y="${y.toFixed(1)}" width="${(w + 0.4).toFixed(1)}" height="${(h + 0.4).toFixed(1)}" fill="${finite(v) ? viridis(t(v)) : "#ddd"}"><title>${esc(tip)}</title></rect>`);
+    f.parts.push(`<rect class="cell" x="${x.toFixed(1)}" y="${y.toFixed(1)}" width="${(w + 0.4).toFixed(1)}" height="${(h + 0.4).toFixed(1)}" fill="${finite(v) ? viridis(t(v)) : "#ddd"}"><title>${esc(tip)}</title></rect>`);
   }));
   if (o.mark) {
     // the outline of the marked region: cell edges between a marked cell and any other

@@ -19,6 +19,10 @@ const kindConditions = (kind) =>
 const sameConditions = (a, b) =>
   Object.entries(b).every(([k, v]) => a[k] != null && Math.abs(a[k] - v) <= 1e-5 * Math.max(1, Math.abs(v)));
 
+/** The scale ("linear" or "log") of each free parameter of a campaign document. */
+export const scalesOf = (campaign) =>
+  Object.fromEntries(((campaign || {}).parameters || []).map((p) => [p.name, p.scale || "linear"]));
+
 /** Two parameter names to plot against each other: sliding × rolling friction if present. */
 export function defaultPair(names) {
   const slide = names.find((n) => /sliding/.test(n));
@@ -31,7 +35,7 @@ export function defaultPair(names) {
  * The design in parameter space: one point per parameter set (runs of every kind at
  * the same set share it), coloured by `colourOf(run)`; the best set as a cross.
  */
-export function designScatter(runs, names, x, y, { best, colourOf, legendItems, label }) {
+export function designScatter(runs, names, x, y, { best, colourOf, legendItems, label, scales = {} }) {
   const seen = new Map();
   for (const r of runs) {
     const key = names.map((n) => r.params[n]).join("|");
@@ -44,7 +48,10 @@ export function designScatter(runs, names, x, y, { best, colourOf, legendItems, 
     title: `${names.map((n) => `${n} = ${fmt(run.params[n])}`).join(", ")} (${kinds.filter(Boolean).join(", ") || "run"})`,
   }));
   if (best && best[x] != null) points.push({ x: best[x], y: best[y], shape: "cross", colour: "#000", title: `best set: ${x} = ${fmt(best[x])}, ${y} = ${fmt(best[y])}` });
-  return scatter(points, { xlabel: x, ylabel: y, legend: legendItems, label: label || `design: ${y} against ${x}` });
+  return scatter(points, {
+    xlabel: x, ylabel: y, xlog: scales[x] === "log", ylog: scales[y] === "log",
+    legend: legendItems, label: label || `design: ${y} against ${x}`,
+  });
 }
 
 function designSection(el, doc) {
@@ -59,6 +66,7 @@ function designSection(el, doc) {
   const draw = () => {
     el.querySelector(".figure").innerHTML = designScatter(runs, names, x, y, {
       best: (doc.calibration || {}).best,
+      scales: scalesOf((doc.provenance || {}).campaign),
       colourOf: (r) => ROLE_COLOUR[r.role] || PALETTE[3],
       legendItems: [...roles.map((r) => ({ label: r, colour: ROLE_COLOUR[r] || PALETTE[3] })), { label: "best set (cross)", colour: "#000" }],
     });

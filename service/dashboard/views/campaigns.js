@@ -2,7 +2,7 @@
 // the design in parameter space and, once calibrated, the plots of its set.
 import { bar, date, duration, esc, get, message, num, pager, post, state, table } from "../api.js";
 import { PALETTE } from "../plot.js";
-import { calibrationPlots, defaultPair, designScatter } from "./calibration.js";
+import { calibrationPlots, defaultPair, designScatter, scalesOf } from "./calibration.js";
 import { target } from "./sets.js";
 
 const PAGE = 25;
@@ -83,6 +83,7 @@ export async function detail(ctx, [id]) {
     document.getElementById("campaign-runs").innerHTML = runs.runs.length
       ? designScatter(runs.runs, names, x, y, {
         colourOf: (r) => STATE_COLOUR[r.state],
+        scales: scalesOf(body),
         legendItems: present.map((s) => ({ label: s === "succeeded" ? "done" : s, colour: STATE_COLOUR[s] })),
         label: `runs of the campaign: ${y} against ${x}`,
       })

@@ -1,7 +1,7 @@
 // Diagnoses: the list, and one report (millcal.diagnosis/1): the verdict, the residual
 // map before and after, the parameter drift, the ranked candidates with their evidence,
 // the fit of every experiment before and after, and a link to the HTML report.
-import { bar, conditions, date, esc, fmt, get, message, num, pager, post, state, table } from "../api.js";
+import { bar, conditions, date, esc, fmt, get, message, num, openPage, pager, post, state, table, token } from "../api.js";
 import { PALETTE, scatter } from "../plot.js";
 
 const PAGE = 25;
@@ -174,6 +174,15 @@ export async function detail(ctx, [id]) {
     document.getElementById("diagnosis-status").innerHTML = d.state === "succeeded" ? ""
       : `<p>${state(d.state)} ${bar(d.progress, "diagnosis progress")} ${esc(d.phase || "")}</p>${d.error ? message(d.error, "error") : ""}`;
     document.getElementById("diagnosis-report").innerHTML = d.report ? reportView(d) : active ? message("The report appears when the analysis has finished.") : "";
+  };
+  document.getElementById("report-link").onclick = async (e) => {
+    if (!token.get()) return; // open reads: the plain link
+    e.preventDefault();
+    try {
+      await openPage(`/diagnoses/${id}/report.html`);
+    } catch (err) {
+      document.getElementById("cancel-msg").innerHTML = message(err.message, "error");
+    }
   };
   document.getElementById("cancel-diagnosis").onclick = async () => {
     try {
