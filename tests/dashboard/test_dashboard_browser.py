@@ -239,18 +239,31 @@ def test_a_diagnosis_shows_its_report(page, service):
     shown = [float(c.get_attribute("data-z")) for c in cells.all()]
     want = [r["z"] if r["n"] == 1 else r["z_rms"] for r in rep["baseline"]["residuals"]]
     assert shown == want
-    expect(page.locator("#zmap-after")).to_have_count(1 if rep["after"] else 0)
+    # after: the named effect's refit, else the leading candidate's
+    lead = max(rep["candidates"], key=lambda c: c["probability"])
+    after = rep["after"]["residuals"] if rep["after"] else lead["residuals"]
+    shown = [
+        float(c.get_attribute("data-z"))
+        for c in page.locator("#zmap-after td.zcell").all()
+    ]
+    assert shown == [r["z"] if r["n"] == 1 else r["z_rms"] for r in after]
+    expect(page.locator("#zmap-after caption")).to_contain_text(
+        rep["after"]["effect"]
+        if rep["after"]
+        else f"{lead['effect']} (leading candidate"
+    )
     drift = [r for r in rep["located"]["drift"] if r["group"] != "all"]
     expect(page.locator("figure.drift")).to_have_count(
         len(rep["baseline"]["parameter_names"]) if drift else 0
     )
     expect(page.locator("#candidates tbody tr")).to_have_count(len(rep["candidates"]))
-    best = max(rep["candidates"], key=lambda c: c["probability"])
     expect(page.locator("#candidates tbody tr").first).to_have_attribute(
-        "data-effect", best["effect"]
+        "data-effect", lead["effect"]
     )
     experiments = {r["experiment"] for r in rep["baseline"]["residuals"]}
     expect(page.locator("figure.fit")).to_have_count(len(experiments))
+    crosses = page.locator("figure.fit g.pt path")  # the refit's predictions
+    expect(crosses).to_have_count(len(after))
     href = page.locator("#report-link").get_attribute("href")
     html = page.request.get(service.url + href)
     assert html.ok

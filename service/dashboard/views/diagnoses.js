@@ -93,20 +93,27 @@ function candidateRows(report) {
   });
 }
 
-function fitPlots(report) {
+/** What the "after" side shows: the named effect's refit, else the leading candidate's. */
+export function comparison(report) {
+  if (report.after) return { effect: report.after.effect, residuals: report.after.residuals, label: `with ${report.after.effect}` };
+  const lead = [...(report.candidates || [])].filter((c) => c.residuals).sort((a, b) => (b.probability ?? -1) - (a.probability ?? -1))[0];
+  return lead ? { effect: lead.effect, residuals: lead.residuals, label: `with ${lead.effect} (leading candidate, not named)` } : null;
+}
+
+function fitPlots(report, compare) {
   const before = report.baseline.residuals || [];
-  const after = (report.after || {}).residuals;
+  const after = compare && compare.residuals;
   return [...new Set(before.map((r) => r.experiment))].map((exp) => {
     const rows = before.filter((r) => r.experiment === exp);
     const arows = after ? after.filter((r) => r.experiment === exp) : [];
     const xl = xOf(rows[0], 0)[0];
     const pts = rows.map((r, i) => ({ x: xOf(r, i)[1], y: r.observed, yerr: r.sigma, colour: "#111", title: `recorded ${fmt(r.observed)} ± ${fmt(r.sigma)}` }));
     rows.forEach((r, i) => pts.push({ x: xOf(r, i)[1], y: r.predicted, colour: PALETTE[1], hollow: true, r: 5, title: `baseline fit ${fmt(r.predicted)} (z = ${fmt(r.z, 3)})` }));
-    arows.forEach((r, i) => pts.push({ x: xOf(r, i)[1], y: r.predicted, colour: PALETTE[0], shape: "cross", title: `with ${report.after.effect}: ${fmt(r.predicted)} (z = ${fmt(r.z, 3)})` }));
+    arows.forEach((r, i) => pts.push({ x: xOf(r, i)[1], y: r.predicted, colour: PALETTE[0], shape: "cross", title: `${compare.label}: ${fmt(r.predicted)} (z = ${fmt(r.z, 3)})` }));
     const legend = [{ label: "recorded ± σ", colour: "#111" }, { label: "baseline fit", colour: PALETTE[1] }];
-    if (arows.length) legend.push({ label: `with ${report.after.effect}`, colour: PALETTE[0] });
+    if (arows.length) legend.push({ label: compare.label, colour: PALETTE[0], shape: "cross" });
     return `<figure class="fit" data-experiment="${esc(exp)}">${scatter(pts, { xlabel: xl, ylabel: "value", width: 380, height: 260, legend, label: `fit of ${exp} before and after` })}
-      <figcaption>${esc(exp)}: recorded, baseline fit${arows.length ? ` and with ${esc(report.after.effect)}` : ""}</figcaption></figure>`;
+      <figcaption>${esc(exp)}: recorded, baseline fit${arows.length ? ` and ${esc(compare.label)}` : ""}</figcaption></figure>`;
   }).join("");
 }
 
@@ -134,6 +141,7 @@ function reportView(d) {
   const rep = d.report;
   const v = rep.verdict;
   const after = rep.after;
+  const compare = comparison(rep);
   const held = Object.entries(rep.held_out || {}).map(([k, h]) => `<tr><td>${esc(k)}</td><td>${num(h.elpd, 3)}</td><td>${num(h.rms_z, 3)}</td></tr>`);
   const pairs = (rep.located.incompatible_pairs || []).map((p) => `<li>${esc(p.experiments.join(" and "))}: Δχ² = ${num(p.delta_chi2, 3)}, p = ${num(p.p_value, 3)}</li>`);
   const base = Object.entries(rep.baseline.parameters).map(([n, p]) => `<tr><th scope="row">${esc(n)}</th><td>${num(p.value)}</td>
@@ -146,12 +154,12 @@ function reportView(d) {
     <p>Baseline: χ² = ${num(rep.before.chi2, 4)} on ${rep.before.dof} dof, p = ${num(rep.before.p_value, 3)}.
       ${after ? `With ${esc(after.effect)}: χ² = ${num(after.chi2, 4)} on ${after.dof} dof, p = ${num(after.p_value, 3)}.` : "No effect was modelled."}</p>
     <h3>Where: standardised residuals</h3>${zLegend()}
-    <div class="row">${residualMap(rep.baseline.residuals, "baseline", "zmap-before")}${after ? residualMap(after.residuals, `with ${after.effect}`, "zmap-after") : ""}</div>
+    <div class="row">${residualMap(rep.baseline.residuals, "baseline", "zmap-before")}${compare ? residualMap(compare.residuals, compare.label, "zmap-after") : ""}</div>
     <p>Experiments that cannot share one parameter set:</p><ul>${pairs.join("") || "<li>every pair of experiments can be fitted together</li>"}</ul>
     <h3>Parameter drift across conditions</h3><div class="row">${driftPlots(rep)}</div>
     <h3>Candidates, ranked by probability</h3>
     ${table(["rank", "effect", "parameters (90 %)", "probability", "Δχ²", "LR p", "χ² / dof after", "AIC / BIC", "2 ln B", "ΔELPD held out", "concealment", "named?"], candidateRows(rep), { id: "candidates", empty: "no candidate was tried" })}
-    <h3>Fit of every experiment, before and after</h3><div class="row">${fitPlots(rep)}</div>
+    <h3>Fit of every experiment, before and after</h3><div class="row">${fitPlots(rep, compare)}</div>
     <div class="row"><div><h3>Baseline parameters</h3>${table(["parameter", "value", "90 % interval"], base, { id: "baseline-parameters" })}</div>
       <div><h3>Held-out conditions</h3>${table(["model", "ELPD", "rms z"], held)}</div>
       <div><h3>Surrogates</h3>${table(["experiment", "model", "DEM runs", "inputs", "Q²"], sur)}</div></div>
