@@ -54,7 +54,7 @@ OUT_OF_LIBRARY = {"power_meter_gain": [0.35]}
 EFFECTS_FAST = ("cohesion", "wall_friction", "size_distribution", "drive_losses")
 
 
-def cases(fast: bool, n_null: int) -> list[dict]:
+def cases(fast: bool, n_null: int, large_only: bool = False) -> list[dict]:
     rng = np.random.default_rng(20261215)
     tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
     free = [p for p in tpl["parameters"] if "lower" in p]
@@ -74,7 +74,7 @@ def cases(fast: bool, n_null: int) -> list[dict]:
     effects = EFFECTS_FAST if fast else tuple(MAGNITUDES)
     for e in effects:
         for size, phi in zip(("small", "large"), MAGNITUDES[e], strict=True):
-            if fast and size == "small":
+            if (fast or large_only) and size == "small":
                 continue
             out.append(
                 {"label": f"{e}-{size}", "effect": e, "phi": phi, "theta": theta()}
@@ -87,7 +87,7 @@ def cases(fast: bool, n_null: int) -> list[dict]:
     return out
 
 
-def generate(out: Path, fast: bool, n_null: int) -> None:
+def generate(out: Path, fast: bool, n_null: int, large_only: bool = False) -> None:
     from service.twin import case_seed, make_recording
 
     tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
@@ -95,7 +95,7 @@ def generate(out: Path, fast: bool, n_null: int) -> None:
     (out / "answers").mkdir(parents=True, exist_ok=True)
     answers = {}
     ids = np.random.default_rng(7).permutation(10_000)
-    for k, c in enumerate(cases(fast, n_null)):
+    for k, c in enumerate(cases(fast, n_null, large_only)):
         blind = f"case-{ids[k]:04d}"  # the file name says nothing of the effect
         path = out / "recordings" / f"{blind}.json"
         if not path.exists():
@@ -252,10 +252,15 @@ def main() -> int:
     ap.add_argument("--fast", action="store_true")
     ap.add_argument("--nulls", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--large-only",
+        action="store_true",
+        help="each effect at its larger magnitude only",
+    )
     a = ap.parse_args()
     out = Path(a.out)
     if a.step in ("generate", "all"):
-        generate(out, a.fast, a.nulls)
+        generate(out, a.fast, a.nulls, a.large_only)
     if a.step in ("analyse", "all"):
         analyse(out, a.fast, a.workers)
     if a.step in ("score", "all"):
