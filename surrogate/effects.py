@@ -111,11 +111,11 @@ class Effect:
 
 # --- scenario field helpers -------------------------------------------------
 
-#: the particle–wall interaction field of each scenario (powder, or balls in the mill)
+#: the powder–wall interaction field of each scenario (in a mill, only with a powder)
 WALL_INTERACTIONS = {
     "drum_aor": ("particle_drum",),
     "bulk_density": ("particle_wall",),
-    "planetary_mill": ("ball_wall",),
+    "planetary_mill": ("powder.powder_wall",),
 }
 #: every interaction of the powder (cohesion acts powder–powder and powder–wall)
 POWDER_INTERACTIONS = {
@@ -174,6 +174,8 @@ def _apply_cohesion(config: dict[str, Any], kind: str, phi: Sequence[float]) -> 
 
 def _apply_wall_friction(config: dict[str, Any], kind: str, phi: Sequence[float]):
     full = effective(config)
+    if not _has_powder(full):
+        return config
     out = dict(config)
     for path in WALL_INTERACTIONS[full["scenario"]]:
         declared = float(get_path(full, f"{path}.sliding_friction"))
@@ -281,8 +283,9 @@ LIBRARY: dict[str, Effect] = {
             sort="constitutive",
             kinds=("drum_aor", "bulk_density", "mill_power", "mill_power_series"),
             parameters=(EffectParameter("wall_friction_shift", "-", -0.3, 0.3, 0.15),),
-            description="the particle–wall sliding friction differs from the declared "
-            "value by φ (clipped at 0)",
+            description="the powder–wall sliding friction differs from the declared "
+            "value by φ (clipped at 0); the friction of mill balls on the bowl is a "
+            "baseline parameter, not this effect",
             separating_experiments="the same test with a second wall material, or "
             "drums of two depths",
             apply=_apply_wall_friction,
