@@ -89,14 +89,19 @@ def test_the_jobs_page_filters_and_shows_a_mill_run(page, service):
     page.select_option("#filter-kind", "simulate")
     page.select_option("#filter-state", "succeeded")
     expect(page).to_have_url(f"{service.url}/#/jobs?state=succeeded&kind=simulate")
+    # the campaign's runs keep finishing: the rows shown are a part of the API's list
+    rows = page.locator("#jobs tbody tr")
+    expect(rows.locator("td:nth-child(3)").first).to_have_text("succeeded")
+    expect(page.locator(f"#jobs tr[data-id='{mill}']")).to_be_visible()
+    shown = {int(r.get_attribute("data-id")): r for r in rows.all()}
     listed = service.api.get(
         "/jobs", params={"state": "succeeded", "kind": "simulate"}
     ).json()
-    rows = page.locator("#jobs tbody tr")
-    expect(rows).to_have_count(len(listed["items"]))
-    assert [int(r.get_attribute("data-id")) for r in rows.all()] == [
-        j["id"] for j in listed["items"]
-    ]
+    assert set(shown) <= {j["id"] for j in listed["items"]}
+    for row in shown.values():
+        cells = row.locator("td").all_inner_texts()
+        assert (cells[1], cells[2]) == ("simulate", "succeeded")
+    shoot(page, "jobs")
     page.click(f"#jobs a[href='#/jobs/{mill}']")
     expect(page.locator("h2")).to_have_text(f"Job {mill}: simulate")
     assert value(page.locator("#result-power")) == result["power_w"]

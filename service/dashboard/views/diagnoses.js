@@ -123,8 +123,10 @@ export async function list(ctx, _args, query) {
     a diagnosis locates the mismatch, names the physics left out, models it and refits.</p><div id="diagnosis-list"></div>`;
   const names = {};
   const draw = async () => {
-    const [page, recs] = await Promise.all([get(`/diagnoses?limit=${PAGE}&offset=${offset}`), get("/recordings?limit=500")]);
-    for (const r of recs.items) names[r.id] = r.name;
+    const page = await get(`/diagnoses?limit=${PAGE}&offset=${offset}`);
+    if (page.items.some((d) => !(d.recording_id in names))) {  // names: fetched when new ones appear
+      for (const r of (await get("/recordings?limit=500")).items) names[r.id] = r.name;
+    }
     if (!ctx.alive()) return;
     document.getElementById("diagnosis-list").innerHTML = table(["diagnosis", "recording", "baseline set", "state", "progress", "verdict", "created"],
       page.items.map((d) => `<tr data-id="${d.id}"><td><a href="#/diagnoses/${d.id}">diagnosis ${d.id}</a></td><td>${esc(names[d.recording_id] || `recording ${d.recording_id}`)}</td>
