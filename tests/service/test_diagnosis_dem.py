@@ -20,6 +20,10 @@ TEMPLATE = json.loads(
 for _exp in TEMPLATE["experiments"]:  # shorter mill runs keep the test quick
     if _exp["kind"] == "mill_power":
         _exp["setup"].update(bowls=1, warmup_revolutions=1.0, measure_revolutions=3.0)
+    if _exp["id"] == "mill":
+        # three balls: seven in one bowl switch between two motion states from seed
+        # to seed (their power scatters bimodally, ±30 %), too wild for a short test
+        _exp["setup"]["n_balls"] = 3
 THETA = {"sliding_friction": 0.5, "particle_density": 4100.0, "ball_restitution": 0.8}
 EFFECTS = ("cohesion", "drive_losses")
 
