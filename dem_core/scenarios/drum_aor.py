@@ -169,6 +169,9 @@ class DrumAoRResult:
     frame_angles_deg: list[float]
     surface_x: list[float]
     surface_z: list[float]
+    bed_x: list[float]  # particle centres in the last frame, across the axis [m]
+    bed_z: list[float]  # … and upwards [m]; the drum's centre is the origin
+    bed_radius: list[float]  # particle radii [m]
     froude_number: float
     flow_regime: str
     steady: bool
@@ -353,6 +356,9 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
         frame_angles_deg=f_angles,
         surface_x=[float(v) for v in surf_x],
         surface_z=[float(v) for v in mean_profile],
+        bed_x=[round(float(v), 7) for v in sim.pos[:, 0]],
+        bed_z=[round(float(v), 7) for v in sim.pos[:, 2]],
+        bed_radius=[round(float(v), 7) for v in sim.radius],
         froude_number=fr,
         flow_regime=flow_regime(fr),
         steady=steady,

@@ -131,6 +131,9 @@ def test_a_drum_run_shows_the_free_surface_and_the_angle(page, service):
     # a column without a surface is stored as "nan"
     surface = [z for z in result["surface_z"] if isinstance(z, float)]
     assert picture.locator("circle[fill]").count() == len(surface) + 1  # + the drum
+    # every particle of the last frame is drawn
+    assert picture.locator("g.particles circle").count() == len(result["bed_x"])
+    assert len(result["bed_x"]) == result["n_particles"]
     assert value(page.locator("#result-angle")) == result["angle_of_repose_deg"]
     angle = f"{result['angle_of_repose_deg']:.3g}°"
     expect(picture.locator("text.angle")).to_contain_text(angle)

@@ -70,9 +70,15 @@ export function drumPicture(r) {
   const pts = r.surface_x.map((x, i) => [x, r.surface_z[i]]).filter(([x, z]) => Number.isFinite(x) && Number.isFinite(z));
   const parts = [`<defs><clipPath id="drum-clip"><circle cx="${X(0)}" cy="${Z(0)}" r="${R * k}"/></clipPath></defs>`,
     `<circle cx="${X(0)}" cy="${Z(0)}" r="${R * k}" fill="#f4f1ea" stroke="#333" stroke-width="3"/>`];
+  const bed = Array.isArray(r.bed_x) && r.bed_x.length === (r.bed_z || []).length;
+  if (bed) {
+    // the particles of the last frame, projected on the cross-section
+    const dots = r.bed_x.map((x, i) => `<circle cx="${X(x).toFixed(1)}" cy="${Z(r.bed_z[i]).toFixed(1)}" r="${Math.max(0.8, (r.bed_radius || [])[i] * k || 1).toFixed(1)}"/>`);
+    parts.push(`<g class="particles" fill="#8a7a5c" fill-opacity="0.55" aria-label="${r.bed_x.length} particles"><title>${r.bed_x.length} particles in the last frame</title>${dots.join("")}</g>`);
+  }
   if (pts.length >= 2) {
     const poly = [...pts.map(([x, z]) => `${X(x).toFixed(1)},${Z(z).toFixed(1)}`), `${X(pts[pts.length - 1][0]).toFixed(1)},${Z(-R)}`, `${X(pts[0][0]).toFixed(1)},${Z(-R)}`];
-    parts.push(`<polygon class="bed" points="${poly.join(" ")}" clip-path="url(#drum-clip)"><title>below the measured free surface</title></polygon>`);
+    if (!bed) parts.push(`<polygon class="bed" points="${poly.join(" ")}" clip-path="url(#drum-clip)"><title>below the measured free surface</title></polygon>`);
     const frac = (r.config || {}).central_fraction || 0.6;
     const [lo, hi] = [pts[0][0], pts[pts.length - 1][0]];
     const cut = 0.5 * (1 - frac) * (hi - lo);
@@ -99,8 +105,9 @@ function drumResult(r) {
     ? lines([{ label: "per frame", x: r.frame_times, y: r.frame_angles_deg, markers: true }, { label: "mean", x: [r.frame_times[0], r.frame_times[r.frame_times.length - 1]], y: [r.angle_of_repose_deg, r.angle_of_repose_deg], dash: true, colour: "#000" }],
       { xlabel: "simulated time [s]", ylabel: "angle of repose [°]", label: "angle of repose of each sampled frame" })
     : "";
-  return `<div class="row"><figure class="drum-figure">${drumPicture(r)}<figcaption>Cross-section of the drum: orange dots, the measured
-    free surface (half-bulk-fraction rule, mean profile of the sampled frames); shaded, the bed below it; the line, the
+  return `<div class="row"><figure class="drum-figure">${drumPicture(r)}<figcaption>Cross-section of the drum: grey discs, the particles
+    of the last frame; orange dots, the measured free surface (half-bulk-fraction rule, mean profile of the sampled
+    frames); the line, the
     angle of repose (mean of the per-frame fits) through the centre of the central ${fmt(100 * ((r.config || {}).central_fraction || 0.6))} % of the chord.</figcaption></figure>
     <div>${facts([["angle of repose", `<span id="result-angle" data-value="${r.angle_of_repose_deg}">${fmt(r.angle_of_repose_deg)}</span>° ± ${fmt(r.angle_std_deg, 3)}°`],
       ["flow regime", `${esc(r.flow_regime)} (Froude ${fmt(r.froude_number, 3)})`], ["steady", `${fmt(r.steady)} (trend ${fmt(r.trend_deg_per_revolution, 3)}° per revolution)`],
