@@ -457,6 +457,10 @@ def create_app(
             out["document"] = body
         return out
 
+    # a stored set never changes (a new calibration is a new version), so its list
+    # entry is computed from its document once and kept
+    set_entries: dict[int, dict[str, Any]] = {}
+
     @app.get(f"{API}/parameter-sets", tags=["parameter-sets"], dependencies=R)
     def list_sets(
         q: Q, limit: Limit = 50, offset: Offset = 0,
@@ -466,13 +470,21 @@ def create_app(
         total = q.con.execute(
             f"SELECT COUNT(*) FROM parameter_sets {where}", args
         ).fetchone()[0]
-        rows = q.con.execute(
-            f"SELECT * FROM parameter_sets {where} ORDER BY id DESC LIMIT ? OFFSET ?",
+        ids = [r[0] for r in q.con.execute(
+            f"SELECT id FROM parameter_sets {where} ORDER BY id DESC LIMIT ? OFFSET ?",
             [*args, limit, offset],
-        ).fetchall()
-        return Page(
-            items=[set_out(r) for r in rows], total=total, limit=limit, offset=offset
-        )
+        ).fetchall()]  # fmt: skip
+        missing = [i for i in ids if i not in set_entries]
+        if missing:
+            marks = ",".join("?" * len(missing))
+            for r in q.con.execute(
+                f"SELECT * FROM parameter_sets WHERE id IN ({marks})", missing
+            ).fetchall():
+                if len(set_entries) > 10_000:
+                    set_entries.clear()
+                set_entries[r["id"]] = set_out(r)
+        return Page(items=[set_entries[i] for i in ids], total=total, limit=limit,
+                    offset=offset)  # fmt: skip
 
     def set_row(q: JobQueue, set_id: int):
         row = q.con.execute(
