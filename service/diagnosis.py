@@ -391,6 +391,9 @@ class RecordingModel:
         self.free = free
         self.n_theta = len(free)
         self.emulators = emulators
+        # the conditions each row ran at, for observation effects (read once: reading
+        # a scenario's full config is too slow for every evaluation of a fit)
+        self.obs_conditions = [self._obs_conditions(p) for p in plans]
         self.slices = []
         start = 0
         for p in plans:
@@ -408,7 +411,7 @@ class RecordingModel:
             X = emu.inputs(theta, p.row_conditions, ph)
             mean, var = emu.predict(X)
             if eff is not None and eff.sort == "observation" and p.kind in eff.kinds:
-                mean = eff.observe(mean, p.kind, self._obs_conditions(p), phi)
+                mean = eff.observe(mean, p.kind, self.obs_conditions[k], phi)
             means.append(mean)
             vars_.append(var)
         return np.concatenate(means), np.concatenate(vars_)
