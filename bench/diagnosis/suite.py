@@ -87,7 +87,13 @@ def cases(fast: bool, n_null: int, large_only: bool = False) -> list[dict]:
     return out
 
 
-def generate(out: Path, fast: bool, n_null: int, large_only: bool = False) -> None:
+def generate(
+    out: Path,
+    fast: bool,
+    n_null: int,
+    large_only: bool = False,
+    only: str | None = None,
+) -> None:
     from service.twin import case_seed, make_recording
 
     tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
@@ -96,6 +102,8 @@ def generate(out: Path, fast: bool, n_null: int, large_only: bool = False) -> No
     answers = {}
     ids = np.random.default_rng(7).permutation(10_000)
     for k, c in enumerate(cases(fast, n_null, large_only)):
+        if only and c["label"] not in only.split(","):
+            continue
         blind = f"case-{ids[k]:04d}"  # the file name says nothing of the effect
         path = out / "recordings" / f"{blind}.json"
         if not path.exists():
@@ -257,10 +265,11 @@ def main() -> int:
         action="store_true",
         help="each effect at its larger magnitude only",
     )
+    ap.add_argument("--only", help="comma-separated case labels to generate (a subset)")
     a = ap.parse_args()
     out = Path(a.out)
     if a.step in ("generate", "all"):
-        generate(out, a.fast, a.nulls, a.large_only)
+        generate(out, a.fast, a.nulls, a.large_only, a.only)
     if a.step in ("analyse", "all"):
         analyse(out, a.fast, a.workers)
     if a.step in ("score", "all"):
