@@ -5,6 +5,7 @@ the diagnosis of a tiny recording."""
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -46,21 +47,9 @@ CAMPAIGN = {
     "targets": [{"test": "fill", "observable": "bulk", "value": 2000.0, "sigma": 40.0}],
     "budget": 6, "seed": 2, "workers": 1,
 }  # fmt: skip
-#: the tiny recording of tests/service/test_diagnoses_api.py: one poured bulk density
+#: the tiny example recording (also used by the diagnoses API tests): one poured bulk density
 #: at two fill heights
-RECORDING = {
-    "schema": "millcal.recordings/1",
-    "name": "tiny cup",
-    "particle": {"size": {"kind": "monodisperse", "diameter": 0.003}},
-    "parameters": [{"name": "particle_density", "fields": ["particle.material.density"],
-                    "lower": 3000, "upper": 5000}],
-    "experiments": [{
-        "id": "bulk", "kind": "bulk_density",
-        "setup": {"cylinder_diameter": 0.024, "cylinder_height": 0.016},
-        "points": [{"conditions": {"cylinder_height": 0.012}, "value": 2000.0, "sigma": 15.0},
-                   {"conditions": {"cylinder_height": 0.02}, "value": 2000.0, "sigma": 15.0}],
-    }],
-}  # fmt: skip
+RECORDING = json.loads((ROOT / "examples/recordings/tiny_cup.json").read_text())
 
 WORKER = (
     "import sys; from service.worker import Worker; "

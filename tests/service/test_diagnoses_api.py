@@ -25,19 +25,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 API = "/api/v1"
 
 #: one poured bulk density in a small cup, at two fill heights: 19 short DEM runs
-TINY = {
-    "schema": "millcal.recordings/1",
-    "name": "tiny cup",
-    "particle": {"size": {"kind": "monodisperse", "diameter": 0.003}},
-    "parameters": [{"name": "particle_density", "fields": ["particle.material.density"],
-                    "lower": 3000, "upper": 5000}],
-    "experiments": [{
-        "id": "bulk", "kind": "bulk_density",
-        "setup": {"cylinder_diameter": 0.024, "cylinder_height": 0.016},
-        "points": [{"conditions": {"cylinder_height": 0.012}, "value": 2000.0, "sigma": 15.0},
-                   {"conditions": {"cylinder_height": 0.02}, "value": 2000.0, "sigma": 15.0}],
-    }],
-}  # fmt: skip
+TINY = json.loads((ROOT / "examples/recordings/tiny_cup.json").read_text())
 
 
 @pytest.fixture
