@@ -65,53 +65,103 @@ def seed_database(db: Path) -> tuple[list[int], int]:
     return sets, int(cur.lastrowid)
 
 
+class Connection:
+    """A minimal HTTP/1.1 keep-alive client on asyncio streams.
+
+    The load generator shares the machine with the server; a full client library
+    costs about a millisecond of CPU per request, which on a small machine queues
+    the clients' own requests and shows up as server latency. This one parses only
+    the status line and Content-Length, so the measured time is the server's.
+    """
+
+    def __init__(self, host: str, port: int) -> None:
+        self.host, self.port = host, port
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+
+    async def request(
+        self, method: str, path: str, body: bytes = b"", headers: str = ""
+    ) -> tuple[int, bytes]:
+        if self.writer is None:
+            self.reader, self.writer = await asyncio.open_connection(
+                self.host, self.port
+            )
+        head = f"{method} {path} HTTP/1.1\r\nHost: {self.host}\r\n{headers}"
+        if body:
+            head += f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n"
+        self.writer.write(head.encode() + b"\r\n" + body)
+        raw = await self.reader.readuntil(b"\r\n\r\n")
+        lines = raw.split(b"\r\n")
+        status = int(lines[0].split(b" ", 2)[1])
+        length, close = None, False
+        for line in lines[1:]:
+            name, _, value = line.partition(b":")
+            name = name.strip().lower()
+            if name == b"content-length":
+                length = int(value)
+            elif name == b"connection" and value.strip().lower() == b"close":
+                close = True
+        if length is None:
+            raise ConnectionError("response without Content-Length")
+        data = await self.reader.readexactly(length)
+        if close:
+            self.close()
+        return status, data
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        self.reader = self.writer = None
+
+
 async def client_loop(
-    base: str, sets: list[int], cid: int, until: float, out: dict, rng: random.Random
-):
-    headers = {"Authorization": f"Bearer {TOKEN}"}
-    async with httpx.AsyncClient(base_url=base, timeout=30.0) as c:
+    host: str, port: int, sets: list[int], cid: int, until: float, out: dict,
+    rng: random.Random,
+):  # fmt: skip
+    auth = f"Authorization: Bearer {TOKEN}\r\n"
+    job = json.dumps(JOB).encode()
+    c = Connection(host, port)
+    try:
         while time.perf_counter() < until:
             r = rng.random()
             t0 = time.perf_counter()
             try:
                 if r < 0.4:
-                    kind, resp = (
-                        "read",
-                        await c.get("/api/v1/parameter-sets", params={"limit": 20}),
-                    )
+                    kind, req = "read", ("GET", "/api/v1/parameter-sets?limit=20")
                 elif r < 0.6:
-                    kind, resp = (
+                    kind, req = (
                         "read",
-                        await c.get(f"/api/v1/parameter-sets/{rng.choice(sets)}"),
+                        ("GET", f"/api/v1/parameter-sets/{rng.choice(sets)}"),
                     )
                 elif r < 0.8:
-                    kind, resp = "read", await c.get(f"/api/v1/campaigns/{cid}")
+                    kind, req = "read", ("GET", f"/api/v1/campaigns/{cid}")
                 elif r < 0.9:
-                    kind, resp = "read", await c.get("/api/v1/metrics")
+                    kind, req = "read", ("GET", "/api/v1/metrics")
                 else:
-                    kind, resp = (
-                        "write",
-                        await c.post("/api/v1/jobs", json=JOB, headers=headers),
-                    )
-                ok = 200 <= resp.status_code < 300
+                    kind, req = "write", ("POST", "/api/v1/jobs", job, auth)
+                status, _ = await c.request(*req)
+                ok = 200 <= status < 300
                 if not ok:
                     codes = out.setdefault("error_codes", {})
-                    codes[resp.status_code] = codes.get(resp.status_code, 0) + 1
-            except httpx.HTTPError as exc:
+                    codes[status] = codes.get(status, 0) + 1
+            except (OSError, ValueError, asyncio.IncompleteReadError) as exc:
+                c.close()
                 kind, ok = "error", False
                 codes = out.setdefault("error_codes", {})
                 codes[type(exc).__name__] = codes.get(type(exc).__name__, 0) + 1
             out.setdefault(kind, []).append(time.perf_counter() - t0)
             if not ok:
                 out["errors"] = out.get("errors", 0) + 1
+    finally:
+        c.close()
 
 
-async def load(base: str, sets, cid, clients: int, seconds: float) -> dict:
+async def load(port: int, sets, cid, clients: int, seconds: float) -> dict:
     out: dict = {}
     until = time.perf_counter() + seconds
     await asyncio.gather(
         *[
-            client_loop(base, sets, cid, until, out, random.Random(k))
+            client_loop("127.0.0.1", port, sets, cid, until, out, random.Random(k))
             for k in range(clients)
         ]
     )
@@ -122,6 +172,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="DEM workers running beside the API (default 2)",
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="millcal-load-"))
     db = tmp / "m.db"
@@ -130,7 +186,7 @@ def main() -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": TOKEN}
     server = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
-         "--workers", "2", "--no-reference"],
+         "--workers", str(args.workers), "--no-reference"],
         cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=(tmp / "server.log").open("w"),
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
@@ -142,7 +198,7 @@ def main() -> None:
             except httpx.HTTPError:
                 time.sleep(0.2)
         t0 = time.perf_counter()
-        out = asyncio.run(load(base, sets, cid, args.clients, args.seconds))
+        out = asyncio.run(load(port, sets, cid, args.clients, args.seconds))
         wall = time.perf_counter() - t0
         metrics = httpx.get(f"{base}/api/v1/metrics").json()
     finally:
@@ -155,7 +211,7 @@ def main() -> None:
     reads, writes = out.get("read", []), out.get("write", [])
     print(json.dumps({
         "server_log": str(tmp / "server.log"),
-        "clients": args.clients, "seconds": round(wall, 2),
+        "clients": args.clients, "workers": args.workers, "seconds": round(wall, 2),
         "requests": len(reads) + len(writes) + len(out.get("error", [])),
         "requests_per_s": (len(reads) + len(writes)) / wall,
         "read_p50_ms": pct(reads, 50), "read_p99_ms": pct(reads, 99),

@@ -6,10 +6,14 @@ answers carry ``items`` and ``total``). Bad input gets a 4xx naming the field;
 request bodies are limited in size; CORS is closed (no cross-origin headers).
 """
 
+import contextlib
 import secrets
+import sqlite3
 from pathlib import Path
+from queue import Empty, SimpleQueue
 from typing import Annotated, Any, Literal
 
+import anyio.to_thread
 from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
@@ -182,14 +186,77 @@ CampaignId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
+class QueuePool:
+    """Open connections to one database, reused across requests (opening one costs
+    more than most reads). ``take`` hands a connection to one request only;
+    ``give_back`` rolls back whatever the request left open and keeps at most
+    ``keep`` idle connections."""
+
+    def __init__(self, db: str, keep: int = 64) -> None:
+        self.db = db
+        self.keep = keep
+        self.idle: SimpleQueue[JobQueue] = SimpleQueue()
+
+    def take(self) -> JobQueue:
+        try:
+            return self.idle.get_nowait()
+        except Empty:
+            return JobQueue(self.db, create=False)
+
+    def give_back(self, q: JobQueue) -> None:
+        try:
+            if q.con.in_transaction:
+                q.con.execute("ROLLBACK")
+        except sqlite3.Error:
+            q.close()
+            return
+        if self.idle.qsize() >= self.keep:
+            q.close()
+        else:
+            self.idle.put(q)
+
+
+class BodyLimit:
+    """ASGI middleware: a request whose declared body is over ``max_body_bytes``
+    (or whose Content-Length is not a number) gets 413 before it is read."""
+
+    def __init__(self, app, max_body_bytes: int) -> None:
+        self.app = app
+        self.max_body_bytes = max_body_bytes
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] == "http":
+            for name, value in scope["headers"]:
+                if name == b"content-length":
+                    if not value.isdigit() or int(value) > self.max_body_bytes:
+                        response = JSONResponse(
+                            {
+                                "detail": f"request body over {self.max_body_bytes} bytes"
+                            },
+                            413,
+                        )
+                        await response(scope, receive, send)
+                        return
+                    break
+        await self.app(scope, receive, send)
+
+
 def create_app(
     db: str | Path,
     token: str | None = None,
     read_token: str | None = None,
     max_body_bytes: int = 5_000_000,
+    api_threads: int = 8,
 ) -> FastAPI:
     """The app on database ``db``; ``token`` guards writes (None: generated)."""
+    @contextlib.asynccontextmanager
+    async def lifespan(_: FastAPI):
+        # endpoints run on a few threads: many more only take turns on the GIL
+        anyio.to_thread.current_default_thread_limiter().total_tokens = api_threads
+        yield
+
     app = FastAPI(
+        lifespan=lifespan,
         title="millcal",
         version=dem_core.__version__,
         description="Calibration of DEM parameters: simulations, campaigns, calibrated sets.",
@@ -204,14 +271,19 @@ def create_app(
 
     JobQueue(app.state.db).close()  # create the file and the schema once
 
-    def queue() -> JobQueue:
-        # one connection per request: FastAPI may run a dependency and its endpoint
-        # on different threads, and a sqlite connection must not be shared by two
-        q = JobQueue(app.state.db, create=False)
+    pool = QueuePool(app.state.db)
+    app.state.pool = pool
+
+    async def queue() -> JobQueue:
+        # a request holds one pooled connection from its dependency to its end; the
+        # endpoint may run on a pool thread, but no two requests share a connection.
+        # An async dependency runs on the event loop: taking and giving back a pooled
+        # connection is cheaper than two hops to a thread
+        q = pool.take()
         try:
             yield q
         finally:
-            q.close()
+            pool.give_back(q)
 
     def bearer(authorization: str | None) -> str | None:
         if authorization and authorization.lower().startswith("bearer "):
@@ -234,14 +306,7 @@ def create_app(
     W = [Depends(can_write)]
     R = [Depends(can_read)]
 
-    @app.middleware("http")
-    async def limit_body(request: Request, call_next):
-        size = request.headers.get("content-length")
-        if size is not None and (not size.isdigit() or int(size) > max_body_bytes):
-            return JSONResponse(
-                {"detail": f"request body over {max_body_bytes} bytes"}, 413
-            )
-        return await call_next(request)
+    app.add_middleware(BodyLimit, max_body_bytes=max_body_bytes)
 
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, exc: RequestValidationError):
@@ -330,8 +395,8 @@ def create_app(
     def campaign_out(q: JobQueue, row) -> dict[str, Any]:
         body = loads(row["body"])
         job = q.get(row["job_id"]) if row["job_id"] else None
-        _, runs_done = q.list(state="succeeded", parent_id=row["job_id"], limit=1)
-        _, runs_all = q.list(parent_id=row["job_id"], limit=1)
+        runs_done = q.children(job.id, state="succeeded") if job else 0
+        runs_all = q.children(job.id) if job else 0
         sets = q.con.execute(
             "SELECT id FROM parameter_sets WHERE campaign_id = ?", (row["id"],)
         ).fetchall()

@@ -147,6 +147,15 @@ class JobQueue:
         ).fetchall()
         return [Job.from_row(r) for r in rows], int(total)
 
+    def children(self, parent_id: int, state: str | None = None) -> int:
+        """How many jobs ``parent_id`` submitted (in ``state`` when given)."""
+        if state is None:
+            sql, args = "SELECT COUNT(*) FROM jobs WHERE parent_id = ?", (parent_id,)
+        else:
+            sql = "SELECT COUNT(*) FROM jobs WHERE parent_id = ? AND state = ?"
+            args = (parent_id, state)
+        return int(self.con.execute(sql, args).fetchone()[0])
+
     # ------------------------------------------------------------ submit
     def submit(
         self, kind: str, payload: Any, idempotency_key: str | None = None,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,7 @@ CREATE TABLE IF NOT EXISTS diagnoses (
     finished REAL
 );
 CREATE INDEX IF NOT EXISTS diagnoses_recording ON diagnoses (recording_id, id);
+CREATE INDEX IF NOT EXISTS parameter_sets_campaign ON parameter_sets (campaign_id, id);
 """
 
 
@@ -145,15 +147,31 @@ def loads(text: str | None) -> Any:
     return None if text is None else json.loads(text)
 
 
+# Write transactions of one process take turns on this lock before they ask sqlite
+# for its write lock: threads of a server then queue here in order instead of in
+# sqlite's busy handler, which sleeps in growing steps (up to 100 ms) and makes the
+# slowest writes of a busy server wait far longer than the work takes.
+_WRITE_TURN = threading.Lock()
+
+
 class Transaction:
-    """``with Transaction(con):`` runs the block in BEGIN IMMEDIATE … COMMIT."""
+    """``with Transaction(con):`` runs the block in BEGIN IMMEDIATE … COMMIT, one
+    write transaction of this process at a time."""
 
     def __init__(self, con: sqlite3.Connection) -> None:
         self.con = con
 
     def __enter__(self) -> sqlite3.Connection:
-        self.con.execute("BEGIN IMMEDIATE")
+        _WRITE_TURN.acquire()
+        try:
+            self.con.execute("BEGIN IMMEDIATE")
+        except BaseException:
+            _WRITE_TURN.release()
+            raise
         return self.con
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self.con.execute("ROLLBACK" if exc_type else "COMMIT")
+        try:
+            self.con.execute("ROLLBACK" if exc_type else "COMMIT")
+        finally:
+            _WRITE_TURN.release()
