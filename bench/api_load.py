@@ -173,6 +173,12 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument(
+        "--api-processes",
+        type=int,
+        default=1,
+        help="API server processes (millcal serve --api-processes)",
+    )
+    ap.add_argument(
         "--workers",
         type=int,
         default=2,
@@ -186,7 +192,8 @@ def main() -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": TOKEN}
     server = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
-         "--workers", str(args.workers), "--no-reference"],
+         "--workers", str(args.workers), "--no-reference",
+         "--api-processes", str(args.api_processes)],
         cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=(tmp / "server.log").open("w"),
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
@@ -211,7 +218,7 @@ def main() -> None:
     reads, writes = out.get("read", []), out.get("write", [])
     print(json.dumps({
         "server_log": str(tmp / "server.log"),
-        "clients": args.clients, "workers": args.workers, "seconds": round(wall, 2),
+        "clients": args.clients, "api_processes": args.api_processes, "workers": args.workers, "seconds": round(wall, 2),
         "requests": len(reads) + len(writes) + len(out.get("error", [])),
         "requests_per_s": (len(reads) + len(writes)) / wall,
         "read_p50_ms": pct(reads, 50), "read_p99_ms": pct(reads, 99),

@@ -4,7 +4,7 @@ services:
   api:
     build: {context: .., dockerfile: docker/Dockerfile}
     image: millcal:latest
-    command: ["millcal", "serve", "--db", "/data/millcal.db", "--host", "0.0.0.0", "--port", "8000", "--workers", "1"]
+    command: ["millcal", "serve", "--db", "/data/millcal.db", "--host", "0.0.0.0", "--port", "8000", "--workers", "1", "--api-processes", "2"]
     ports: ["8000:8000"]
     volumes: ["millcal-data:/data"]
     environment:

@@ -7,6 +7,7 @@ request bodies are limited in size; CORS is closed (no cross-origin headers).
 """
 
 import contextlib
+import os
 import secrets
 import sqlite3
 from pathlib import Path
@@ -249,6 +250,7 @@ def create_app(
     api_threads: int = 8,
 ) -> FastAPI:
     """The app on database ``db``; ``token`` guards writes (None: generated)."""
+
     @contextlib.asynccontextmanager
     async def lifespan(_: FastAPI):
         # endpoints run on a few threads: many more only take turns on the GIL
@@ -832,6 +834,16 @@ def create_app(
             return FileResponse(DASHBOARD / "index.html")
 
     return app
+
+
+def app_from_env() -> FastAPI:
+    """The app of one of several API processes: database, write token and read token
+    from ``MILLCAL_DB``, ``MILLCAL_TOKEN`` and ``MILLCAL_READ_TOKEN``."""
+    db = os.environ.get("MILLCAL_DB")
+    token = os.environ.get("MILLCAL_TOKEN")
+    if not db or not token:
+        raise RuntimeError("MILLCAL_DB and MILLCAL_TOKEN must be set")
+    return create_app(db, token=token, read_token=os.environ.get("MILLCAL_READ_TOKEN"))
 
 
 def check_baseline(doc: Any, set_id: int) -> None:

@@ -267,7 +267,8 @@ def _serve(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     scheduler = args.scheduler if args.executor == "dask" else None
     return serve(args.db, args.host, args.port, workers,
-                 reference=not args.no_reference, scheduler=scheduler)  # fmt: skip
+                 reference=not args.no_reference, scheduler=scheduler,
+                 api_processes=args.api_processes)  # fmt: skip
 
 
 def _executor_flags(parser: argparse.ArgumentParser, text: str) -> None:
@@ -386,6 +387,13 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="do not queue the reference campaign",
     )
+    serve.add_argument(
+        "--api-processes",
+        type=int,
+        default=1,
+        help="API server processes sharing the port (default 1; up to one per core "
+        "serves more clients at once)",
+    )
     _executor_flags(serve, "where the workers run simulations")
     serve.set_defaults(func=_serve)
     args = parser.parse_args(argv)
@@ -396,6 +404,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--rpm must be in [0, 120]; got {args.rpm}")
         if not 0.0 < args.seconds <= 3600.0:
             parser.error(f"--seconds must be in (0, 3600]; got {args.seconds}")
+    if args.command == "serve" and not 1 <= args.api_processes <= 64:
+        parser.error(f"--api-processes must be in [1, 64]; got {args.api_processes}")
     if (
         args.command == "calibrate"
         and args.workers is not None

@@ -69,8 +69,10 @@ def serve(
     workers: int,
     reference: bool = True,
     scheduler: str | None = None,
+    api_processes: int = 1,
 ) -> int:
-    """Run the API and ``workers`` worker processes until interrupted."""
+    """Run the API (in ``api_processes`` processes sharing the port) and ``workers``
+    worker processes until interrupted."""
     import uvicorn
 
     from .app import create_app
@@ -82,7 +84,15 @@ def serve(
             f"millcal: write token (saved in {path.parent / 'token'}): {token}",
             flush=True,
         )
-    app = create_app(path, token=token, read_token=os.environ.get("MILLCAL_READ_TOKEN"))
+    if api_processes > 1:
+        # each API process builds its app from these (see service.app.app_from_env)
+        os.environ["MILLCAL_DB"] = str(path)
+        os.environ["MILLCAL_TOKEN"] = token
+        app = "service.app:app_from_env"
+    else:
+        app = create_app(
+            path, token=token, read_token=os.environ.get("MILLCAL_READ_TOKEN")
+        )
     if reference:
         cid = queue_reference_campaign(path)
         if cid is not None:
@@ -110,7 +120,11 @@ def serve(
         flush=True,
     )
     try:
-        uvicorn.run(app, host=host, port=port, log_level="warning")
+        if api_processes > 1:
+            uvicorn.run(app, host=host, port=port, log_level="warning",
+                        factory=True, workers=api_processes)  # fmt: skip
+        else:
+            uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         for p in procs:
             if p.poll() is None:

@@ -91,6 +91,7 @@ def test_simulate_refuses_bad_configs_naming_the_field(args, message, capsys):
         (["worker", "--executor", "dask"], "--scheduler tcp://host:port is required"),
         (["serve", "--port", "0"], "--port must be in [1, 65535]"),
         (["serve", "--workers", "-1"], "--workers must be in [0, 256]"),
+        (["serve", "--api-processes", "0"], "--api-processes must be in [1, 64]"),
         (
             ["calibrate", "x.json", "-o", "y.json", "--workers", "0"],
             "--workers must be in [1, 1024]",

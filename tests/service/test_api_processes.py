@@ -1,0 +1,60 @@
+"""``millcal serve --api-processes 2``: two API processes share the port and the
+database; a set stored through one is read through either, and a job submitted
+with an idempotency key is stored once however many times it is sent."""
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[2]
+TOKEN = "two-processes"
+
+
+def test_two_api_processes_serve_one_database(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    db = tmp_path / "two.db"
+    server = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
+         "--workers", "0", "--no-reference", "--api-processes", "2"],
+        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": TOKEN},
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    base = f"http://127.0.0.1:{port}/api/v1"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert server.poll() is None, server.stderr.read().decode()
+            try:
+                if httpx.get(f"{base}/health", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() < deadline, "the server did not start"
+            time.sleep(0.3)
+        job = {"scenario": {"scenario": "bulk_density", "cylinder_diameter": 0.02}}
+        auth = {"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": "once"}
+        ids = set()
+        # fresh connections, so that the requests are spread over both processes
+        for _ in range(12):
+            r = httpx.post(f"{base}/jobs", json=job, headers=auth, timeout=10)
+            assert r.status_code in (200, 201), r.text
+            ids.add(r.json()["id"])
+        assert len(ids) == 1
+        (job_id,) = ids
+        assert httpx.post(f"{base}/jobs", json=job, timeout=10).status_code == 401
+        for _ in range(12):
+            r = httpx.get(f"{base}/jobs/{job_id}", timeout=10)
+            assert r.status_code == 200
+            assert r.json()["state"] == "queued"
+        listing = httpx.get(f"{base}/jobs", timeout=10).json()
+        assert listing["total"] == 1
+    finally:
+        server.terminate()
+        server.wait(60)
