@@ -1,14 +1,20 @@
 """API load: concurrent clients against `millcal serve` while two workers run DEM jobs.
 
-Starts the service on a fresh database (two workers, no reference campaign),
-stores a few calibrated sets and one campaign to read, then runs ``--clients``
-concurrent clients for ``--seconds`` on loopback. Each client loops over a
-mix: list parameter sets (40 %), read one set (20 %), read the campaign status
-(20 %), read the queue metrics (10 %), submit a small simulation job (10 %).
-Prints one JSON object: requests/s, p50/p99 latency of reads and of writes,
-errors (any non-2xx or transport error), and jobs finished by the workers.
+Starts the service on a fresh database (two API processes, two workers, no
+reference campaign), stores a few calibrated sets and one campaign to read, then
+runs ``--clients`` concurrent clients for ``--seconds`` on loopback. Each client
+loops over a mix: list parameter sets (40 %), read one set (20 %), read the
+campaign status (20 %), read the queue metrics (10 %), submit a small simulation
+job (10 %). Prints one JSON object: requests/s, p50/p99 latency of reads and of
+writes and p99 per route, errors (any non-2xx or transport error), and jobs
+finished by the workers.
 
-Usage: python bench/api_load.py [--clients 50] [--seconds 30]
+The clients send their requests with a minimal HTTP/1.1 client on asyncio
+streams (about 0.1 ms of CPU per request), so that on a small machine the load
+generator does not take the server's core and count its own queueing as latency.
+
+Usage: python bench/api_load.py [--clients 50] [--seconds 30] [--api-processes 2]
+    [--workers 2]
 """
 
 from __future__ import annotations
@@ -125,20 +131,31 @@ async def client_loop(
         while time.perf_counter() < until:
             r = rng.random()
             t0 = time.perf_counter()
+            route = "?"
             try:
                 if r < 0.4:
-                    kind, req = "read", ("GET", "/api/v1/parameter-sets?limit=20")
-                elif r < 0.6:
-                    kind, req = (
+                    route, kind, req = (
+                        "list_sets",
                         "read",
-                        ("GET", f"/api/v1/parameter-sets/{rng.choice(sets)}"),
+                        ("GET", "/api/v1/parameter-sets?limit=20"),
                     )
+                elif r < 0.6:
+                    route, kind = "get_set", "read"
+                    req = ("GET", f"/api/v1/parameter-sets/{rng.choice(sets)}")
                 elif r < 0.8:
-                    kind, req = "read", ("GET", f"/api/v1/campaigns/{cid}")
+                    route, kind, req = (
+                        "campaign",
+                        "read",
+                        ("GET", f"/api/v1/campaigns/{cid}"),
+                    )
                 elif r < 0.9:
-                    kind, req = "read", ("GET", "/api/v1/metrics")
+                    route, kind, req = "metrics", "read", ("GET", "/api/v1/metrics")
                 else:
-                    kind, req = "write", ("POST", "/api/v1/jobs", job, auth)
+                    route, kind, req = (
+                        "submit_job",
+                        "write",
+                        ("POST", "/api/v1/jobs", job, auth),
+                    )
                 status, _ = await c.request(*req)
                 ok = 200 <= status < 300
                 if not ok:
@@ -149,7 +166,9 @@ async def client_loop(
                 kind, ok = "error", False
                 codes = out.setdefault("error_codes", {})
                 codes[type(exc).__name__] = codes.get(type(exc).__name__, 0) + 1
-            out.setdefault(kind, []).append(time.perf_counter() - t0)
+            dt = time.perf_counter() - t0
+            out.setdefault(kind, []).append(dt)
+            out.setdefault("routes", {}).setdefault(route, []).append(dt)
             if not ok:
                 out["errors"] = out.get("errors", 0) + 1
     finally:
@@ -175,8 +194,8 @@ def main() -> None:
     ap.add_argument(
         "--api-processes",
         type=int,
-        default=1,
-        help="API server processes (millcal serve --api-processes)",
+        default=2,
+        help="API server processes (millcal serve --api-processes; default 2, one per core here)",
     )
     ap.add_argument(
         "--workers",
@@ -224,6 +243,7 @@ def main() -> None:
         "read_p50_ms": pct(reads, 50), "read_p99_ms": pct(reads, 99),
         "write_p50_ms": pct(writes, 50), "write_p99_ms": pct(writes, 99),
         "errors": out.get("errors", 0), "error_kinds": {str(k): v for k, v in out.get("error_codes", {}).items()},
+        "p99_ms_by_route": {k: pct(v, 99) for k, v in sorted(out.get("routes", {}).items())},
         "jobs_submitted": len(writes),
         "jobs_succeeded": metrics["jobs"]["succeeded"], "workers_alive": metrics["workers_alive"],
     }))  # fmt: skip

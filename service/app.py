@@ -7,6 +7,7 @@ request bodies are limited in size; CORS is closed (no cross-origin headers).
 """
 
 import contextlib
+import gc
 import os
 import secrets
 import sqlite3
@@ -255,6 +256,9 @@ def create_app(
     async def lifespan(_: FastAPI):
         # endpoints run on a few threads: many more only take turns on the GIL
         anyio.to_thread.current_default_thread_limiter().total_tokens = api_threads
+        # the modules and the app built at start-up live as long as the process:
+        # kept out of the collector's full passes, which then stay short
+        gc.freeze()
         yield
 
     app = FastAPI(
