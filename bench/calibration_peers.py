@@ -1,14 +1,20 @@
 """Calibration peers: millcal's adaptive campaign against CMA-ES and GrainLearning.
 
-One problem for all three, on the same DEM (small, fast versions of the two
-standard tests, so that the peers' hundreds of runs fit on one machine):
+One problem for all three, on the same DEM (small, fast versions of the
+standard tests, so that the peers' hundreds of runs fit on one machine). Two
+problems are defined (``--problem``):
 
-- free parameters: powder–powder sliding friction [0.2, 0.9], rolling friction
-  [0.02, 0.3] (log), particle density [3000, 5000] kg/m³;
-- tests: the dynamic angle of repose of a 40 mm drum slice at 40 rpm and the
-  poured bulk density of a 16 mm cup;
-- targets: the mean of three seeded runs at hidden values (0.5, 0.1, 4088),
-  with σ = 1° for the angle and 1.5 % for the bulk density (lab repeatability).
+- ``p3``: powder–powder sliding friction [0.2, 0.9], rolling friction
+  [0.02, 0.3] (log) and particle density [3000, 5000] kg/m³ free, against the
+  dynamic angle of repose of a 40 mm drum slice at 40 rpm and the poured bulk
+  density of a 16 mm cup; hidden values (0.5, 0.1, 4088).
+- ``p5``: the same three plus the powder–wall sliding friction [0.2, 0.9] and
+  the powder–powder restitution [0.3, 0.9], against three tests: the drum at
+  40 rpm, the drum at 20 rpm and the cup; hidden values (0.5, 0.1, 4088, 0.4,
+  0.6).
+
+Targets are the mean of three seeded runs at the hidden values, with σ = 1° for
+an angle and 1.5 % for the bulk density (lab repeatability).
 
 A parameter set "reproduces the targets" when every one of its DEM results is
 within σ of its target. For each method the script counts the DEM runs (one
@@ -16,17 +22,21 @@ per test per parameter set) until it has a set that does, and reports the
 final errors and the wall time:
 
 - millcal: ``surrogate.AdaptiveCampaign`` with a budget of 40 runs; its
-  answer is its verified best set;
+  answer is its verified best set (the verification runs count);
 - CMA-ES (PyPI ``cma``, the optimiser behind ACCES): defaults (population
   4 + 3 ln d, σ0 = 0.3 of the unit box, bounds [0, 1]) on Σ z², stopped at the
-  first set that reproduces the targets or after 240 runs;
+  first set that reproduces the targets or after 240 runs (360 for ``p5``);
 - GrainLearning (PyPI ``grainlearning``, iterative Bayesian filter): its
   documented set-up (``ess_target`` 0.3, a Gaussian mixture of up to 2
   components, Halton first iteration) with 30 samples per iteration, stopped at
   the first iteration holding a set that reproduces the targets or after 4 (the
   iterations of its own example).
 
-Prints one JSON line per method. Usage: python bench/calibration_peers.py [--workers 2]
+The peers' counts are for the first single run that lands within σ (the DEM's
+seed scatter helps them); millcal's is for a set it names and then verifies.
+
+Prints one JSON line per method.
+Usage: python bench/calibration_peers.py [--problem p3|p5] [--workers 2] [--only METHOD]
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -54,38 +65,81 @@ DRUM = {"scenario": "drum_aor", "drum_diameter": 0.04, "drum_depth": 0.006, "fil
         "max_revolutions": 1.5, "sample_revolutions": 0.5, "frames_per_revolution": 16}  # fmt: skip
 CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
        "pour_height": 0.0}  # fmt: skip
-SPACE = ParameterSpace((
-    Parameter("sliding_friction", 0.2, 0.9),
-    Parameter("rolling_friction", 0.02, 0.3, "log"),
-    Parameter("particle_density", 3000.0, 5000.0),
-))  # fmt: skip
-HIDDEN = {"sliding_friction": 0.5, "rolling_friction": 0.1, "particle_density": 4088.0}
 FIELDS = {
     "sliding_friction": "particle_particle.sliding_friction",
     "rolling_friction": "particle_particle.rolling_friction",
     "particle_density": "particle.material.density",
+    "wall_sliding_friction": "particle_wall.sliding_friction",
+    "restitution": "particle_particle.restitution",
 }
 
 
-def dem(test: str, params: dict[str, float], seed: int) -> float:
-    """One DEM run of ``test`` ("drum" or "fill") at ``params``; its observable."""
+@dataclass(frozen=True)
+class Test:
+    """One lab test: a scenario, the result field it observes, its conditions."""
+
+    name: str
+    base: dict
+    observable: str  # surrogate observable ("aor" or "bulk")
+    conditions: dict = field(default_factory=dict)  # scenario fields set per test
+
+
+@dataclass(frozen=True)
+class Problem:
+    space: ParameterSpace
+    hidden: dict[str, float]
+    tests: tuple[Test, ...]
+    max_cma_runs: int
+
+
+PROBLEMS = {
+    "p3": Problem(
+        ParameterSpace((
+            Parameter("sliding_friction", 0.2, 0.9),
+            Parameter("rolling_friction", 0.02, 0.3, "log"),
+            Parameter("particle_density", 3000.0, 5000.0),
+        )),
+        {"sliding_friction": 0.5, "rolling_friction": 0.1, "particle_density": 4088.0},
+        (Test("drum", DRUM, "aor"), Test("fill", CUP, "bulk")),
+        240,
+    ),
+    "p5": Problem(
+        ParameterSpace((
+            Parameter("sliding_friction", 0.2, 0.9),
+            Parameter("rolling_friction", 0.02, 0.3, "log"),
+            Parameter("particle_density", 3000.0, 5000.0),
+            Parameter("wall_sliding_friction", 0.2, 0.9),
+            Parameter("restitution", 0.3, 0.9),
+        )),
+        {"sliding_friction": 0.5, "rolling_friction": 0.1, "particle_density": 4088.0,
+         "wall_sliding_friction": 0.4, "restitution": 0.6},
+        (Test("drum40", DRUM, "aor", {"rpm": 40.0}), Test("drum20", DRUM, "aor", {"rpm": 20.0}),
+         Test("fill", CUP, "bulk")),
+        360,
+    ),
+}  # fmt: skip
+
+
+def dem(test: Test, params: dict[str, float], seed: int) -> float:
+    """One DEM run of ``test`` at ``params``; its observable."""
     from dem_core.scenarios import load_config, run_scenario
 
-    base = DRUM if test == "drum" else CUP
-    sets = [f"{FIELDS[k]}={v!r}" for k, v in params.items()] + [f"seed={seed}"]
-    r = run_scenario(load_config(base, sets))
-    return float(r.angle_of_repose_deg if test == "drum" else r.bulk_density)
+    sets = [f"{FIELDS[k]}={v!r}" for k, v in params.items()]
+    sets += [f"{k}={v!r}" for k, v in test.conditions.items()] + [f"seed={seed}"]
+    r = run_scenario(load_config(test.base, sets))
+    return float(r.angle_of_repose_deg if test.observable == "aor" else r.bulk_density)
 
 
 class Counter:
     """Runs DEM jobs in parallel and counts them."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, problem: Problem) -> None:
         self.pool = ProcessPoolExecutor(workers)
+        self.problem = problem
         self.runs = 0
         self.seed = 1000
 
-    def run_tests(self, jobs: list[tuple[str, dict[str, float]]]) -> list[float]:
+    def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[float]:
         """Run (test, params) jobs; every one counts as a DEM run."""
         seeded = []
         for test, p in jobs:
@@ -95,118 +149,135 @@ class Counter:
         return list(self.pool.map(dem, *zip(*seeded, strict=True)))
 
     def evaluate(self, sets: list[dict[str, float]]) -> list[dict[str, float]]:
-        """Both tests at every parameter set."""
-        out = self.run_tests([(t, p) for p in sets for t in ("drum", "fill")])
-        return [{"aor": out[2 * k], "bulk": out[2 * k + 1]} for k in range(len(sets))]
+        """Every test at every parameter set: per set, test name -> result."""
+        tests = self.problem.tests
+        out = self.run_tests([(t, p) for p in sets for t in tests])
+        n = len(tests)
+        return [
+            {t.name: out[n * k + j] for j, t in enumerate(tests)}
+            for k in range(len(sets))
+        ]
 
 
-def targets(counter: Counter) -> list[Target]:
-    obs = counter.evaluate([HIDDEN] * 3)
+def targets(counter: Counter) -> dict[str, Target]:
+    """Per test, its target: the mean of three runs at the hidden values."""
+    obs = counter.evaluate([counter.problem.hidden] * 3)
     counter.runs = 0
-    aor = float(np.mean([o["aor"] for o in obs]))
-    bulk = float(np.mean([o["bulk"] for o in obs]))
-    return [Target("aor", aor, 1.0), Target("bulk", bulk, 0.015 * bulk)]
+    out = {}
+    for t in counter.problem.tests:
+        v = float(np.mean([o[t.name] for o in obs]))
+        sigma = 1.0 if t.observable == "aor" else 0.015 * v
+        out[t.name] = Target(t.observable, v, sigma, dict(t.conditions))
+    return out
 
 
-def z_scores(out: dict[str, float], tg: list[Target]) -> list[float]:
-    return [(out[t.observable] - t.value) / t.sigma for t in tg]
+def z_scores(out: dict[str, float], tg: dict[str, Target]) -> list[float]:
+    return [(out[name] - t.value) / t.sigma for name, t in tg.items()]
 
 
-def reproduces(out: dict[str, float], tg: list[Target]) -> bool:
+def reproduces(out: dict[str, float], tg: dict[str, Target]) -> bool:
     return all(abs(z) <= 1.0 for z in z_scores(out, tg))
 
 
-def to_params(u: np.ndarray) -> dict[str, float]:
+def to_params(space: ParameterSpace, u: np.ndarray) -> dict[str, float]:
     return {
         p.name: float(p.from_unit(min(max(v, 0.0), 1.0)))
-        for p, v in zip(SPACE.parameters, u, strict=True)
+        for p, v in zip(space.parameters, u, strict=True)
     }
 
 
-def run_millcal(counter: Counter, tg: list[Target]) -> dict:
-    kinds = [RunKind("drum", ("aor",)), RunKind("fill", ("bulk",))]
+def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
+    tests = {t.name: t for t in counter.problem.tests}
+    kinds = [RunKind(t.name, (t.observable,), t.conditions) for t in tests.values()]
 
     def evaluate(runs):
-        values = counter.run_tests([(r.kind, r.params) for r in runs])
+        values = counter.run_tests([(tests[r.kind], r.params) for r in runs])
         return [
-            {"aor" if r.kind == "drum" else "bulk": v}
-            for r, v in zip(runs, values, strict=True)
+            {tests[r.kind].observable: v} for r, v in zip(runs, values, strict=True)
         ]
 
     t0 = time.perf_counter()
-    camp = AdaptiveCampaign(SPACE, kinds, tg, budget=40, seed=1, batch=2)
+    camp = AdaptiveCampaign(
+        counter.problem.space, kinds, list(tg.values()), budget=40, seed=1, batch=2
+    )
     res = camp.run(evaluate)
-    ver = {v["observable"]: v["simulated"] for v in res.verification}
+    ver = {v["kind"]: v["simulated"] for v in res.verification}
     return {
         "method": "millcal", "dem_runs": len(res.runs), "passed": res.passed,
-        "best": res.calibration.best, "z": z_scores(ver, tg) if ver else None,
+        "best": res.calibration.best, "z": z_scores(ver, tg) if len(ver) == len(tg) else None,
         "stopped_because": res.stopped_because, "wall_s": time.perf_counter() - t0,
     }  # fmt: skip
 
 
-def run_cma(counter: Counter, tg: list[Target], max_runs: int = 240) -> dict:
+def run_cma(counter: Counter, tg: dict[str, Target]) -> dict:
     import cma
 
+    space = counter.problem.space
     t0 = time.perf_counter()
     es = cma.CMAEvolutionStrategy(
-        [0.5] * SPACE.n_free, 0.3, {"bounds": [0.0, 1.0], "seed": 1, "verbose": -9}
+        [0.5] * space.n_free, 0.3, {"bounds": [0.0, 1.0], "seed": 1, "verbose": -9}
     )
     best = (math.inf, None, None)
     found = None
-    while not es.stop() and counter.runs < max_runs:
+    while not es.stop() and counter.runs < counter.problem.max_cma_runs:
         xs = es.ask()
-        outs = counter.evaluate([to_params(x) for x in xs])
+        outs = counter.evaluate([to_params(space, x) for x in xs])
         f = [sum(z * z for z in z_scores(o, tg)) for o in outs]
         es.tell(xs, f)
-        for x, o, fx in zip(xs, outs, f, strict=True):
+        n = len(tg)
+        for k, (x, o, fx) in enumerate(zip(xs, outs, f, strict=True)):
             if fx < best[0]:
                 best = (fx, x, o)
             if found is None and reproduces(o, tg):
-                found = counter.runs
+                # the runs up to and including this set's
+                found = counter.runs - n * (len(xs) - 1 - k)
         if found is not None:
             break
     return {
         "method": "cma-es", "dem_runs": found if found is not None else counter.runs,
-        "passed": found is not None, "best": to_params(best[1]), "z": z_scores(best[2], tg),
-        "wall_s": time.perf_counter() - t0,
+        "passed": found is not None, "best": to_params(space, best[1]),
+        "z": z_scores(best[2], tg), "wall_s": time.perf_counter() - t0,
     }  # fmt: skip
 
 
 def run_grainlearning(
-    counter: Counter, tg: list[Target], samples: int = 30, max_iter: int = 4
+    counter: Counter, tg: dict[str, Target], samples: int = 30, max_iter: int = 4
 ) -> dict:
     from grainlearning import BayesianCalibration
     from grainlearning.dynamic_systems import DynamicSystem
 
+    space = counter.problem.space
+    names = list(tg)
     t0 = time.perf_counter()
     state = {"best": (math.inf, None, None), "found": None}
 
     def callback(calib):
         params = calib.system.param_data
-        sets = [dict(zip(SPACE.names, row.tolist(), strict=True)) for row in params]
+        sets = [dict(zip(space.names, row.tolist(), strict=True)) for row in params]
         outs = counter.evaluate(sets)
-        data = np.array([[[o["aor"]], [o["bulk"]]] for o in outs])
+        data = np.array([[[o[name]] for name in names] for o in outs])
         calib.system.set_sim_data(data)
-        for s, o in zip(sets, outs, strict=True):
+        n = len(names)
+        for k, (s, o) in enumerate(zip(sets, outs, strict=True)):
             chi2 = sum(z * z for z in z_scores(o, tg))
             if chi2 < state["best"][0]:
                 state["best"] = (chi2, s, o)
             if state["found"] is None and reproduces(o, tg):
-                state["found"] = counter.runs
+                state["found"] = counter.runs - n * (len(sets) - 1 - k)
 
     calib = BayesianCalibration.from_dict({
         "num_iter": max_iter,
         "callback": callback,
         "system": {
             "system_type": DynamicSystem,
-            "param_names": SPACE.names,
-            "param_min": [p.lower for p in SPACE.parameters],
-            "param_max": [p.upper for p in SPACE.parameters],
+            "param_names": space.names,
+            "param_min": [p.lower for p in space.parameters],
+            "param_max": [p.upper for p in space.parameters],
             "num_samples": samples,
-            "obs_data": [[tg[0].value], [tg[1].value]],
-            "obs_names": ["aor", "bulk"],
+            "obs_data": [[tg[name].value] for name in names],
+            "obs_names": names,
             "ctrl_data": [1.0],
-            "inv_obs_weight": [tg[0].sigma ** 2 / tg[0].value ** 2, tg[1].sigma ** 2 / tg[1].value ** 2],
+            "inv_obs_weight": [tg[name].sigma ** 2 / tg[name].value ** 2 for name in names],
         },
         "inference": {"Bayes_filter": {"ess_target": 0.3}, "sampling": {"max_num_components": 2}},
         "save_fig": -1,
@@ -228,13 +299,17 @@ def run_grainlearning(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--problem", choices=sorted(PROBLEMS), default="p3")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", choices=["millcal", "cma", "grainlearning"])
     args = ap.parse_args()
-    counter = Counter(args.workers)
+    problem = PROBLEMS[args.problem]
+    counter = Counter(args.workers, problem)
     tg = targets(counter)
-    print(json.dumps({"targets": [{"observable": t.observable, "value": t.value, "sigma": t.sigma} for t in tg],
-                      "hidden": HIDDEN}), flush=True)  # fmt: skip
+    print(json.dumps({"problem": args.problem, "hidden": problem.hidden,
+                      "targets": {k: {"observable": t.observable, "conditions": t.conditions,
+                                      "value": t.value, "sigma": t.sigma} for k, t in tg.items()}}),
+          flush=True)  # fmt: skip
     methods = {
         "millcal": run_millcal,
         "cma": run_cma,
