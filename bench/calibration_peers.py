@@ -72,6 +72,8 @@ FIELDS = {
     "wall_sliding_friction": "particle_wall.sliding_friction",
     "restitution": "particle_particle.restitution",
 }
+# the drum names its wall apart (a periodic slice: no end walls)
+DRUM_WALL_FIELDS = ("particle_drum.sliding_friction",)
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,12 @@ def dem(test: Test, params: dict[str, float], seed: int) -> float:
     """One DEM run of ``test`` at ``params``; its observable."""
     from dem_core.scenarios import load_config, run_scenario
 
-    sets = [f"{FIELDS[k]}={v!r}" for k, v in params.items()]
+    sets = []
+    for k, v in params.items():
+        if k == "wall_sliding_friction" and test.base["scenario"] == "drum_aor":
+            sets += [f"{f}={v!r}" for f in DRUM_WALL_FIELDS]
+        else:
+            sets.append(f"{FIELDS[k]}={v!r}")
     sets += [f"{k}={v!r}" for k, v in test.conditions.items()] + [f"seed={seed}"]
     r = run_scenario(load_config(test.base, sets))
     return float(r.angle_of_repose_deg if test.observable == "aor" else r.bulk_density)
