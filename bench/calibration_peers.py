@@ -145,6 +145,7 @@ class Counter:
         self.problem = problem
         self.runs = 0
         self.seed = 1000
+        self.save: str | None = None
 
     def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[float]:
         """Run (test, params) jobs; every one counts as a DEM run."""
@@ -208,6 +209,8 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
         counter.problem.space, kinds, list(tg.values()), budget=40, seed=1, batch=2
     )
     res = camp.run(evaluate)
+    if counter.save:
+        Path(counter.save).write_text(json.dumps(res.as_dict(), default=float))
     ver = {v["kind"]: v["simulated"] for v in res.verification}
     return {
         "method": "millcal", "dem_runs": len(res.runs), "passed": res.passed,
@@ -309,9 +312,13 @@ def main() -> None:
     ap.add_argument("--problem", choices=sorted(PROBLEMS), default="p3")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", choices=["millcal", "cma", "grainlearning"])
+    ap.add_argument(
+        "--save", help="write millcal's whole campaign result (runs included) here"
+    )
     args = ap.parse_args()
     problem = PROBLEMS[args.problem]
     counter = Counter(args.workers, problem)
+    counter.save = args.save
     tg = targets(counter)
     print(json.dumps({"problem": args.problem, "hidden": problem.hidden,
                       "targets": {k: {"observable": t.observable, "conditions": t.conditions,

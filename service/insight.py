@@ -239,7 +239,8 @@ def _replayed(body: str):
         last = history[-1]
         loop = _loop(c, runs[: int(last["runs"])])
         return c, calibrate(c.space, loop.fit(), loop.targets, n_particles=loop.n_particles,
-                            seed=c.seed + int(last["iteration"]))  # fmt: skip
+                            seed=c.seed + int(last["iteration"]),
+                            tolerance=loop.tolerance)  # fmt: skip
     except (KeyError, TypeError, ValueError) as exc:
         raise NoProvenanceError(
             f"the set's calibration cannot be replayed: {exc}"

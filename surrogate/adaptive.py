@@ -7,15 +7,24 @@ output maps observable names to numbers. The loop is deterministic given the
 outputs, so an interrupted campaign resumes by replaying: runs already done
 (same kind, same parameters) are taken from ``cache`` instead of re-run.
 
-Budget accounting (every DEM run counts): an initial Latin hypercube of
-parameter sets run in every kind; infill batches of parameter sets where the
-posterior has mass and the surrogate is least sure relative to the measurement
-σ (``max_t s_t(θ) / σ_t`` over posterior samples); a stop when the surrogate is
-sure over the posterior (90 % of the samples under ``sure_ratio``), or when the
-posterior stops moving and the surrogate is sure at the best set; and verification runs
-at the best set in every kind. The best set passes when every verification
-run lies within ``tolerance`` × σ of its target. A failed verification adds
-its runs to the data and the loop goes on while the budget lasts.
+Budget accounting (every DEM run counts):
+
+- an initial Latin hypercube of parameter sets, run in every kind;
+- infill batches of parameter sets where the posterior has mass and the
+  surrogate is least sure relative to the measurement σ
+  (``max_t s_t(θ) / σ_t`` over posterior samples). Each set is run only in the
+  kinds whose surrogate is unsure there (s / σ ≥ ``sure_ratio``);
+- a stop for verification when one of these holds:
+  - the surrogate is sure over the posterior (90 % of the samples under
+    ``sure_ratio``);
+  - the posterior has stopped moving and the surrogate is sure at the best set;
+  - the best set is more likely than ``verify_probability`` to reproduce every
+    target (see :func:`surrogate.calibrate.reproduce_log_probability`);
+- verification runs at the best set, in every kind.
+
+The best set passes when every verification run lies within ``tolerance`` × σ
+of its target. A failed verification adds its runs to the data, and the loop
+goes on while the budget lasts.
 """
 
 from __future__ import annotations
@@ -136,6 +145,7 @@ class AdaptiveCampaign:
         n_particles: int = 1500,
         move_tol: float = 0.02,
         sure_ratio: float = 0.3,
+        verify_probability: float = 0.5,
     ) -> None:
         self.space = space
         self.kinds = list(kinds)
@@ -170,6 +180,8 @@ class AdaptiveCampaign:
         self.n_particles = n_particles
         self.move_tol = move_tol
         self.sure_ratio = sure_ratio
+        self.verify_probability = verify_probability
+        self._kind = {k.name: k for k in self.kinds}
         self.runs: list[Run] = []
 
     # ------------------------------------------------------------------ runs
@@ -183,7 +195,9 @@ class AdaptiveCampaign:
             r.outputs = dict(cache.get(r.key(), fresh.get(r.key())))
             self.runs.append(r)
 
-    def _requests(self, unit_sets: np.ndarray, role: str) -> list[Run]:
+    def _requests(self, unit_sets: np.ndarray, role: str, split: bool = False) -> list:
+        """One run of every kind at each row of ``unit_sets`` (a list per row when
+        ``split``)."""
         phys = np.column_stack(
             [q.from_unit(unit_sets[:, j]) for j, q in enumerate(self.space.parameters)]
         )
@@ -193,8 +207,42 @@ class AdaptiveCampaign:
                 q.name: float(v)
                 for q, v in zip(self.space.parameters, row, strict=True)
             }
-            out += [Run(k.name, params, role) for k in self.kinds]
+            runs = [Run(k.name, params, role) for k in self.kinds]
+            if split:
+                out.append(runs)
+            else:
+                out += runs
         return out
+
+    def _infill_requests(self, sur: SurrogateSet, unit_sets: np.ndarray) -> list[Run]:
+        """Infill runs at ``unit_sets``: only the kinds whose surrogate is unsure
+        there (some target's s / σ at least ``sure_ratio``; the unsurest kind when
+        none is), since a run where the surrogate already knows the answer adds
+        little."""
+        out = []
+        for u, reqs in zip(
+            unit_sets, self._requests(unit_sets, "infill", split=True), strict=True
+        ):
+            doubt = {}
+            for r in reqs:
+                k = self._kind[r.kind]
+                ratios = [
+                    float(sur.predict(tg, u[None, :])[1][0]) / tg.sigma
+                    for tg in self.targets
+                    if tg.observable in k.observables and self._matches(k, tg)
+                ]
+                doubt[r.kind] = max(ratios, default=math.inf)
+            keep = [r for r in reqs if doubt[r.kind] >= self.sure_ratio]
+            out += keep or [max(reqs, key=lambda r: doubt[r.kind])]
+        return out
+
+    @staticmethod
+    def _matches(kind: RunKind, tg: Target) -> bool:
+        """Whether ``tg`` is measured at ``kind``'s conditions."""
+        return all(
+            abs(float(kind.conditions.get(c, math.nan)) - float(v)) <= 1e-12
+            for c, v in tg.conditions.items()
+        )
 
     def fit(self) -> SurrogateSet:
         """Kriging models of every observable from the finished runs."""
@@ -249,6 +297,7 @@ class AdaptiveCampaign:
                 self.targets,
                 n_particles=self.n_particles,
                 seed=self.seed + iteration,
+                tolerance=self.tolerance,
             )
             mean_u = np.mean(cal.samples_unit, axis=0)
             moved = (
@@ -266,14 +315,19 @@ class AdaptiveCampaign:
             doubt = float(np.quantile(score, 0.9))
             history.append({"iteration": iteration, "runs": len(self.runs), "best": cal.best,
                             "moved": moved, "max_std_over_sigma": ratio,
-                            "posterior_doubt": doubt, "chi2": cal.chi2})  # fmt: skip
+                            "posterior_doubt": doubt, "chi2": cal.chi2,
+                            "reproduce_probability": cal.reproduce_probability})  # fmt: skip
             if progress:
                 progress(history[-1])
             left = self.budget - len(self.runs)
             # settled: the surrogate is sure over the posterior (a ridge may keep the
             # posterior mean moving), or the posterior stopped moving and it is sure at the best
-            settled = doubt < self.sure_ratio or (
-                moved < self.move_tol and ratio < self.sure_ratio
+            # or a set is more likely than not to pass its verification (a miss
+            # still adds runs where the solutions are)
+            settled = (
+                doubt < self.sure_ratio
+                or (moved < self.move_tol and ratio < self.sure_ratio)
+                or cal.reproduce_probability >= self.verify_probability
             )
             # verify once another infill batch would leave no room for a second
             # verification after a miss
@@ -306,7 +360,7 @@ class AdaptiveCampaign:
                 stopped = "no informative infill point left"
                 idx = np.array([int(np.argmax(score))])
             self._execute(
-                self._requests(cal.samples_unit[idx], "infill"), evaluate, cache
+                self._infill_requests(sur, cal.samples_unit[idx]), evaluate, cache
             )
         sur = self.fit()
         quality = {o: m.quality.as_dict() for o, m in sur.models.items()}
@@ -352,10 +406,7 @@ class AdaptiveCampaign:
                 k = kinds[r.kind]
                 if tg.observable not in k.observables:
                     continue
-                if any(
-                    abs(float(k.conditions.get(c, math.nan)) - float(v)) > 1e-12
-                    for c, v in tg.conditions.items()
-                ):
+                if not self._matches(k, tg):
                     continue
                 y = r.outputs.get(tg.observable)
                 err = (y - tg.value) if y is not None else math.nan

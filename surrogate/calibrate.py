@@ -16,11 +16,22 @@ The posterior is sampled by sequential Monte Carlo with likelihood
 tempering (adaptive steps keeping half the effective sample size, systematic
 resampling, random-walk Metropolis moves scaled to the particle cloud, with a
 share of small local moves): unlike a single chain or an optimiser it keeps
-separate modes and fills ridges. From the samples: the best set (highest
-posterior, refined locally), marginal 90 % intervals, correlations, modes,
+separate modes and fills ridges. From the samples: the best set, marginal
+90 % intervals, correlations, modes,
 identifiability of each parameter, and the solution space: the parameter
 combinations whose predicted observables all lie within σ of the targets
 (the "ambiguous combinations" of the seed paper and of Rackl & Hanley).
+
+The best set is the one a user would run: the posterior point most likely to
+reproduce every target within ``tolerance`` × σ in one DEM run,
+
+    P(θ) = Π_t [Φ((y_t + tol σ_t - μ_t) / τ_t) - Φ((y_t - tol σ_t - μ_t) / τ_t)],
+    τ_t² = s_t(θ)² (+ n_t²),
+
+searched over the posterior samples and the highest-likelihood point and
+refined locally. On a ridge of equally good fits the likelihood hardly prefers
+one point to another, and its maximum may lie where the surrogate has few
+runs and is wrong. P(θ) prefers the points where the surrogate is sure.
 """
 
 from __future__ import annotations
@@ -32,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.optimize import minimize
+from scipy.special import log_ndtr
 
 from .kriging import KrigingModel
 from .space import ParameterSpace, SpaceError
@@ -108,6 +120,39 @@ def log_likelihood(
         ll += -0.5 * (tg.value - mu) ** 2 / var - 0.5 * np.log(2.0 * math.pi * var)
     inside = np.all((t >= 0.0) & (t <= 1.0), axis=1)
     return np.where(inside, ll, -np.inf)
+
+
+def _log_normal_interval(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """log(Φ(hi) - Φ(lo)) for lo < hi, accurate in both tails."""
+    upper = lo > 0.0  # both in the upper tail: use the mirrored interval
+    a = np.where(upper, -hi, lo)
+    b = np.where(upper, -lo, hi)
+    la, lb = log_ndtr(a), log_ndtr(b)
+    with np.errstate(divide="ignore"):
+        return lb + np.log1p(-np.exp(np.minimum(la - lb, 0.0)))
+
+
+def reproduce_log_probability(
+    surrogates: SurrogateSet,
+    targets: Sequence[Target],
+    theta_unit: np.ndarray,
+    tolerance: float = 1.0,
+    include_scatter: bool = True,
+) -> np.ndarray:
+    """log P(one DEM run at each row of ``theta_unit`` lands within ``tolerance`` × σ
+    of every target), from the surrogates' predictive distribution of one run (their
+    standard deviation and, with ``include_scatter``, the seed scatter)."""
+    t = np.atleast_2d(theta_unit)
+    lp = np.zeros(t.shape[0])
+    for tg in targets:
+        mu, s = surrogates.predict(tg, t, include_noise=include_scatter)
+        s = np.maximum(s, 1e-9 * tg.sigma)
+        half = tolerance * tg.sigma
+        lp += _log_normal_interval(
+            (tg.value - half - mu) / s, (tg.value + half - mu) / s
+        )
+    inside = np.all((t >= 0.0) & (t <= 1.0), axis=1)
+    return np.where(inside, lp, -np.inf)
 
 
 def _systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -206,6 +251,8 @@ class Calibration:
     names: list[str]
     best: dict[str, float]
     best_unit: np.ndarray
+    reproduce_probability: float  # of the best set, see reproduce_log_probability
+    max_likelihood: dict[str, float]
     mean: dict[str, float]
     interval90: dict[str, tuple[float, float]]
     correlation: np.ndarray
@@ -224,6 +271,8 @@ class Calibration:
         return {
             "names": self.names,
             "best": self.best,
+            "reproduce_probability": self.reproduce_probability,
+            "max_likelihood": self.max_likelihood,
             "mean": self.mean,
             "interval90": {k: list(v) for k, v in self.interval90.items()},
             "correlation": self.correlation.tolist(),
@@ -269,8 +318,10 @@ def calibrate(
     include_scatter: bool = True,
     identifiable_shrinkage: float = 0.5,
     solution_samples: int = 20000,
+    tolerance: float = 1.0,
 ) -> Calibration:
-    """Posterior of the free parameters of ``space`` given ``targets``."""
+    """Posterior of the free parameters of ``space`` given ``targets``; the best set
+    is the one most likely to reproduce every target within ``tolerance`` × σ."""
     if not targets:
         raise SpaceError("`targets` must list at least one measured value")
     p = space.n_free
@@ -285,7 +336,21 @@ def calibrate(
     k = int(np.argmax(smc.log_like))
     res = minimize(lambda v: -float(ll_fn(v[None, :])[0]), u[k], method="L-BFGS-B",
                    bounds=[(0.0, 1.0)] * p)  # fmt: skip
-    best_u = res.x if res.success and -res.fun >= smc.log_like[k] else u[k]
+    ml_u = res.x if res.success and -res.fun >= smc.log_like[k] else u[k]
+
+    def lp_fn(v):
+        return reproduce_log_probability(
+            surrogates, targets, v, tolerance, include_scatter
+        )
+
+    candidates = np.vstack([ml_u[None, :], u])
+    lp = lp_fn(candidates)
+    start = candidates[int(np.argmax(lp))]
+    res = minimize(lambda v: -float(lp_fn(v[None, :])[0]), start, method="L-BFGS-B",
+                   bounds=[(0.0, 1.0)] * p)  # fmt: skip
+    lp_start = float(np.max(lp))
+    best_u = res.x if res.success and -res.fun >= lp_start else start
+    log_p_best = max(lp_start, -float(res.fun)) if res.success else lp_start
 
     def phys(unit_row: np.ndarray) -> dict[str, float]:
         return {
@@ -343,6 +408,8 @@ def calibrate(
         names=names,
         best=phys(best_u),
         best_unit=best_u,
+        reproduce_probability=float(math.exp(log_p_best)),
+        max_likelihood=phys(ml_u),
         mean={q.name: float(np.mean(x[:, j])) for j, q in enumerate(params)},
         interval90={
             q.name: (float(q.from_unit(lo_u[j])), float(q.from_unit(hi_u[j])))

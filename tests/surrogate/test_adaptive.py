@@ -110,3 +110,86 @@ def test_too_small_a_budget_is_refused():
 def test_a_target_nobody_measures_is_refused():
     with pytest.raises(SpaceError, match="produced by no run kind"):
         AdaptiveCampaign(SPACE, KINDS, [Target("flow_rate", 1.0, 0.1)], budget=40)
+
+
+def test_infill_runs_only_the_kinds_whose_surrogate_is_unsure():
+    # the fill's bulk density is a plane in rho: its surrogate soon is sure
+    # everywhere, so later infill sets are run in the drum only
+    kinds = [RunKind("drum", ("aor",)), RunKind("fill", ("bulk",))]
+    rng = np.random.default_rng(5)
+
+    def drum(mu_s, mu_r):
+        return 20.0 + 30.0 * mu_s**2 + 25.0 * np.sqrt(mu_r) + 3.0 * np.sin(9.0 * mu_s)
+
+    def evaluate(runs):
+        out = []
+        for r in runs:
+            p = r.params
+            if r.kind == "drum":
+                y = drum(p["mu_s"], p["mu_r"])
+                out.append({"aor": y + 0.1 * rng.standard_normal()})
+            else:
+                out.append({"bulk": 0.6 * p["rho"]})
+        return out
+
+    hidden = {"mu_s": 0.55, "mu_r": 0.08, "rho": 4088.0}
+    targets = [
+        Target("aor", drum(hidden["mu_s"], hidden["mu_r"]), 0.2),
+        Target("bulk", 0.6 * hidden["rho"], 20.0),
+    ]
+    res = AdaptiveCampaign(
+        SPACE, kinds, targets, budget=40, n_initial=5, seed=5, n_particles=800
+    ).run(evaluate)
+    by_role: dict[str, list[str]] = {}
+    for r in res.runs:
+        by_role.setdefault(r.role, []).append(r.kind)
+    n0 = res.design["n_initial"]
+    assert sorted(by_role["design"]) == sorted(["drum", "fill"] * n0)
+    infill = by_role.get("infill", [])
+    assert infill.count("drum") >= 1, res.history
+    # without the selection every infill set would be run in both kinds
+    assert infill.count("fill") < infill.count("drum")
+    # verification is always every kind
+    assert {v["kind"] for v in res.verification} == {"drum", "fill"}
+
+
+def test_the_best_set_is_where_one_run_most_likely_reproduces_the_targets():
+    from surrogate.calibrate import calibrate, reproduce_log_probability
+
+    evaluate, _ = make_evaluate(noise=0.2, seed=6)
+    camp = AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, seed=6, n_particles=800)
+    camp.run(evaluate)
+    sur = camp.fit()
+    cal = calibrate(SPACE, sur, TARGETS, n_particles=800, seed=7)
+    lp = reproduce_log_probability(sur, TARGETS, cal.samples_unit)
+    best = float(reproduce_log_probability(sur, TARGETS, cal.best_unit[None, :])[0])
+    assert best >= lp.max() - 1e-9
+    assert cal.reproduce_probability == pytest.approx(np.exp(best), rel=1e-6)
+    # at least as likely as the highest-likelihood point
+    ml = np.array([SPACE.parameters[j].to_unit(cal.max_likelihood[n])
+                   for j, n in enumerate(SPACE.names)])  # fmt: skip
+    assert best >= float(reproduce_log_probability(sur, TARGETS, ml[None, :])[0]) - 1e-9
+    # and the analytic simulator there is close to every target (within 2σ)
+    exact, _ = make_evaluate(noise=0.0)
+    out = exact(camp._requests(cal.best_unit[None, :], "check"))
+    for tg in TARGETS:
+        kind = {20.0: "drum@20", 40.0: "drum@40"}.get(tg.conditions.get("rpm"), "fill")
+        got = next(o for r, o in zip(camp.kinds, out, strict=True) if r.name == kind)
+        assert abs(got[tg.observable] - tg.value) <= 2.0 * tg.sigma
+
+
+def test_log_normal_interval_is_exact_in_the_middle_and_finite_in_the_tails():
+    from scipy.stats import norm
+
+    from surrogate.calibrate import _log_normal_interval
+
+    lo = np.array([-1.0, -0.3, 2.0, -41.0, 40.0])
+    hi = np.array([1.0, 0.4, 2.5, -40.0, 41.0])
+    got = _log_normal_interval(lo, hi)
+    assert np.exp(got[:3]) == pytest.approx(
+        norm.cdf(hi[:3]) - norm.cdf(lo[:3]), rel=1e-9
+    )
+    assert np.all(np.isfinite(got))
+    # far tails, mirrored: the same value on both sides
+    assert got[3] == pytest.approx(got[4], rel=1e-9)
+    assert got[4] == pytest.approx(norm.logsf(40.0), rel=1e-3)
