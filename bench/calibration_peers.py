@@ -21,7 +21,7 @@ within σ of its target. For each method the script counts the DEM runs (one
 per test per parameter set) until it has a set that does, and reports the
 final errors and the wall time:
 
-- millcal: ``surrogate.AdaptiveCampaign`` with a budget of 40 runs; its
+- millcal: ``surrogate.AdaptiveCampaign`` with a budget of 40 runs (``--budget``); its
   answer is its verified best set (the verification runs count);
 - CMA-ES (PyPI ``cma``, the optimiser behind ACCES): defaults (population
   4 + 3 ln d, σ0 = 0.3 of the unit box, bounds [0, 1]) on Σ z², stopped at the
@@ -146,6 +146,7 @@ class Counter:
         self.runs = 0
         self.seed = 1000
         self.save: str | None = None
+        self.budget = 40
 
     def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[float]:
         """Run (test, params) jobs; every one counts as a DEM run."""
@@ -206,8 +207,9 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
 
     t0 = time.perf_counter()
     camp = AdaptiveCampaign(
-        counter.problem.space, kinds, list(tg.values()), budget=40, seed=1, batch=2
-    )
+        counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=1,
+        batch=2,
+    )  # fmt: skip
     res = camp.run(evaluate)
     if counter.save:
         Path(counter.save).write_text(json.dumps(res.as_dict(), default=float))
@@ -313,12 +315,16 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", choices=["millcal", "cma", "grainlearning"])
     ap.add_argument(
+        "--budget", type=int, default=40, help="millcal's budget of DEM runs"
+    )
+    ap.add_argument(
         "--save", help="write millcal's whole campaign result (runs included) here"
     )
     args = ap.parse_args()
     problem = PROBLEMS[args.problem]
     counter = Counter(args.workers, problem)
     counter.save = args.save
+    counter.budget = args.budget
     tg = targets(counter)
     print(json.dumps({"problem": args.problem, "hidden": problem.hidden,
                       "targets": {k: {"observable": t.observable, "conditions": t.conditions,
