@@ -151,7 +151,9 @@ def loads(text: str | None) -> Any:
 # for its write lock: threads of a server then queue here in order instead of in
 # sqlite's busy handler, which sleeps in growing steps (up to 100 ms) and makes the
 # slowest writes of a busy server wait far longer than the work takes.
-_WRITE_TURN = threading.Lock()
+# (re-entrant, so that a nested transaction fails in sqlite as it always did
+# instead of waiting on itself)
+_WRITE_TURN = threading.RLock()
 
 
 class Transaction:
