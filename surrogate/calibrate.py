@@ -28,10 +28,11 @@ reproduce every target within ``tolerance`` × σ in one DEM run,
     P(θ) = Π_t [Φ((y_t + tol σ_t - μ_t) / τ_t) - Φ((y_t - tol σ_t - μ_t) / τ_t)],
     τ_t² = s_t(θ)² (+ n_t²),
 
-searched over the posterior samples and the highest-likelihood point and
-refined locally. On a ridge of equally good fits the likelihood hardly prefers
-one point to another, and its maximum may lie where the surrogate has few
-runs and is wrong. P(θ) prefers the points where the surrogate is sure.
+searched over the posterior samples and the highest-likelihood point (the
+better half of them by likelihood). On a ridge of equally good fits the
+likelihood hardly prefers one point to another, and its maximum may lie where
+the surrogate has few runs and is wrong. P(θ) prefers the points where the
+surrogate is sure.
 """
 
 from __future__ import annotations
@@ -343,14 +344,15 @@ def calibrate(
             surrogates, targets, v, tolerance, include_scatter
         )
 
+    # the search stays among the better half of the posterior by likelihood: where
+    # no set is likely to pass, the probability alone would favour the points where
+    # the surrogate is least sure (a wider predictive spread reaches the targets
+    # with its tails)
     candidates = np.vstack([ml_u[None, :], u])
-    lp = lp_fn(candidates)
-    start = candidates[int(np.argmax(lp))]
-    res = minimize(lambda v: -float(lp_fn(v[None, :])[0]), start, method="L-BFGS-B",
-                   bounds=[(0.0, 1.0)] * p)  # fmt: skip
-    lp_start = float(np.max(lp))
-    best_u = res.x if res.success and -res.fun >= lp_start else start
-    log_p_best = max(lp_start, -float(res.fun)) if res.success else lp_start
+    ll_c = np.concatenate([ll_fn(ml_u[None, :]), smc.log_like])
+    lp = np.where(ll_c >= np.quantile(ll_c, 0.5), lp_fn(candidates), -np.inf)
+    best_u = candidates[int(np.argmax(lp))]
+    log_p_best = float(np.max(lp))
 
     def phys(unit_row: np.ndarray) -> dict[str, float]:
         return {
