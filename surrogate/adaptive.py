@@ -246,7 +246,7 @@ class AdaptiveCampaign:
 
     def fit(self) -> SurrogateSet:
         """Kriging models of every observable from the finished runs."""
-        kinds = {k.name: k for k in self.kinds}
+        kinds = self._kind
         models = {}
         for obs, sp in self.spaces.items():
             X, y = [], []
@@ -399,7 +399,7 @@ class AdaptiveCampaign:
         return out
 
     def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:
-        kinds = {k.name: k for k in self.kinds}
+        kinds = self._kind
         out = []
         for tg in self.targets:
             for r in reqs:
