@@ -250,7 +250,8 @@ def create_app(
     max_body_bytes: int = 5_000_000,
     api_threads: int = 8,
 ) -> FastAPI:
-    """The app on database ``db``; ``token`` guards writes (None: generated)."""
+    """The app on database ``db``; ``token`` guards writes (None: generated);
+    ``api_threads`` threads run the endpoints."""
 
     @contextlib.asynccontextmanager
     async def lifespan(_: FastAPI):
@@ -278,7 +279,6 @@ def create_app(
     JobQueue(app.state.db).close()  # create the file and the schema once
 
     pool = QueuePool(app.state.db)
-    app.state.pool = pool
 
     async def queue() -> JobQueue:
         # a request holds one pooled connection from its dependency to its end; the
