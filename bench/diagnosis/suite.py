@@ -24,9 +24,11 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
+import zlib
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -55,11 +57,13 @@ EFFECTS_FAST = ("cohesion", "wall_friction", "size_distribution", "drive_losses"
 
 
 def cases(fast: bool, n_null: int, large_only: bool = False) -> list[dict]:
-    rng = np.random.default_rng(20261215)
+    """The suite's cases. Each case's hidden parameters are drawn from its label
+    alone, so a case is the same whatever else the suite holds."""
     tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
     free = [p for p in tpl["parameters"] if "lower" in p]
 
-    def theta() -> dict[str, float]:
+    def theta(label: str) -> dict[str, float]:
+        rng = np.random.default_rng([20261215, zlib.crc32(label.encode())])
         out = {}
         for p in free:
             u = rng.uniform(0.2, 0.8)
@@ -69,22 +73,28 @@ def cases(fast: bool, n_null: int, large_only: bool = False) -> list[dict]:
                 out[p["name"]] = float(p["lower"] + u * (p["upper"] - p["lower"]))
         return out
 
-    out = [{"label": f"null-{i:02d}", "effect": None, "phi": [], "theta": theta()}
+    out = [{"label": f"null-{i:02d}", "effect": None, "phi": [], "theta": theta(f"null-{i:02d}")}
            for i in range(n_null)]  # fmt: skip
     effects = EFFECTS_FAST if fast else tuple(MAGNITUDES)
     for e in effects:
         for size, phi in zip(("small", "large"), MAGNITUDES[e], strict=True):
             if (fast or large_only) and size == "small":
                 continue
-            out.append(
-                {"label": f"{e}-{size}", "effect": e, "phi": phi, "theta": theta()}
-            )
+            label = f"{e}-{size}"
+            out.append({"label": label, "effect": e, "phi": phi, "theta": theta(label)})
     for e, phi in OUT_OF_LIBRARY.items():
-        out.append({"label": f"outside-{e}", "effect": e, "phi": phi, "theta": theta()})
+        label = f"outside-{e}"
+        out.append({"label": label, "effect": e, "phi": phi, "theta": theta(label)})
     for e, phi in (("cohesion", [1.2e5]), ("size_distribution", [0.3])):
         out.append({"label": f"confusable-{e}", "effect": e, "phi": phi,
                     "theta": {"sliding_friction": 0.5}, "template": "confusable"})  # fmt: skip
     return out
+
+
+def blind_name(label: str) -> str:
+    """The case's file name: fixed by its label, and saying nothing of the effect."""
+    digest = hashlib.sha256(f"millcal-diagnosis-suite:{label}".encode()).hexdigest()
+    return f"case-{digest[:8]}"
 
 
 def generate(
@@ -100,11 +110,10 @@ def generate(
     (out / "recordings").mkdir(parents=True, exist_ok=True)
     (out / "answers").mkdir(parents=True, exist_ok=True)
     answers = {}
-    ids = np.random.default_rng(7).permutation(10_000)
-    for k, c in enumerate(cases(fast, n_null, large_only)):
+    for c in cases(fast, n_null, large_only):
         if only and c["label"] not in only.split(","):
             continue
-        blind = f"case-{ids[k]:04d}"  # the file name says nothing of the effect
+        blind = blind_name(c["label"])
         path = out / "recordings" / f"{blind}.json"
         if not path.exists():
             t0 = time.time()
