@@ -105,5 +105,10 @@ def test_service_commands_refuse_bad_flags(args, message, capsys):
     assert message in capsys.readouterr().err
 
 
-def test_worker_command_runs_and_exits_when_idle(tmp_path):
+def test_worker_command_runs_and_exits_when_idle(tmp_path, monkeypatch):
+    # the worker lowers its own CPU priority; in-process that would slow every
+    # later test of the run
+    niced = []
+    monkeypatch.setattr("service.worker.os.nice", niced.append)
     assert main(["worker", "--db", str(tmp_path / "w.db"), "--idle-exit", "0.5"]) == 0
+    assert niced == [10]
