@@ -11,6 +11,9 @@ from functools import partial
 from pathlib import Path
 
 import numba
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 #: Compile-once, cache-on-disk, IEEE-exact kernels (bit-reproducible runs).
 njit = partial(numba.njit, cache=True, fastmath=False, error_model="numpy")
@@ -37,3 +40,21 @@ def _drop_stale_cache() -> None:
 
 
 _drop_stale_cache()
+
+
+@intrinsic
+def _llvm_sqrt(typingctx, x):
+    sig = types.float64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(inline="always")
+def sqrt(x: float) -> float:
+    """IEEE square root as the LLVM intrinsic (``math.sqrt`` compiles to a libm call
+    that may set errno, which keeps a loop from running in SIMD lanes); same value."""
+    return _llvm_sqrt(float(x))

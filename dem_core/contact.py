@@ -27,7 +27,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import njit, sqrt
 
 
 class RollingModel(IntEnum):
@@ -86,10 +86,10 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     m_eff = 1.0 / inv_m_sum
     # --- normal: Hertz spring + Tsuji-type dashpot
     vn = vx * nx + vy * ny + vz * nz
-    sqrtval = math.sqrt(R_eff * delta)
+    sqrtval = sqrt(R_eff * delta)
     kn = (4.0 / 3.0) * E_eff * sqrtval
     fn_el = kn * delta
-    gamma_n = damp * math.sqrt(2.0 * E_eff * sqrtval * m_eff)
+    gamma_n = damp * sqrt(2.0 * E_eff * sqrtval * m_eff)
     fn = fn_el - gamma_n * vn
     # --- cohesion (SJKR): attractive, not part of the Coulomb limit
     fnet = fn - k_coh * coh_area
@@ -105,7 +105,7 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     ft2 = kt * kt * (sx * sx + sy * sy + sz * sz)
     ft_max = mu_s * abs(fn)
     sliding = ft2 > ft_max * ft_max
-    ratio = ft_max / math.sqrt(ft2) if sliding else 1.0
+    ratio = ft_max / sqrt(ft2) if sliding else 1.0
     sx *= ratio
     sy *= ratio
     sz *= ratio
@@ -119,9 +119,7 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     wsx = wx - wn * nx
     wsy = wy - wn * ny
     wsz = wz - wn * nz
-    ws = math.sqrt(
-        wx * wx + wy * wy + wz * wz
-    )  # CDT: directed by the full relative spin
+    ws = sqrt(wx * wx + wy * wy + wz * wz)  # CDT: directed by the full relative spin
     mx = 0.0
     my = 0.0
     mz = 0.0
@@ -142,14 +140,14 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
         r0 = r0 - rn * nx - kr * wsx * dt
         r1 = r1 - rn * ny - kr * wsy * dt
         r2 = r2 - rn * nz - kr * wsz * dt
-        r_mag = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        r_mag = sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         m_max = mu_r * abs(fn) * R_eff
         plastic = r_mag > m_max
         ratio = m_max / r_mag if plastic else 1.0
         r0 *= ratio
         r1 *= ratio
         r2 *= ratio
-        c_r = 0.0 if plastic else eta_r * 2.0 * math.sqrt(3.5 / inv_I_sum * kr)
+        c_r = 0.0 if plastic else eta_r * 2.0 * sqrt(3.5 / inv_I_sum * kr)
         mx = r0 - c_r * wsx
         my = r1 - c_r * wsy
         mz = r2 - c_r * wsz
@@ -324,7 +322,7 @@ def contact_stored_energy(
 ) -> float:
     """Elastic energy [J] stored in one contact: Hertz, tangential and EPSD springs."""
     E_eff = pp[ma, mb, 0]
-    sqrtval = math.sqrt(R_eff * delta)
+    sqrtval = sqrt(R_eff * delta)
     kn = (4.0 / 3.0) * E_eff * sqrtval
     u = 0.4 * kn * delta * delta
     kt = 8.0 * pp[ma, mb, 1] * sqrtval

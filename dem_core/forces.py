@@ -220,19 +220,18 @@ def pair_forces(
 @njit(inline="always")
 def _wall_contact(
     i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
-    wall_frame, wall_mat, wall_hist, pp, rolling_model, cohesion_model,
+    wall_frame, wall_mat, wall_hist, k, pp, rolling_model, cohesion_model,
     flags, overlap_limit, dt, force, torque, wall_work, diss, impact_class, impact_stats,
 ):  # fmt: skip
-    """One particle–wall contact; returns the OVERLAP_TOO_LARGE bit or 0."""
+    """One particle–wall contact, its history in row ``k`` of ``wall_hist``;
+    returns the OVERLAP_TOO_LARGE bit or 0."""
     xi = pos[i, 0]
     yi = pos[i, 1]
     zi = pos[i, 2]
     ri = radius[i]
-    n_walls = wall_kind.shape[0]
     d, nx, ny, nz, inside = wall_distance(
         wall_kind, wall_geom, wall_frame, w, xi, yi, zi
     )
-    k = i * n_walls + w
     delta = ri - d
     if not inside or delta <= 0.0 or d <= -ri:
         if wall_hist[k, LIVE] != 0.0:
@@ -318,9 +317,32 @@ def wall_candidates(
 
 
 @njit
+def gather_candidate_history(cand_i, cand_w, n_cand, n_walls, wall_hist, cand_hist):
+    """Copy the wall history of each candidate into consecutive rows (out: cand_hist).
+
+    The full table holds a row for every particle and wall; the candidates'
+    rows lie scattered through it. Kept consecutive while the list is in use,
+    they are read in one stream instead of one cache miss each.
+    """
+    for q in range(n_cand):
+        k = cand_i[q] * n_walls + cand_w[q]
+        for c in range(wall_hist.shape[1]):
+            cand_hist[q, c] = wall_hist[k, c]
+
+
+@njit
+def scatter_candidate_history(cand_i, cand_w, n_cand, n_walls, cand_hist, wall_hist):
+    """Write the candidates' history rows back into the full table (out: wall_hist)."""
+    for q in range(n_cand):
+        k = cand_i[q] * n_walls + cand_w[q]
+        for c in range(wall_hist.shape[1]):
+            wall_hist[k, c] = cand_hist[q, c]
+
+
+@njit(_nrt=False)  # no reference counts: inlined per-contact code would pay them
 def wall_forces(
     pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
-    wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
+    wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, cand_hist, wall_hist, pp,
     rolling_model, cohesion_model, flags, overlap_limit, dt,
     force, torque, diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
@@ -328,10 +350,12 @@ def wall_forces(
 
     Walls whose geometry is unchanged by their motion (``wall_static``: fixed
     walls, a drum turning about its own axis) are checked only for the
-    candidates ``cand_i, cand_w`` listed at the last neighbour rebuild; the other
-    walls (a revolving planetary bowl) against every particle. ``wall_hist`` has
-    shape (N * W, HIST_COLS): row ``i * W + w`` is the history of particle ``i`` against
-    wall ``w``. Rolling friction uses ``ω_i - ω_wall``.
+    candidates ``cand_i, cand_w`` listed at the last neighbour rebuild, whose
+    history is row ``q`` of ``cand_hist`` for candidate ``q`` (see
+    :func:`gather_candidate_history`); the other walls (a revolving planetary
+    bowl) against every particle. ``wall_hist`` has shape (N * W, HIST_COLS):
+    row ``i * W + w`` is the history of particle ``i`` against wall ``w``.
+    Rolling friction uses ``ω_i - ω_wall``.
 
     Returns (status, particle) as :func:`pair_forces`.
     """
@@ -341,20 +365,21 @@ def wall_forces(
         i = cand_i[q]
         st = _wall_contact(
             i, cand_w[q], pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
-            wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
+            wall_geom, wall_frame, wall_mat, cand_hist, q, pp, rolling_model,
             cohesion_model, flags, overlap_limit, dt, force, torque,
             wall_work, diss, impact_class, impact_stats,
         )  # fmt: skip
         if st:
             status |= st
             bad = i
-    for w in range(wall_kind.shape[0]):
+    n_walls = wall_kind.shape[0]
+    for w in range(n_walls):
         if wall_static[w]:
             continue
         for i in range(pos.shape[0]):
             st = _wall_contact(
                 i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
-                wall_geom, wall_frame, wall_mat, wall_hist, pp, rolling_model,
+                wall_geom, wall_frame, wall_mat, wall_hist, i * n_walls + w, pp, rolling_model,
                 cohesion_model, flags, overlap_limit, dt, force, torque,
                 wall_work, diss, impact_class, impact_stats,
             )  # fmt: skip

@@ -11,7 +11,13 @@ import math
 
 from ._jit import njit
 from .drag import gas_drag
-from .forces import pair_forces, wall_candidates, wall_forces
+from .forces import (
+    gather_candidate_history,
+    pair_forces,
+    scatter_candidate_history,
+    wall_candidates,
+    wall_forces,
+)
 from .neighbors import build_pairs, merge_history
 from .walls import wall_frames
 
@@ -38,10 +44,14 @@ def compute_forces(
     shake_acc, shake_omega, gas_density, gas_viscosity,
     pair_i, pair_j, n_pairs, hist,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
-    cand_i, cand_w, n_cand, wall_hist, pp, rolling_model, cohesion_model, flags, periodic_axis, period_len,
+    cand_i, cand_w, n_cand, cand_hist, wall_hist, pp, rolling_model, cohesion_model, flags,
+    periodic_axis, period_len,
     overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...).
+
+    The wall candidates' history is read from and written to ``cand_hist``
+    (see ``forces.wall_forces``).
 
     With ``gas_density > 0`` the drag of a still gas (``drag.gas_drag``) is
     added and its work booked in ``diss[6]``; without, the drag pass is skipped
@@ -68,7 +78,7 @@ def compute_forces(
     st2, bad2 = wall_forces(
         pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
         wall_kind, wall_geom,
-        wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, wall_hist, pp,
+        wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, cand_hist, wall_hist, pp,
         rolling_model, cohesion_model, flags, overlap_limit, dt,
         force, torque, diss, wall_work, impact_class, impact_stats,
     )  # fmt: skip
@@ -129,11 +139,15 @@ def run_chunk(
     meta, cell_of, cell_start, cell_sorted, pos_build,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
-    cand_i, cand_w, wall_hist,
+    cand_i, cand_w, cand_hist, wall_hist,
     pp, rolling_model, cohesion_model, flags, overlap_limit,
     diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps from step ``step0``.
+
+    While the chunk runs, the wall candidates' history lives in the
+    consecutive rows of ``cand_hist``; ``wall_hist`` is up to date again on
+    return.
 
     Times are formed as ``step * dt`` so that a run split into chunks is
     bit-identical to one long run.
@@ -152,7 +166,42 @@ def run_chunk(
         again with ``resume_after_drift=True``. Other bits mean divergence at
         particle ``particle``.
     """
+    n_walls = wall_kind.shape[0]
+    gather_candidate_history(cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist)
+    result = _run_steps(
+        n_steps, step0, dt, resume_after_drift,
+        pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
+        inv_inertia, mat_id,
+        gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
+        level, level_cell, skin, periodic_axis, period_lo, period_len,
+        meta, cell_of, cell_start, cell_sorted, pos_build,
+        pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
+        wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
+        cand_i, cand_w, cand_hist, wall_hist,
+        pp, rolling_model, cohesion_model, flags, overlap_limit,
+        diss, wall_work, impact_class, impact_stats,
+    )  # fmt: skip
+    scatter_candidate_history(cand_i, cand_w, counts[3], n_walls, cand_hist, wall_hist)
+    return result
+
+
+@njit
+def _run_steps(
+    n_steps, step0, dt, resume_after_drift,
+    pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
+    inv_inertia, mat_id,
+    gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
+    level, level_cell, skin, periodic_axis, period_lo, period_len,
+    meta, cell_of, cell_start, cell_sorted, pos_build,
+    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
+    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
+    cand_i, cand_w, cand_hist, wall_hist,
+    pp, rolling_model, cohesion_model, flags, overlap_limit,
+    diss, wall_work, impact_class, impact_stats,
+):  # fmt: skip
+    """The step loop of :func:`run_chunk` (candidate history already gathered)."""
     n = pos.shape[0]
+    n_walls = wall_kind.shape[0]
     half = 0.5 * dt
     half_skin2 = 0.25 * skin * skin
     for s in range(n_steps):
@@ -221,17 +270,23 @@ def run_chunk(
                 return _PAIR_OVERFLOW, s, -1
             counts[0] = n_new
             counts[1] += 1
+            scatter_candidate_history(
+                cand_i, cand_w, counts[3], n_walls, cand_hist, wall_hist
+            )
             counts[3] = wall_candidates(
                 pos, radius, skin, wall_kind, wall_geom, wall_frame, wall_static,
                 wall_hist, cand_i, cand_w,
             )  # fmt: skip
+            gather_candidate_history(
+                cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist
+            )
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, gas_density, gas_viscosity,
             pair_i, pair_j, counts[0], hist,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
-            cand_i, cand_w, counts[3], wall_hist, pp, rolling_model,
+            cand_i, cand_w, counts[3], cand_hist, wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,
             overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
         )  # fmt: skip

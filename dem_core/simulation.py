@@ -21,7 +21,13 @@ from .errors import (
     SimulationDivergedError,
     Status,
 )
-from .forces import LIVE, stored_energy, wall_candidates
+from .forces import (
+    LIVE,
+    gather_candidate_history,
+    scatter_candidate_history,
+    stored_energy,
+    wall_candidates,
+)
 from .impacts import ImpactStats, impact_class_table, impact_stats_buffer, read_impacts
 from .integrate import compute_forces, rebuild, run_chunk
 from .materials import P_K_COH, Interaction, Material, pair_table
@@ -533,6 +539,7 @@ class Simulation:
         self.wall_hist = np.zeros((self.n * max(n_wall, 1), HIST_COLS))
         self._cand_i = np.zeros(self.n * max(n_wall, 1), dtype=np.int32)
         self._cand_w = np.zeros(self.n * max(n_wall, 1), dtype=np.int32)
+        self._cand_hist = np.zeros_like(self.wall_hist)
         self._rebuild()
 
     @staticmethod
@@ -598,6 +605,10 @@ class Simulation:
         scratch_work = np.zeros(len(self.walls))
         hist = b.hist.copy()
         wall_hist = self.wall_hist.copy()
+        n_cand, n_walls = int(b.counts[3]), self._walls.kind.shape[0]
+        gather_candidate_history(
+            self._cand_i, self._cand_w, n_cand, n_walls, wall_hist, self._cand_hist
+        )
         status, bad = compute_forces(
             self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
             self.radius, self.mass,
@@ -605,14 +616,17 @@ class Simulation:
             self._gas_density, self._gas_viscosity, b.pair_i,
             b.pair_j, int(b.counts[0]), hist, self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
-            self._walls.static, self._cand_i, self._cand_w, int(b.counts[3]), wall_hist,
-            self._pp,
+            self._walls.static, self._cand_i, self._cand_w, n_cand, self._cand_hist,
+            wall_hist, self._pp,
             self._rolling, self._cohesion, self._flags, ax, plen,
             self.overlap_limit, self.force, self.torque, scratch_diss, scratch_work,
             self._impact_class, impact_stats_buffer(len(self.impact_labels)),
         )  # fmt: skip
         if status:
             self._raise_diverged(status, 0, bad)
+        scatter_candidate_history(
+            self._cand_i, self._cand_w, n_cand, n_walls, self._cand_hist, wall_hist
+        )
         # contacts present at the start are not impacts
         b.hist[:, LIVE] = hist[:, LIVE]
         self.wall_hist[:, LIVE] = wall_hist[:, LIVE]
@@ -798,7 +812,7 @@ class Simulation:
                 b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,
-                self.wall_hist, self._pp, self._rolling,
+                self._cand_hist, self.wall_hist, self._pp, self._rolling,
                 self._cohesion, self._flags, self.overlap_limit,
                 self.diss, self.wall_work, self._impact_class, self._impact_stats,
             )  # fmt: skip
