@@ -67,6 +67,37 @@ def log_impact(stats, c, approach, m_eff):
     stats[c, 3 + b] += 1.0
 
 
+@njit
+def near_pairs(
+    pos, radius, pair_i, pair_j, n_pairs, hist, near_skin, periodic_axis, period_len,
+    near_k,
+):  # fmt: skip
+    """List (out: near_k) the pairs whose gap is under ``near_skin`` [m], and those
+    whose contact still holds history; return how many, in increasing order.
+
+    The pair list reaches a whole skin beyond contact so that it lasts many
+    steps; most of its pairs are not touching. The force loop visits only
+    this shorter list, which stays valid while no particle has moved more than
+    ``near_skin / 2`` since it was made.
+    """
+    m = 0
+    for k in range(n_pairs):
+        i = pair_i[k]
+        j = pair_j[k]
+        dx, dy, dz = _min_image(
+            pos[i, 0] - pos[j, 0],
+            pos[i, 1] - pos[j, 1],
+            pos[i, 2] - pos[j, 2],
+            periodic_axis,
+            period_len,
+        )
+        reach = radius[i] + radius[j] + near_skin
+        keep = (dx * dx + dy * dy + dz * dz < reach * reach) | (hist[k, LIVE] != 0.0)
+        near_k[m] = k
+        m += keep
+    return m
+
+
 @njit(inline="always")
 def _relative_velocity(vel, omega, i, j, ci, cj, nx, ny, nz):
     """Velocity of i's contact point minus j's [m/s] and ``ω_i - ω_j`` [rad/s];
@@ -97,7 +128,8 @@ def pair_forces(
     mat_id,
     pair_i,
     pair_j,
-    n_pairs,
+    near_k,
+    n_near,
     hist,
     pp,
     rolling_model,
@@ -115,6 +147,10 @@ def pair_forces(
 ):
     """Add all particle–particle contact forces (out: force, torque, hist, diss).
 
+    Only the pairs ``near_k[:n_near]`` of the pair list are visited (see
+    :func:`near_pairs`), in increasing order, so the forces are summed in pair
+    order as over the whole list.
+
     A contact that starts this step is booked in ``impact_stats`` (see
     :func:`log_impact`) under class ``impact_class[mat_i, mat_j]`` when that is >= 0.
 
@@ -131,7 +167,8 @@ def pair_forces(
     d_sl = 0.0
     d_rl = 0.0
     d_rel = 0.0
-    for k in range(n_pairs):
+    for q in range(n_near):
+        k = near_k[q]
         i = pair_i[k]
         j = pair_j[k]
         dx, dy, dz = _min_image(

@@ -13,6 +13,7 @@ from ._jit import njit
 from .drag import gas_drag
 from .forces import (
     gather_candidate_history,
+    near_pairs,
     pair_forces,
     scatter_candidate_history,
     wall_candidates,
@@ -42,7 +43,7 @@ def compute_forces(
     t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
     mat_id, gravity,
     shake_acc, shake_omega, gas_density, gas_viscosity,
-    pair_i, pair_j, n_pairs, hist,
+    pair_i, pair_j, near_k, n_near, hist,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, n_cand, cand_hist, wall_hist, pp, rolling_model, cohesion_model, flags,
     periodic_axis, period_len,
@@ -50,8 +51,9 @@ def compute_forces(
 ):  # fmt: skip
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...).
 
-    The wall candidates' history is read from and written to ``cand_hist``
-    (see ``forces.wall_forces``).
+    Particle pairs are those of the near list ``near_k[:n_near]`` (see
+    ``forces.near_pairs``); the wall candidates' history is read from and
+    written to ``cand_hist`` (see ``forces.wall_forces``).
 
     With ``gas_density > 0`` the drag of a still gas (``drag.gas_drag``) is
     added and its work booked in ``diss[6]``; without, the drag pass is skipped
@@ -70,7 +72,7 @@ def compute_forces(
     wall_frames(t, wall_geom, wall_motion, wall_frame)
     st1, bad1 = pair_forces(
         pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
-        pair_i, pair_j, n_pairs,
+        pair_i, pair_j, near_k, n_near,
         hist, pp,
         rolling_model, cohesion_model, flags, periodic_axis, period_len,
         overlap_limit, dt, force, torque, diss, impact_class, impact_stats,
@@ -136,7 +138,7 @@ def run_chunk(
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build,
+    meta, cell_of, cell_start, cell_sorted, pos_build, near_k, pos_near, near_skin,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
@@ -155,7 +157,10 @@ def run_chunk(
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
     after an overflow, ``counts[3]`` the number of wall candidates, ``counts[4]``
-    the number of dangerous steps (a particle moved more than half the skin). ``diss[5]`` accumulates the work of the body force [J], ``diss[6]`` the
+    the number of dangerous steps (a particle moved more than half the skin),
+    ``counts[5]`` the length of the near list ``near_k`` (pairs with a gap
+    under ``near_skin``, made from the positions ``pos_near``), ``counts[6]``
+    the number of near lists made. ``diss[5]`` accumulates the work of the body force [J], ``diss[6]`` the
     work dissipated by gas drag [J] (when ``gas_density > 0``).
 
     Returns
@@ -168,13 +173,17 @@ def run_chunk(
     """
     n_walls = wall_kind.shape[0]
     gather_candidate_history(cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist)
+    _make_near_list(
+        pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
+        near_k, pos_near,
+    )  # fmt: skip
     result = _run_steps(
         n_steps, step0, dt, resume_after_drift,
         pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
         inv_inertia, mat_id,
         gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
         level, level_cell, skin, periodic_axis, period_lo, period_len,
-        meta, cell_of, cell_start, cell_sorted, pos_build,
+        meta, cell_of, cell_start, cell_sorted, pos_build, near_k, pos_near, near_skin,
         pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
         wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
         cand_i, cand_w, cand_hist, wall_hist,
@@ -186,13 +195,29 @@ def run_chunk(
 
 
 @njit
+def _make_near_list(
+    pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
+    near_k, pos_near,
+):  # fmt: skip
+    counts[5] = near_pairs(
+        pos, radius, pair_i, pair_j, counts[0], hist, near_skin, periodic_axis,
+        period_len, near_k,
+    )  # fmt: skip
+    counts[6] += 1
+    for i in range(pos.shape[0]):
+        pos_near[i, 0] = pos[i, 0]
+        pos_near[i, 1] = pos[i, 1]
+        pos_near[i, 2] = pos[i, 2]
+
+
+@njit
 def _run_steps(
     n_steps, step0, dt, resume_after_drift,
     pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build,
+    meta, cell_of, cell_start, cell_sorted, pos_build, near_k, pos_near, near_skin,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
@@ -204,15 +229,18 @@ def _run_steps(
     n_walls = wall_kind.shape[0]
     half = 0.5 * dt
     half_skin2 = 0.25 * skin * skin
+    half_near2 = 0.25 * near_skin * near_skin
     for s in range(n_steps):
         t_start = (step0 + s) * dt
         need_rebuild = True
+        need_near = True
         if not (s == 0 and resume_after_drift):
             ax, ay, az = body_acceleration(
                 t_start + half, gravity, shake_acc, shake_omega
             )
             w_body = 0.0
             max_d2 = 0.0
+            max_n2 = 0.0
             max_v2 = 0.0
             for i in range(n):
                 im = inv_mass[i]
@@ -247,6 +275,12 @@ def _run_steps(
                 d2 = ex * ex + ey * ey + ez * ez
                 if d2 > max_d2:
                     max_d2 = d2
+                ex = x - pos_near[i, 0]
+                ey = y - pos_near[i, 1]
+                ez = z - pos_near[i, 2]
+                n2 = ex * ex + ey * ey + ez * ez
+                if n2 > max_n2:
+                    max_n2 = n2
                 if not d2 < math.inf:  # NaN or infinite
                     return _NONFINITE, s, i
                 if (
@@ -257,6 +291,7 @@ def _run_steps(
                     return _ESCAPED, s, i
             diss[5] += w_body
             need_rebuild = max_d2 > half_skin2
+            need_near = max_n2 > half_near2
             if max_v2 * dt * dt > half_skin2:
                 counts[4] += 1  # two particles could close the skin in one step
         if need_rebuild:
@@ -280,11 +315,16 @@ def _run_steps(
             gather_candidate_history(
                 cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist
             )
+        if need_near or need_rebuild:
+            _make_near_list(
+                pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis,
+                period_len, near_k, pos_near,
+            )  # fmt: skip
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, gas_density, gas_viscosity,
-            pair_i, pair_j, counts[0], hist,
+            pair_i, pair_j, near_k, counts[5], hist,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], cand_hist, wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,

@@ -24,6 +24,7 @@ from .errors import (
 from .forces import (
     LIVE,
     gather_candidate_history,
+    near_pairs,
     scatter_candidate_history,
     stored_energy,
     wall_candidates,
@@ -243,6 +244,8 @@ class EnergyReport:
         }
 
 
+#: the near list's reach as a fraction of the Verlet skin (see forces.near_pairs)
+NEAR_SKIN_FRACTION = 0.25
 HIST_COLS = 15  # contact history columns (see contact.hertz_mindlin; 14: contact live)
 N_DISS = 7  # energy books: the five dissipation channels, body work, drag
 
@@ -257,7 +260,8 @@ class _Buffers:
     pair_i2: np.ndarray
     pair_j2: np.ndarray
     hist2: np.ndarray
-    counts: np.ndarray = field(default_factory=lambda: np.zeros(5, dtype=np.int64))
+    near_k: np.ndarray
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(7, dtype=np.int64))
 
 
 class Simulation:
@@ -278,7 +282,9 @@ class Simulation:
     impact_speed : float
         Expected relative impact speed [m/s] for the Hertz contact-time limit.
     skin : float, optional
-        Verlet skin [m]; default 0.2 × the smallest diameter.
+        Verlet skin [m]; default 0.2 × the smallest diameter. The pair list
+        reaches this far beyond contact; the force loop visits the shorter
+        near list of pairs within a quarter of it (both rebuilt as needed).
     periodic : Periodic, optional
     shake : Shake, optional
     gas : Gas, optional
@@ -401,6 +407,9 @@ class Simulation:
         self.skin = (
             0.4 * float(self.radius.min()) if skin is None else positive("skin", skin)
         )
+        #: gap [m] below which a listed pair enters the near list that the
+        #: force loop visits (rebuilt when a particle has moved half of it)
+        self.near_skin = NEAR_SKIN_FRACTION * self.skin
         if periodic is not None:
             cut = 2.0 * float(self.radius.max()) + self.skin
             if periodic.length < 2.0 * cut:
@@ -533,6 +542,7 @@ class Simulation:
         self._cell_sorted = np.zeros(self.n, dtype=np.int64)
         self._cell_start = np.zeros(max(8 * self.n, 4096) + 1, dtype=np.int64)
         self._pos_build = self.pos.copy()
+        self._pos_near = self.pos.copy()
         cap = max(64, 8 * self.n)
         self._buf = self._alloc_pairs(cap)
         n_wall = len(self.walls)
@@ -551,6 +561,7 @@ class Simulation:
             pair_i2=np.zeros(cap, dtype=np.int32),
             pair_j2=np.zeros(cap, dtype=np.int32),
             hist2=np.zeros((cap, HIST_COLS)),
+            near_k=np.zeros(cap, dtype=np.int32),
         )
 
     def _grow_pairs(self, needed: int) -> None:
@@ -606,6 +617,10 @@ class Simulation:
         hist = b.hist.copy()
         wall_hist = self.wall_hist.copy()
         n_cand, n_walls = int(b.counts[3]), self._walls.kind.shape[0]
+        n_near = near_pairs(
+            self.pos, self.radius, b.pair_i, b.pair_j, int(b.counts[0]), b.hist,
+            self.near_skin, ax, plen, b.near_k,
+        )  # fmt: skip
         gather_candidate_history(
             self._cand_i, self._cand_w, n_cand, n_walls, wall_hist, self._cand_hist
         )
@@ -614,7 +629,7 @@ class Simulation:
             self.radius, self.mass,
             self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega,
             self._gas_density, self._gas_viscosity, b.pair_i,
-            b.pair_j, int(b.counts[0]), hist, self._walls.kind,
+            b.pair_j, b.near_k, n_near, hist, self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
             self._walls.static, self._cand_i, self._cand_w, n_cand, self._cand_hist,
             wall_hist, self._pp,
@@ -809,7 +824,7 @@ class Simulation:
                 self._gas_viscosity, self.domain_lo, self.domain_hi,
                 self.level, self.level_cell, self.skin, ax, plo, plen,
                 self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
-                b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
+                b.near_k, self._pos_near, self.near_skin, b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,
                 self._cand_hist, self.wall_hist, self._pp, self._rolling,

@@ -48,6 +48,26 @@ def test_frequent_rebuilds_give_the_same_trajectory(rolling):
     np.testing.assert_array_equal(often.omega, rare.omega)
 
 
+def test_near_list_reach_changes_nothing():
+    """The force loop visits only the pairs within ``near_skin`` of contact. A
+    near list reaching the whole skin (rebuilt only with the pair list) and one
+    reaching a fiftieth of it (rebuilt every few steps) give bit-identical
+    trajectories: no touching pair is left out and the summation order holds."""
+    wide = _shaken_bed(4e-4, "cdt")
+    thin = _shaken_bed(4e-4, "cdt")
+    wide.near_skin = wide.skin
+    thin.near_skin = wide.skin / 50
+    for sim in (wide, thin):
+        sim.run(steps=4000)
+        sim.shake_with(Shake((8.9, 0.0, 0.0), 15.0))
+        sim.run(steps=600)
+    near_lists = lambda sim: int(sim._buf.counts[6])  # noqa: E731
+    assert near_lists(thin) > 10 * near_lists(wide)
+    assert wide.coordination_number() > 2.0
+    np.testing.assert_array_equal(thin.pos, wide.pos)
+    np.testing.assert_array_equal(thin.omega, wide.omega)
+
+
 def test_pair_buffer_regrowth_mid_run_changes_nothing():
     """Start one run with pair buffers far too small: the kernel stops mid-step,
     the driver grows the buffers and resumes; the trajectory is bit-identical

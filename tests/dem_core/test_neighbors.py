@@ -51,6 +51,14 @@ def engine_pairs(sim):
     return set(keys)
 
 
+def near_list_pairs(sim):
+    """The pairs of the near list the force loop visits (white-box)."""
+    b = sim._buf
+    k = b.near_k[: int(b.counts[5])]
+    i, j = b.pair_i[k].tolist(), b.pair_j[k].tolist()
+    return {(min(a, c), max(a, c)) for a, c in zip(i, j, strict=True)}
+
+
 def reference_pairs(sim, extra):
     if sim.periodic is None:
         return brute_force_pairs(sim.pos, sim.radius, extra)
@@ -155,9 +163,10 @@ def test_pair_list_equals_brute_force_large(case):
 @given(configurations(max_n=40), st.integers(0, 2**32 - 1), st.sampled_from([0, 7]))
 def test_no_missed_contacts_while_moving(cfg, seed, sort_every):
     """Particles flying about at up to 3 m/s: after every step every touching
-    pair (closer than r_i + r_j) is in the list (also with the rows reordered
-    every 7 steps), and right after each rebuild in a step the list equals the
-    brute-force list at the current positions."""
+    pair (closer than r_i + r_j) is in the list and in the near list that the
+    force loop visits (also with the rows reordered every 7 steps), and right
+    after each rebuild in a step the list equals the brute-force list at the
+    current positions."""
     pos, radius, periodic, skin = cfg
     rng = np.random.default_rng(seed)
     vel = rng.uniform(-3.0, 3.0, (len(radius), 3))
@@ -168,7 +177,9 @@ def test_no_missed_contacts_while_moving(cfg, seed, sort_every):
     for _ in range(150):
         sim.run(steps=1)
         listed = engine_pairs(sim)
-        assert reference_pairs(sim, 0.0) <= listed
+        touching = reference_pairs(sim, 0.0)
+        assert touching <= listed
+        assert touching <= near_list_pairs(sim)
         if sim.n_rebuilds != rebuilds and not sort_every:
             # (a reorder rebuilds before the step, so only without sorting
             # is a new list known to be built at the current positions)
