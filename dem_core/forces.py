@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ._jit import njit
 from .contact import (
     contact_stored_energy,
@@ -168,9 +170,10 @@ def pair_forces(
     d_rl = 0.0
     d_rel = 0.0
     for q in range(n_near):
-        k = near_k[q]
-        i = pair_i[k]
-        j = pair_j[k]
+        # unsigned indices: no negative-index wraparound on every array access
+        k = np.uint64(near_k[q])
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
         dx, dy, dz = _min_image(
             pos[i, 0] - pos[j, 0],
             pos[i, 1] - pos[j, 1],
@@ -198,7 +201,7 @@ def pair_forces(
         delta = rs - r
         if delta > overlap_limit * min(ri, rj):
             status |= _OVERLAP_TOO_LARGE
-            bad = i
+            bad = np.int64(i)
         R_eff = ri * rj / rs
         ci = ri - 0.5 * delta
         cj = rj - 0.5 * delta
@@ -223,7 +226,8 @@ def pair_forces(
             delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
             R_eff, inv_mass[i] + inv_mass[j], Ii + Ij, ci * ci * Ii + cj * cj * Ij,
             ci * Ii - cj * Ij,
-            pp, mat_id[i], mat_id[j], area, hist, k, rolling_model, flags, dt,
+            pp, np.uint64(mat_id[i]), np.uint64(mat_id[j]), area, hist, k, rolling_model,
+            flags, dt,
         )  # fmt: skip
         d_nd += e_nd
         d_td += e_td
