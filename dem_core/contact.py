@@ -82,6 +82,7 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     qx, qy, qz = ang_full
     inv_m_sum, inv_I_sum, c2I, cI_diff = inertia
     E_eff, G_eff, damp, mu_s, mu_r, k_coh, eta_r, t_ratio = par
+    rolling = rolling_model if mu_r > 0.0 else 0  # no rolling friction for this pair
     s0, s1, s2, r0, r1, r2, u_t_old, u_r_old, a0, a1, a2, a3, a4, a5 = hist_row
     m_eff = 1.0 / inv_m_sum
     # --- normal: Hertz spring + Tsuji-type dashpot
@@ -126,14 +127,14 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     c_r = 0.0
     u_r = 0.0
     plastic = False
-    if rolling_model == 1:
+    if rolling == 1:
         # μ_r F_n R* along ω/|ω|, then the torsion part removed (LIGGGHTS cdt; the
         # rolling part of EDEM's standard torque)
         m_mag = mu_r * fn_el * R_eff / ws if ws > 0.0 else 0.0
         mx = -m_mag * wsx
         my = -m_mag * wsy
         mz = -m_mag * wsz
-    elif rolling_model == 2:
+    elif rolling == 2:
         kr = 2.25 * kn * mu_r * mu_r * R_eff * R_eff
         kr_safe = kr if kr > 0.0 else 1.0
         rn = r0 * nx + r1 * ny + r2 * nz
@@ -195,9 +196,9 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
         d_rel = 0.0 if sliding else rest
         qn = qx * nx + qy * ny + qz * nz
         w_r = -(mx * (qx - qn * nx) + my * (qy - qn * ny) + mz * (qz - qn * nz)) * dt
-        if rolling_model == 1:
+        if rolling == 1:
             d_rl = w_r
-        elif rolling_model == 2:
+        elif rolling == 2:
             d_rd = (
                 c_r
                 * (wsx * (qx - qn * nx) + wsy * (qy - qn * ny) + wsz * (qz - qn * nz))
@@ -280,7 +281,6 @@ def hertz_mindlin(
         follows the overlap (``S_t ∝ sqrt(δ)``) and they are turned with the
         contact plane. It is lost to the particles and booked as dissipation.
     """
-    rolling = rolling_model if pp[ma, mb, 4] > 0.0 else 0
     par = (pp[ma, mb, 0], pp[ma, mb, 1], pp[ma, mb, 2], pp[ma, mb, 3], pp[ma, mb, 4],
            pp[ma, mb, 5], pp[ma, mb, 6], pp[ma, mb, 7])  # fmt: skip
     row = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
@@ -290,7 +290,7 @@ def hertz_mindlin(
      a0, a1, a2, a3, a4, a5, d_nd, d_td, d_sl, d_rl, d_rel) = contact_law(
         (delta, nx, ny, nz, R_eff), (vx, vy, vz), (wx, wy, wz), (ex, ey, ez),
         (qx, qy, qz), (inv_m_sum, inv_I_sum, c2I, cI_diff), par, row, coh_area,
-        rolling, flags, dt,
+        rolling_model, flags, dt,
     )  # fmt: skip
     hist[k, 0] = s0
     hist[k, 1] = s1

@@ -72,10 +72,14 @@ def log_impact(stats, c, approach, m_eff):
 @njit
 def near_pairs(
     pos, radius, pair_i, pair_j, n_pairs, hist, near_skin, periodic_axis, period_len,
-    near_k,
+    near,
 ):  # fmt: skip
-    """List (out: near_k) the pairs whose gap is under ``near_skin`` [m], and those
+    """List (out: near) the pairs whose gap is under ``near_skin`` [m], and those
     whose contact still holds history; return how many, in increasing order.
+
+    Row ``q`` of ``near`` (int32, shape (P, 3)) holds the pair's index ``k`` in
+    the pair list and its two particles, so that the force loop reads them
+    together instead of one through the other.
 
     The pair list reaches a whole skin beyond contact so that it lasts many
     steps; most of its pairs are not touching. The force loop visits only
@@ -95,7 +99,9 @@ def near_pairs(
         )
         reach = radius[i] + radius[j] + near_skin
         keep = (dx * dx + dy * dy + dz * dz < reach * reach) | (hist[k, LIVE] != 0.0)
-        near_k[m] = k
+        near[m, 0] = k
+        near[m, 1] = i
+        near[m, 2] = j
         m += keep
     return m
 
@@ -130,7 +136,7 @@ def pair_forces(
     mat_id,
     pair_i,
     pair_j,
-    near_k,
+    near,
     n_near,
     hist,
     pp,
@@ -149,7 +155,7 @@ def pair_forces(
 ):
     """Add all particle–particle contact forces (out: force, torque, hist, diss).
 
-    Only the pairs ``near_k[:n_near]`` of the pair list are visited (see
+    Only the pairs ``near[:n_near, 0]`` of the pair list are visited (see
     :func:`near_pairs`), in increasing order, so the forces are summed in pair
     order as over the whole list.
 
@@ -169,11 +175,12 @@ def pair_forces(
     d_sl = 0.0
     d_rl = 0.0
     d_rel = 0.0
+    d_sep = 0.0
     for q in range(n_near):
         # unsigned indices: no negative-index wraparound on every array access
-        k = np.uint64(near_k[q])
-        i = np.uint64(pair_i[k])
-        j = np.uint64(pair_j[k])
+        k = np.uint64(near[q, 0])
+        i = np.uint64(near[q, 1])
+        j = np.uint64(near[q, 2])
         dx, dy, dz = _min_image(
             pos[i, 0] - pos[j, 0],
             pos[i, 1] - pos[j, 1],
@@ -185,7 +192,7 @@ def pair_forces(
         rs = radius[i] + radius[j]
         if r2 >= rs * rs:
             if hist[k, LIVE] != 0.0:
-                d_rel += hist[k, 6] + hist[k, 7]
+                d_sep += hist[k, 6] + hist[k, 7]
                 for c in range(hist.shape[1]):
                     hist[k, c] = 0.0
             continue
@@ -255,6 +262,7 @@ def pair_forces(
     diss[2] += d_sl
     diss[3] += d_rl
     diss[4] += d_rel
+    diss[4] += d_sep  # springs released as pairs part, summed apart
     return status, bad
 
 

@@ -14,12 +14,12 @@ from .drag import gas_drag
 from .forces import (
     gather_candidate_history,
     near_pairs,
-    pair_forces,
     scatter_candidate_history,
     wall_candidates,
     wall_forces,
 )
 from .neighbors import build_pairs, merge_history
+from .pair_block import pair_forces_blocked
 from .walls import wall_frames
 
 _PAIR_OVERFLOW = 1
@@ -43,7 +43,7 @@ def compute_forces(
     t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
     mat_id, gravity,
     shake_acc, shake_omega, gas_density, gas_viscosity,
-    pair_i, pair_j, near_k, n_near, hist,
+    pair_i, pair_j, near, n_near, hist, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, n_cand, cand_hist, wall_hist, pp, rolling_model, cohesion_model, flags,
     periodic_axis, period_len,
@@ -51,8 +51,9 @@ def compute_forces(
 ):  # fmt: skip
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...).
 
-    Particle pairs are those of the near list ``near_k[:n_near]`` (see
-    ``forces.near_pairs``); the wall candidates' history is read from and
+    Particle pairs are those of the near list ``near[:n_near]`` (see
+    ``forces.near_pairs``), evaluated in blocks through the buffers ``block_*``
+    (see ``pair_block.pair_forces_blocked``); the wall candidates' history is read from and
     written to ``cand_hist`` (see ``forces.wall_forces``).
 
     With ``gas_density > 0`` the drag of a still gas (``drag.gas_drag``) is
@@ -70,12 +71,13 @@ def compute_forces(
         torque[i, 1] = 0.0
         torque[i, 2] = 0.0
     wall_frames(t, wall_geom, wall_motion, wall_frame)
-    st1, bad1 = pair_forces(
+    st1, bad1 = pair_forces_blocked(
         pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
-        pair_i, pair_j, near_k, n_near,
+        pair_i, pair_j, near, n_near,
         hist, pp,
         rolling_model, cohesion_model, flags, periodic_axis, period_len,
         overlap_limit, dt, force, torque, diss, impact_class, impact_stats,
+        block_in, block_out, block_lane,
     )  # fmt: skip
     st2, bad2 = wall_forces(
         pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
@@ -138,8 +140,8 @@ def run_chunk(
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build, near_k, pos_near, near_skin,
-    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
+    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
+    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
     pp, rolling_model, cohesion_model, flags, overlap_limit,
@@ -158,7 +160,7 @@ def run_chunk(
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
     after an overflow, ``counts[3]`` the number of wall candidates, ``counts[4]``
     the number of dangerous steps (a particle moved more than half the skin),
-    ``counts[5]`` the length of the near list ``near_k`` (pairs with a gap
+    ``counts[5]`` the length of the near list ``near`` (pairs with a gap
     under ``near_skin``, made from the positions ``pos_near``), ``counts[6]``
     the number of near lists made. ``diss[5]`` accumulates the work of the body force [J], ``diss[6]`` the
     work dissipated by gas drag [J] (when ``gas_density > 0``).
@@ -175,7 +177,7 @@ def run_chunk(
     gather_candidate_history(cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist)
     _make_near_list(
         pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
-        near_k, pos_near,
+        near, pos_near,
     )  # fmt: skip
     result = _run_steps(
         n_steps, step0, dt, resume_after_drift,
@@ -183,9 +185,9 @@ def run_chunk(
         inv_inertia, mat_id,
         gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
         level, level_cell, skin, periodic_axis, period_lo, period_len,
-        meta, cell_of, cell_start, cell_sorted, pos_build, near_k, pos_near, near_skin,
-        pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
-        wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
+        meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
+        pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out,
+        block_lane, wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
         cand_i, cand_w, cand_hist, wall_hist,
         pp, rolling_model, cohesion_model, flags, overlap_limit,
         diss, wall_work, impact_class, impact_stats,
@@ -197,11 +199,11 @@ def run_chunk(
 @njit
 def _make_near_list(
     pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
-    near_k, pos_near,
+    near, pos_near,
 ):  # fmt: skip
     counts[5] = near_pairs(
         pos, radius, pair_i, pair_j, counts[0], hist, near_skin, periodic_axis,
-        period_len, near_k,
+        period_len, near,
     )  # fmt: skip
     counts[6] += 1
     for i in range(pos.shape[0]):
@@ -217,8 +219,8 @@ def _run_steps(
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build, near_k, pos_near, near_skin,
-    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2,
+    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
+    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
     pp, rolling_model, cohesion_model, flags, overlap_limit,
@@ -318,13 +320,13 @@ def _run_steps(
         if need_near or need_rebuild:
             _make_near_list(
                 pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis,
-                period_len, near_k, pos_near,
+                period_len, near, pos_near,
             )  # fmt: skip
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, gas_density, gas_viscosity,
-            pair_i, pair_j, near_k, counts[5], hist,
+            pair_i, pair_j, near, counts[5], hist, block_in, block_out, block_lane,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], cand_hist, wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,

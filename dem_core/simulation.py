@@ -33,6 +33,7 @@ from .impacts import ImpactStats, impact_class_table, impact_stats_buffer, read_
 from .integrate import compute_forces, rebuild, run_chunk
 from .materials import P_K_COH, Interaction, Material, pair_table
 from .neighbors import assign_levels
+from .pair_block import block_buffers
 from .timestep import TimestepPolicy, TimestepReport, check_timestep, timestep_report
 from .walls import (
     FRAME_SLOTS,
@@ -260,7 +261,7 @@ class _Buffers:
     pair_i2: np.ndarray
     pair_j2: np.ndarray
     hist2: np.ndarray
-    near_k: np.ndarray
+    near: np.ndarray
     counts: np.ndarray = field(default_factory=lambda: np.zeros(7, dtype=np.int64))
 
 
@@ -543,6 +544,7 @@ class Simulation:
         self._cell_start = np.zeros(max(8 * self.n, 4096) + 1, dtype=np.int64)
         self._pos_build = self.pos.copy()
         self._pos_near = self.pos.copy()
+        self._block = block_buffers()
         cap = max(64, 8 * self.n)
         self._buf = self._alloc_pairs(cap)
         n_wall = len(self.walls)
@@ -561,7 +563,7 @@ class Simulation:
             pair_i2=np.zeros(cap, dtype=np.int32),
             pair_j2=np.zeros(cap, dtype=np.int32),
             hist2=np.zeros((cap, HIST_COLS)),
-            near_k=np.zeros(cap, dtype=np.int32),
+            near=np.zeros((cap, 3), dtype=np.int32),
         )
 
     def _grow_pairs(self, needed: int) -> None:
@@ -619,7 +621,7 @@ class Simulation:
         n_cand, n_walls = int(b.counts[3]), self._walls.kind.shape[0]
         n_near = near_pairs(
             self.pos, self.radius, b.pair_i, b.pair_j, int(b.counts[0]), b.hist,
-            self.near_skin, ax, plen, b.near_k,
+            self.near_skin, ax, plen, b.near,
         )  # fmt: skip
         gather_candidate_history(
             self._cand_i, self._cand_w, n_cand, n_walls, wall_hist, self._cand_hist
@@ -629,7 +631,7 @@ class Simulation:
             self.radius, self.mass,
             self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega,
             self._gas_density, self._gas_viscosity, b.pair_i,
-            b.pair_j, b.near_k, n_near, hist, self._walls.kind,
+            b.pair_j, b.near, n_near, hist, *self._block, self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
             self._walls.static, self._cand_i, self._cand_w, n_cand, self._cand_hist,
             wall_hist, self._pp,
@@ -824,7 +826,8 @@ class Simulation:
                 self._gas_viscosity, self.domain_lo, self.domain_hi,
                 self.level, self.level_cell, self.skin, ax, plo, plen,
                 self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
-                b.near_k, self._pos_near, self.near_skin, b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
+                b.near, self._pos_near, self.near_skin, b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
+                *self._block,
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,
                 self._cand_hist, self.wall_hist, self._pp, self._rolling,

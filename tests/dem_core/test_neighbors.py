@@ -54,7 +54,7 @@ def engine_pairs(sim):
 def near_list_pairs(sim):
     """The pairs of the near list the force loop visits (white-box)."""
     b = sim._buf
-    k = b.near_k[: int(b.counts[5])]
+    k = b.near[: int(b.counts[5]), 0]
     i, j = b.pair_i[k].tolist(), b.pair_j[k].tolist()
     return {(min(a, c), max(a, c)) for a, c in zip(i, j, strict=True)}
 

@@ -1,0 +1,385 @@
+"""Particle–particle contact forces in blocks, so that the contact law runs in SIMD lanes.
+
+The near list is swept in three stages per block of up to ``BLOCK`` touching pairs:
+
+1. *gather* (scalar): each pair's centre distance is tested; a touching pair's
+   inputs (separation, radii, relative velocity, spins, inverse masses and
+   inertias, spring history) are copied into the rows of a small
+   structure-of-arrays buffer. Pairs that have parted release their springs
+   and reset their history here, and contacts that start are booked in the
+   impact statistics.
+2. *law* (vector): :func:`contact.contact_law` runs over the buffer's columns.
+   The loop has a fixed trip count and reads and writes only the two buffers,
+   so the compiler evaluates several contacts per instruction (the law has no
+   data-dependent branches, and the kernel runs without reference counting,
+   whose calls would keep the loop scalar).
+3. *scatter* (scalar): forces and torques are added to both particles in pair
+   order, history is written back and the dissipated energies are summed.
+
+Every floating-point operation is the one of a contact-at-a-time loop
+(:func:`forces.pair_forces`, kept as the reference), in the same order, and the
+forces are accumulated serially in pair order, so the two give bit-identical
+forces, torques and history.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import njit, sqrt
+from .contact import contact_law, sjkr_area_sphere
+from .forces import LIVE, _min_image, log_impact
+
+#: contacts per vector sweep (the two buffers, about 40 KiB, stay in the L1 cache)
+BLOCK = 64
+
+# rows of the input buffer
+_DX = 0  # centre i minus centre j [m], 3 rows
+_RI, _RJ = 3, 4  # radii [m]
+_V = 5  # v_i - v_j [m/s], 3 rows
+_WI, _WJ = 8, 11  # spins [rad/s], 3 rows each
+_IM = 14  # 1/m_i + 1/m_j [1/kg]
+_III, _IIJ = 15, 16  # 1/I_i, 1/I_j [1/(kg m²)]
+_PAR = 17  # pair parameters (materials.P_* order), 8 rows
+_S = 25  # tangential spring [m], 3 rows
+_R = 28  # EPSD spring torque [N m], 3 rows (EPSD only)
+_UT, _UR = 31, 32  # energy the springs hold [J] (energy books only)
+_A = 33  # last relative accelerations, 6 rows (energy books only)
+_E = 39  # full-step estimate of v_i - v_j, 3 rows (energy books only)
+_QI, _QJ = 42, 45  # full-step estimates of the spins, 3 rows each (energy books only)
+N_IN = 48
+
+# rows of the output buffer
+_F = 0  # total force on i [N], 3 rows
+_TI = 3  # torque on i [N m], 3 rows
+_TJ = 6  # torque on j [N m], 3 rows
+_H = 9  # new history columns 0-13, 14 rows
+_D = 23  # dissipated energies [J], 5 rows
+N_OUT = 28
+
+_OVERLAP_TOO_LARGE = 8
+
+
+def block_buffers() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fresh input, output and lane-index buffers for :func:`pair_forces_blocked`.
+
+    The input starts as a harmless contact (unit radii, masses and moduli, a
+    small overlap), so the unused lanes of a part-filled block compute finite
+    values.
+    """
+    inp = np.zeros(N_IN * BLOCK)
+    for row, value in ((_DX + 2, 1.9), (_RI, 1.0), (_RJ, 1.0), (_IM, 2.0),
+                       (_III, 1.0), (_IIJ, 1.0), (_PAR, 1.0), (_PAR + 1, 1.0)):  # fmt: skip
+        inp[row * BLOCK : (row + 1) * BLOCK] = value
+    return inp, np.zeros(N_OUT * BLOCK), np.zeros((BLOCK, 3), dtype=np.int64)
+
+
+@njit(inline="always")
+def _get(buf, row, c):
+    return buf[row * BLOCK + c]
+
+
+@njit(inline="always")
+def _get3(buf, row, c):
+    return buf[row * BLOCK + c], buf[(row + 1) * BLOCK + c], buf[(row + 2) * BLOCK + c]
+
+
+@njit(inline="always")
+def _put(buf, row, c, a):
+    buf[row * BLOCK + c] = a
+
+
+@njit(inline="always")
+def _put3(buf, row, c, a, b, d):
+    buf[row * BLOCK + c] = a
+    buf[(row + 1) * BLOCK + c] = b
+    buf[(row + 2) * BLOCK + c] = d
+
+
+@njit(inline="always")
+def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
+    """Stage 2 for lane ``c``: the contact law on the buffered inputs."""
+    dx, dy, dz = _get3(inp, _DX, c)
+    ri = _get(inp, _RI, c)
+    rj = _get(inp, _RJ, c)
+    r = sqrt(dx * dx + dy * dy + dz * dz)
+    inv_r = 1.0 / r
+    nx = dx * inv_r
+    ny = dy * inv_r
+    nz = dz * inv_r
+    rs = ri + rj
+    delta = rs - r
+    R_eff = ri * rj / rs
+    ci = ri - 0.5 * delta
+    cj = rj - 0.5 * delta
+    Ii = _get(inp, _III, c)
+    Ij = _get(inp, _IIJ, c)
+    ux, uy, uz = _get3(inp, _V, c)
+    oix, oiy, oiz = _get3(inp, _WI, c)
+    ojx, ojy, ojz = _get3(inp, _WJ, c)
+    sx = ci * oix + cj * ojx
+    sy = ci * oiy + cj * ojy
+    sz = ci * oiz + cj * ojz
+    vel = (ux - (sy * nz - sz * ny), uy - (sz * nx - sx * nz), uz - (sx * ny - sy * nx))
+    ang = (oix - ojx, oiy - ojy, oiz - ojz)
+    ex, ey, ez = _get3(inp, _E, c)
+    qix, qiy, qiz = _get3(inp, _QI, c)
+    qjx, qjy, qjz = _get3(inp, _QJ, c)
+    tx = ci * qix + cj * qjx
+    ty = ci * qiy + cj * qjy
+    tz = ci * qiz + cj * qjz
+    vel_full = (
+        ex - (ty * nz - tz * ny),
+        ey - (tz * nx - tx * nz),
+        ez - (tx * ny - ty * nx),
+    )
+    ang_full = (qix - qjx, qiy - qjy, qiz - qjz)
+    inertia = (
+        _get(inp, _IM, c),
+        Ii + Ij,
+        ci * ci * Ii + cj * cj * Ij,
+        ci * Ii - cj * Ij,
+    )
+    par = (
+        _get(inp, _PAR, c), _get(inp, _PAR + 1, c), _get(inp, _PAR + 2, c),
+        _get(inp, _PAR + 3, c), _get(inp, _PAR + 4, c), _get(inp, _PAR + 5, c),
+        _get(inp, _PAR + 6, c), _get(inp, _PAR + 7, c),
+    )  # fmt: skip
+    s0, s1, s2 = _get3(inp, _S, c)
+    r0, r1, r2 = _get3(inp, _R, c)
+    a0, a1, a2 = _get3(inp, _A, c)
+    a3, a4, a5 = _get3(inp, _A + 3, c)
+    row = (s0, s1, s2, r0, r1, r2, _get(inp, _UT, c), _get(inp, _UR, c),
+           a0, a1, a2, a3, a4, a5)  # fmt: skip
+    area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
+    (fx, fy, fz, ftx, fty, ftz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6, h7,
+     h8, h9, h10, h11, h12, h13, d_nd, d_td, d_sl, d_rl, d_rel) = contact_law(
+        (delta, nx, ny, nz, R_eff), vel, ang, vel_full, ang_full, inertia, par, row,
+        area, rolling_model, flags, dt,
+    )  # fmt: skip
+    # torque of the tangential force: -c (n × F_t) on both spheres
+    cx = ny * ftz - nz * fty
+    cy = nz * ftx - nx * ftz
+    cz = nx * fty - ny * ftx
+    _put3(out, _F, c, fx, fy, fz)
+    _put3(out, _TI, c, mx - ci * cx, my - ci * cy, mz - ci * cz)
+    _put3(out, _TJ, c, -mx - cj * cx, -my - cj * cy, -mz - cj * cz)
+    _put3(out, _H, c, h0, h1, h2)
+    _put3(out, _H + 3, c, h3, h4, h5)
+    _put(out, _H + 6, c, h6)
+    _put(out, _H + 7, c, h7)
+    _put3(out, _H + 8, c, h8, h9, h10)
+    _put3(out, _H + 11, c, h11, h12, h13)
+    _put3(out, _D, c, d_nd, d_td, d_sl)
+    _put(out, _D + 3, c, d_rl)
+    _put(out, _D + 4, c, d_rel)
+
+
+@njit(_nrt=False)
+def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
+    """Stage 2 over all ``BLOCK`` lanes (a fixed trip count: vectorised)."""
+    for c in range(BLOCK):
+        _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
+
+
+@njit(inline="always")
+def _gather(
+    inp, m, k, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est, inv_mass,
+    inv_inertia, hist, epsd, books,
+):  # fmt: skip
+    """Stage 1 for one touching pair: copy its inputs into lane ``m``."""
+    _put3(inp, _DX, m, dx, dy, dz)
+    _put(inp, _RI, m, ri)
+    _put(inp, _RJ, m, rj)
+    _put3(
+        inp, _V, m, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2]
+    )
+    _put3(inp, _WI, m, omega[i, 0], omega[i, 1], omega[i, 2])
+    _put3(inp, _WJ, m, omega[j, 0], omega[j, 1], omega[j, 2])
+    _put(inp, _IM, m, inv_mass[i] + inv_mass[j])
+    _put(inp, _III, m, inv_inertia[i])
+    _put(inp, _IIJ, m, inv_inertia[j])
+    _put3(inp, _S, m, hist[k, 0], hist[k, 1], hist[k, 2])
+    if epsd:
+        _put3(inp, _R, m, hist[k, 3], hist[k, 4], hist[k, 5])
+    if books:
+        _put(inp, _UT, m, hist[k, 6])
+        _put(inp, _UR, m, hist[k, 7])
+        _put3(inp, _A, m, hist[k, 8], hist[k, 9], hist[k, 10])
+        _put3(inp, _A + 3, m, hist[k, 11], hist[k, 12], hist[k, 13])
+        _put3(
+            inp, _E, m, vel_est[i, 0] - vel_est[j, 0], vel_est[i, 1] - vel_est[j, 1],
+            vel_est[i, 2] - vel_est[j, 2],
+        )  # fmt: skip
+        _put3(inp, _QI, m, omega_est[i, 0], omega_est[i, 1], omega_est[i, 2])
+        _put3(inp, _QJ, m, omega_est[j, 0], omega_est[j, 1], omega_est[j, 2])
+
+
+@njit(inline="always")
+def _book_impact(
+    impact_stats, cls, dx, dy, dz, ri, rj, r2, i, j, vel_est, omega_est, inv_mass
+):  # fmt: skip
+    """Book a contact that starts, with the full-step approach speed."""
+    r = sqrt(r2)
+    inv_r = 1.0 / r
+    nx = dx * inv_r
+    ny = dy * inv_r
+    nz = dz * inv_r
+    delta = ri + rj - r
+    ci = ri - 0.5 * delta
+    cj = rj - 0.5 * delta
+    tx = ci * omega_est[i, 0] + cj * omega_est[j, 0]
+    ty = ci * omega_est[i, 1] + cj * omega_est[j, 1]
+    tz = ci * omega_est[i, 2] + cj * omega_est[j, 2]
+    ex = vel_est[i, 0] - vel_est[j, 0] - (ty * nz - tz * ny)
+    ey = vel_est[i, 1] - vel_est[j, 1] - (tz * nx - tx * nz)
+    ez = vel_est[i, 2] - vel_est[j, 2] - (tx * ny - ty * nx)
+    log_impact(
+        impact_stats, cls, -(ex * nx + ey * ny + ez * nz),
+        1.0 / (inv_mass[i] + inv_mass[j]),
+    )  # fmt: skip
+
+
+@njit(_nrt=False)
+def pair_forces_blocked(
+    pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
+    pair_i, pair_j, near, n_near, hist, pp, rolling_model, cohesion_model, flags,
+    periodic_axis, period_len, overlap_limit, dt, force, torque, diss,
+    impact_class, impact_stats, inp, out, lane,
+):  # fmt: skip
+    """Add all particle–particle contact forces (out: force, torque, hist, diss).
+
+    Same contract and results as :func:`forces.pair_forces`; ``inp``, ``out``
+    and ``lane`` (each lane's pair index and particles) come from
+    :func:`block_buffers`.
+    """
+    status = 0
+    bad = -1
+    books = (flags & 2) != 0
+    epsd = rolling_model == 2
+    d_nd = 0.0
+    d_td = 0.0
+    d_sl = 0.0
+    d_rl = 0.0
+    d_rel = 0.0
+    d_sep = 0.0
+    held = False  # whether every lane holds the parameters of (held_a, held_b)
+    held_a = np.uint64(0)
+    held_b = np.uint64(0)
+    q = 0
+    while q < n_near:
+        # --- stage 1: gather up to BLOCK touching pairs
+        m = 0
+        ma0 = np.uint64(0)
+        mb0 = np.uint64(0)
+        uniform = True
+        while q < n_near and m < BLOCK:
+            k = np.uint64(near[q, 0])
+            i = np.uint64(near[q, 1])
+            j = np.uint64(near[q, 2])
+            q += 1
+            dx, dy, dz = _min_image(
+                pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2],
+                periodic_axis, period_len,
+            )  # fmt: skip
+            r2 = dx * dx + dy * dy + dz * dz
+            ri = radius[i]
+            rj = radius[j]
+            rs = ri + rj
+            if r2 >= rs * rs:
+                if hist[k, LIVE] != 0.0:  # parted: the springs are released
+                    d_sep += hist[k, 6] + hist[k, 7]
+                    for col in range(hist.shape[1]):
+                        hist[k, col] = 0.0
+                continue
+            lane[m, 0] = k
+            lane[m, 1] = i
+            lane[m, 2] = j
+            _gather(
+                inp, m, k, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est,
+                inv_mass, inv_inertia, hist, epsd, books,
+            )  # fmt: skip
+            ma = np.uint64(mat_id[i])
+            mb = np.uint64(mat_id[j])
+            if m == 0:
+                ma0 = ma
+                mb0 = mb
+            elif ma != ma0 or mb != mb0:
+                uniform = False
+            if hist[k, LIVE] == 0.0:
+                hist[k, LIVE] = 1.0
+                cls = impact_class[ma, mb]
+                if cls >= 0:
+                    _book_impact(
+                        impact_stats, cls, dx, dy, dz, ri, rj, r2, i, j, vel_est,
+                        omega_est, inv_mass,
+                    )  # fmt: skip
+            lim = rs - overlap_limit * min(ri, rj)  # overlap limit, as a distance
+            if lim > 0.0 and r2 < lim * lim:
+                status |= _OVERLAP_TOO_LARGE
+                bad = np.int64(i)
+            m += 1
+        if m == 0:
+            continue
+        # pair parameters: one set in every lane (kept while the blocks share
+        # it), or one per lane
+        if uniform:
+            if not held or ma0 != held_a or mb0 != held_b:
+                for p in range(8):
+                    v = pp[ma0, mb0, p]
+                    for c in range(BLOCK):
+                        inp[(_PAR + p) * BLOCK + c] = v
+                held = True
+                held_a = ma0
+                held_b = mb0
+        else:
+            for c in range(m):
+                ma = np.uint64(mat_id[np.uint64(lane[c, 1])])
+                mb = np.uint64(mat_id[np.uint64(lane[c, 2])])
+                for p in range(8):
+                    inp[(_PAR + p) * BLOCK + c] = pp[ma, mb, p]
+            held = False
+        # --- stage 2: the contact law in SIMD lanes
+        _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt)
+        # --- stage 3: scatter in pair order
+        for c in range(m):
+            kk = np.uint64(lane[c, 0])
+            i = np.uint64(lane[c, 1])
+            j = np.uint64(lane[c, 2])
+            fx = _get(out, _F, c)
+            fy = _get(out, _F + 1, c)
+            fz = _get(out, _F + 2, c)
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[i, 2] += fz
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
+            torque[i, 0] += _get(out, _TI, c)
+            torque[i, 1] += _get(out, _TI + 1, c)
+            torque[i, 2] += _get(out, _TI + 2, c)
+            torque[j, 0] += _get(out, _TJ, c)
+            torque[j, 1] += _get(out, _TJ + 1, c)
+            torque[j, 2] += _get(out, _TJ + 2, c)
+            hist[kk, 0] = _get(out, _H, c)
+            hist[kk, 1] = _get(out, _H + 1, c)
+            hist[kk, 2] = _get(out, _H + 2, c)
+            if epsd:
+                hist[kk, 3] = _get(out, _H + 3, c)
+                hist[kk, 4] = _get(out, _H + 4, c)
+                hist[kk, 5] = _get(out, _H + 5, c)
+            if books:
+                for col in range(6, 14):
+                    hist[kk, col] = _get(out, _H + col, c)
+                d_nd += _get(out, _D, c)
+                d_td += _get(out, _D + 1, c)
+                d_sl += _get(out, _D + 2, c)
+                d_rl += _get(out, _D + 3, c)
+                d_rel += _get(out, _D + 4, c)
+    diss[0] += d_nd
+    diss[1] += d_td
+    diss[2] += d_sl
+    diss[3] += d_rl
+    diss[4] += d_rel
+    diss[4] += d_sep  # springs released as pairs part, summed apart
+    return status, bad

@@ -1,0 +1,124 @@
+"""The blocked (SIMD) pair kernel against the contact-at-a-time reference kernel.
+
+``pair_block.pair_forces_blocked`` evaluates the same floating-point operations
+in the same order as ``forces.pair_forces``, so forces, torques, history,
+dissipation books, impact statistics and the overlap status must agree bit for
+bit, for every rolling model, with cohesion, with the energy books on, with
+two materials (blocks whose lanes hold different pair parameters), and across
+a periodic boundary.
+"""
+
+import numpy as np
+import pytest
+
+from dem_core import (
+    BoxRegion,
+    ContactModel,
+    Interaction,
+    Material,
+    Particles,
+    Periodic,
+    Simulation,
+    insert_random,
+)
+from dem_core.forces import LIVE, near_pairs, pair_forces
+from dem_core.pair_block import BLOCK, block_buffers, pair_forces_blocked
+
+MATS = [Material("a", 5e6, 0.3, 2500), Material("b", 2e7, 0.25, 7800)]
+
+
+def _inter(cohesion: float) -> dict:
+    return {
+        ("a", "a"): Interaction(0.5, 0.5, 0.1, cohesion),
+        ("a", "b"): Interaction(0.4, 0.3, 0.05, cohesion),
+        ("b", "b"): Interaction(0.7, 0.2, 0.0, 0.0),
+    }
+
+
+def _packed(rolling: str, cohesion: float, books: bool, periodic: bool, seed: int):
+    """A squeezed random packing with random motion and random spring history."""
+    rng = np.random.default_rng(seed)
+    n = 600
+    radius = rng.uniform(0.8e-3, 1.2e-3, n)
+    mats = np.where(rng.random(n) < 0.3, "b", "a")
+    region = BoxRegion((0, 0, 0), (0.02, 0.02, 0.02))
+    per = Periodic(0, 0.0, 0.02) if periodic else None
+    pos = insert_random(
+        region, radius, rng=seed, periodic_axis=0 if periodic else -1,
+        period=(0.0, 0.02) if periodic else None,
+    )  # fmt: skip
+    sim = Simulation(
+        Particles(pos, radius, list(mats)), MATS, _inter(cohesion),
+        model=ContactModel(rolling=rolling), gravity=(0, 0, 0), dt=1e-6,
+        impact_speed=1.0, skin=0.4e-3, periodic=per, track_energy=books,
+    )  # fmt: skip
+    # grow the spheres (by less than the skin) so that many listed pairs overlap
+    sim.radius[:] *= 1.15
+    sim.vel[:] = rng.normal(0.0, 0.2, sim.vel.shape)
+    sim.omega[:] = rng.normal(0.0, 50.0, sim.omega.shape)
+    sim._vel_est[:] = sim.vel + rng.normal(0.0, 0.01, sim.vel.shape)
+    sim._omega_est[:] = sim.omega + rng.normal(0.0, 1.0, sim.omega.shape)
+    b = sim._buf
+    p = sim.n_pairs
+    b.hist[:p, :14] = rng.normal(0.0, 1e-6, (p, 14))
+    b.hist[:p, LIVE] = (rng.random(p) < 0.7).astype(float)  # some contacts are new
+    return sim
+
+
+def _run(sim, kernel, extra=()):
+    b = sim._buf
+    ax, _, plen = sim._periodic_args()
+    near = np.zeros((sim.n_pairs, 3), dtype=np.int32)
+    n_near = near_pairs(
+        sim.pos, sim.radius, b.pair_i, b.pair_j, sim.n_pairs, b.hist, sim.near_skin,
+        ax, plen, near,
+    )  # fmt: skip
+    hist = b.hist.copy()
+    force = np.zeros_like(sim.pos)
+    torque = np.zeros_like(sim.pos)
+    diss = np.zeros(8)
+    impacts = np.zeros_like(sim._impact_stats)
+    status = kernel(
+        sim.pos, sim.vel, sim.omega, sim._vel_est, sim._omega_est, sim.radius,
+        sim.inv_mass, sim.inv_inertia, sim.mat_id, b.pair_i, b.pair_j, near, n_near,
+        hist, sim._pp, sim._rolling, sim._cohesion, sim._flags, ax, plen,
+        sim.overlap_limit, sim.dt, force, torque, diss, sim._impact_class, impacts,
+        *extra,
+    )  # fmt: skip
+    return status, hist, force, torque, diss, impacts
+
+
+@pytest.mark.parametrize(
+    ("rolling", "cohesion", "books", "periodic"),
+    [
+        ("cdt", 0.0, False, False),
+        ("cdt", 0.0, True, False),
+        ("epsd", 0.0, True, False),
+        ("epsd", 2e4, False, True),
+        ("none", 2e4, True, True),
+    ],
+)
+def test_blocked_kernel_is_bit_identical_to_the_reference(
+    rolling, cohesion, books, periodic
+):
+    sim = _packed(rolling, cohesion, books, periodic, seed=3)
+    ref = _run(sim, pair_forces)
+    got = _run(sim, pair_forces_blocked, block_buffers())
+    touching = int(np.count_nonzero(ref[1][: sim.n_pairs, LIVE]))
+    assert touching > 3 * BLOCK  # several full blocks and a part-filled last one
+    assert np.count_nonzero(ref[2]) > 0
+    cols = slice(None) if books else [0, 1, 2, 3, 4, 5, LIVE]  # 6-13: books only
+    assert ref[0] == got[0]
+    np.testing.assert_array_equal(got[1][:, cols], ref[1][:, cols])
+    for a, b in zip(ref[2:], got[2:], strict=True):
+        np.testing.assert_array_equal(b, a)
+
+
+def test_blocked_kernel_reports_a_too_large_overlap():
+    sim = _packed("cdt", 0.0, False, False, seed=5)
+    sim.radius[:] *= 1.6  # overlaps far beyond the limit
+    ref = _run(sim, pair_forces)
+    got = _run(sim, pair_forces_blocked, block_buffers())
+    assert ref[0][0] != 0
+    assert got[0][0] == ref[0][0]
+    assert got[0][1] >= 0
