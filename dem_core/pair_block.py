@@ -175,11 +175,39 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     _put(out, _D + 4, c, d_rel)
 
 
-@njit(_nrt=False)
-def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
-    """Stage 2 over all ``BLOCK`` lanes (a fixed trip count: vectorised)."""
+@njit(inline="always")
+def _law_loop(inp, out, rolling_model, cohesion_model, flags, dt):
     for c in range(BLOCK):
         _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
+
+
+@njit(inline="always")
+def _law_loop_rolling(inp, out, rolling_model, cohesion_model, flags, dt):
+    if rolling_model == 1:
+        _law_loop(inp, out, 1, cohesion_model, flags, dt)
+    elif rolling_model == 2:
+        _law_loop(inp, out, 2, cohesion_model, flags, dt)
+    else:
+        _law_loop(inp, out, 0, cohesion_model, flags, dt)
+
+
+@njit(_nrt=False)
+def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
+    """Stage 2 over all ``BLOCK`` lanes (a fixed trip count: vectorised).
+
+    The lanes compute every branch of the law and select, so the loop is
+    compiled once per rolling model and energy-books setting, each copy free
+    of the others' work.
+    """
+    tangential_damping = flags & 1
+    if (flags & 2) != 0:
+        _law_loop_rolling(
+            inp, out, rolling_model, cohesion_model, tangential_damping | 2, dt
+        )
+    else:
+        _law_loop_rolling(
+            inp, out, rolling_model, cohesion_model, tangential_damping, dt
+        )
 
 
 @njit(inline="always")
