@@ -88,8 +88,8 @@ def near_pairs(
     """
     m = 0
     for k in range(n_pairs):
-        i = pair_i[k]
-        j = pair_j[k]
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
         dx, dy, dz = _min_image(
             pos[i, 0] - pos[j, 0],
             pos[i, 1] - pos[j, 1],

@@ -246,7 +246,7 @@ class EnergyReport:
 
 
 #: the near list's reach as a fraction of the Verlet skin (see forces.near_pairs)
-NEAR_SKIN_FRACTION = 0.25
+NEAR_SKIN_FRACTION = 0.0625
 HIST_COLS = 15  # contact history columns (see contact.hertz_mindlin; 14: contact live)
 N_DISS = 7  # energy books: the five dissipation channels, body work, drag
 
@@ -285,7 +285,7 @@ class Simulation:
     skin : float, optional
         Verlet skin [m]; default 0.2 × the smallest diameter. The pair list
         reaches this far beyond contact; the force loop visits the shorter
-        near list of pairs within a quarter of it (both rebuilt as needed).
+        near list of pairs within a sixteenth of it (both rebuilt as needed).
     periodic : Periodic, optional
     shake : Shake, optional
     gas : Gas, optional
