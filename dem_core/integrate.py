@@ -232,6 +232,9 @@ def _run_steps(
     half = 0.5 * dt
     half_skin2 = 0.25 * skin * skin
     half_near2 = 0.25 * near_skin * near_skin
+    # the closing half kick of a step is applied by the next step's pass over
+    # the particles (same operations, one pass fewer); the last step applies it
+    kick_pending = False
     for s in range(n_steps):
         t_start = (step0 + s) * dt
         need_rebuild = True
@@ -247,9 +250,16 @@ def _run_steps(
             for i in range(n):
                 im = inv_mass[i]
                 ii = inv_inertia[i]
-                vx = vel[i, 0] + half * force[i, 0] * im
-                vy = vel[i, 1] + half * force[i, 1] * im
-                vz = vel[i, 2] + half * force[i, 2] * im
+                vx = vel[i, 0]
+                vy = vel[i, 1]
+                vz = vel[i, 2]
+                if kick_pending:
+                    vx += half * force[i, 0] * im
+                    vy += half * force[i, 1] * im
+                    vz += half * force[i, 2] * im
+                vx = vx + half * force[i, 0] * im
+                vy = vy + half * force[i, 1] * im
+                vz = vz + half * force[i, 2] * im
                 vel[i, 0] = vx
                 vel[i, 1] = vy
                 vel[i, 2] = vz
@@ -258,7 +268,10 @@ def _run_steps(
                 vel_est[i, 1] = vy + half * force[i, 1] * im
                 vel_est[i, 2] = vz + half * force[i, 2] * im
                 for d in range(3):
-                    wh = omega[i, d] + half * torque[i, d] * ii
+                    wh = omega[i, d]
+                    if kick_pending:
+                        wh += half * torque[i, d] * ii
+                    wh = wh + half * torque[i, d] * ii
                     omega[i, d] = wh
                     omega_est[i, d] = wh + half * torque[i, d] * ii
                 x = pos[i, 0] + dt * vx
@@ -334,6 +347,9 @@ def _run_steps(
         )  # fmt: skip
         if status != 0:
             return status, s, bad
+        if s < n_steps - 1:
+            kick_pending = True
+            continue
         for i in range(n):
             im = inv_mass[i]
             ii = inv_inertia[i]
