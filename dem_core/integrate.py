@@ -19,7 +19,11 @@ from .forces import (
     wall_forces,
 )
 from .neighbors import build_pairs, merge_history
-from .pair_block import pair_forces_blocked
+from .pair_block import (
+    gather_near_history,
+    pair_forces_blocked,
+    scatter_near_history,
+)
 from .walls import wall_frames
 
 _PAIR_OVERFLOW = 1
@@ -43,7 +47,7 @@ def compute_forces(
     t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
     mat_id, gravity,
     shake_acc, shake_omega, gas_density, gas_viscosity,
-    pair_i, pair_j, near, n_near, hist, block_in, block_out, block_lane,
+    near, n_near, near_hist, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, n_cand, cand_hist, wall_hist, pp, rolling_model, cohesion_model, flags,
     periodic_axis, period_len,
@@ -52,7 +56,8 @@ def compute_forces(
     """Zero and evaluate all forces and torques at time ``t`` (out: force, torque, ...).
 
     Particle pairs are those of the near list ``near[:n_near]`` (see
-    ``forces.near_pairs``), evaluated in blocks through the buffers ``block_*``
+    ``forces.near_pairs``), their history in ``near_hist`` (see
+    ``pair_block.gather_near_history``), evaluated in blocks through the buffers ``block_*``
     (see ``pair_block.pair_forces_blocked``); the wall candidates' history is read from and
     written to ``cand_hist`` (see ``forces.wall_forces``).
 
@@ -73,8 +78,7 @@ def compute_forces(
     wall_frames(t, wall_geom, wall_motion, wall_frame)
     st1, bad1 = pair_forces_blocked(
         pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
-        pair_i, pair_j, near, n_near,
-        hist, pp,
+        near, n_near, near_hist, pp,
         rolling_model, cohesion_model, flags, periodic_axis, period_len,
         overlap_limit, dt, force, torque, diss, impact_class, impact_stats,
         block_in, block_out, block_lane,
@@ -140,7 +144,7 @@ def run_chunk(
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
+    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin, near_hist,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
@@ -150,8 +154,8 @@ def run_chunk(
     """Advance up to ``n_steps`` velocity-Verlet steps from step ``step0``.
 
     While the chunk runs, the wall candidates' history lives in the
-    consecutive rows of ``cand_hist``; ``wall_hist`` is up to date again on
-    return.
+    consecutive rows of ``cand_hist`` and the near pairs' history in those of
+    ``near_hist``; ``wall_hist`` and ``hist`` are up to date again on return.
 
     Times are formed as ``step * dt`` so that a run split into chunks is
     bit-identical to one long run.
@@ -177,7 +181,7 @@ def run_chunk(
     gather_candidate_history(cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist)
     _make_near_list(
         pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
-        near, pos_near,
+        near, pos_near, near_hist,
     )  # fmt: skip
     result = _run_steps(
         n_steps, step0, dt, resume_after_drift,
@@ -186,25 +190,27 @@ def run_chunk(
         gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
         level, level_cell, skin, periodic_axis, period_lo, period_len,
         meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
-        pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out,
+        near_hist, pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out,
         block_lane, wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
         cand_i, cand_w, cand_hist, wall_hist,
         pp, rolling_model, cohesion_model, flags, overlap_limit,
         diss, wall_work, impact_class, impact_stats,
     )  # fmt: skip
     scatter_candidate_history(cand_i, cand_w, counts[3], n_walls, cand_hist, wall_hist)
+    scatter_near_history(near, counts[5], near_hist, hist)
     return result
 
 
 @njit
 def _make_near_list(
     pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
-    near, pos_near,
+    near, pos_near, near_hist,
 ):  # fmt: skip
     counts[5] = near_pairs(
         pos, radius, pair_i, pair_j, counts[0], hist, near_skin, periodic_axis,
         period_len, near,
     )  # fmt: skip
+    gather_near_history(near, counts[5], hist, near_hist)
     counts[6] += 1
     for i in range(pos.shape[0]):
         pos_near[i, 0] = pos[i, 0]
@@ -219,7 +225,7 @@ def _run_steps(
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
+    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin, near_hist,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
@@ -309,6 +315,8 @@ def _run_steps(
             need_near = max_n2 > half_near2
             if max_v2 * dt * dt > half_skin2:
                 counts[4] += 1  # two particles could close the skin in one step
+        if need_rebuild or need_near:
+            scatter_near_history(near, counts[5], near_hist, hist)
         if need_rebuild:
             n_new = rebuild(
                 pos, radius, level, level_cell, skin, periodic_axis, period_lo,
@@ -333,13 +341,13 @@ def _run_steps(
         if need_near or need_rebuild:
             _make_near_list(
                 pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis,
-                period_len, near, pos_near,
+                period_len, near, pos_near, near_hist,
             )  # fmt: skip
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, gas_density, gas_viscosity,
-            pair_i, pair_j, near, counts[5], hist, block_in, block_out, block_lane,
+            near, counts[5], near_hist, block_in, block_out, block_lane,
             wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
             cand_i, cand_w, counts[3], cand_hist, wall_hist, pp, rolling_model,
             cohesion_model, flags, periodic_axis, period_len,

@@ -30,6 +30,54 @@ from ._jit import njit, sqrt
 from .contact import contact_law, sjkr_area_sphere
 from .forces import LIVE, _min_image, log_impact
 
+# columns of the near history (see gather_near_history): the tangential
+# spring, the live flag, the EPSD spring torque, the springs' energies and the
+# last relative accelerations; a row is cut after the live flag without EPSD
+# rolling friction and energy books, and after the spring torque without books
+NH_S, NH_LIVE, NH_R, NH_UT, NH_UR, NH_A = 0, 3, 4, 7, 8, 9
+NEAR_HIST_COLS = 15
+
+
+def near_history_width(rolling_model: int, books: bool) -> int:
+    """Columns of near history a model needs (4, 7 or 15)."""
+    if books:
+        return NEAR_HIST_COLS
+    return 7 if rolling_model == 2 else 4
+
+
+@njit(inline="always")
+def _hist_column(c):
+    """The pair-history column (``hist``) of near-history column ``c``."""
+    if c < NH_LIVE:
+        return c
+    if c == NH_LIVE:
+        return LIVE
+    return c - 1
+
+
+@njit
+def gather_near_history(near, n_near, hist, near_hist):
+    """Copy the near pairs' history rows, in near-list order (out: near_hist).
+
+    The full history has a row for every listed pair; while a near list is in
+    use, the force loop reads and writes only these consecutive, narrower rows
+    (about a fifth of the bytes the full rows would move through the caches).
+    """
+    for q in range(n_near):
+        k = near[q, 0]
+        for c in range(near_hist.shape[1]):
+            near_hist[q, c] = hist[k, _hist_column(c)]
+
+
+@njit
+def scatter_near_history(near, n_near, near_hist, hist):
+    """Write the near pairs' history back into the full rows (out: hist)."""
+    for q in range(n_near):
+        k = near[q, 0]
+        for c in range(near_hist.shape[1]):
+            hist[k, _hist_column(c)] = near_hist[q, c]
+
+
 #: contacts per vector sweep (the two buffers, about 40 KiB, stay in the L1 cache)
 BLOCK = 64
 
@@ -212,8 +260,8 @@ def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
 
 @njit(inline="always")
 def _gather(
-    inp, m, k, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est, inv_mass,
-    inv_inertia, hist, epsd, books,
+    inp, m, q, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est, inv_mass,
+    inv_inertia, near_hist, epsd, books,
 ):  # fmt: skip
     """Stage 1 for one touching pair: copy its inputs into lane ``m``."""
     _put3(inp, _DX, m, dx, dy, dz)
@@ -227,14 +275,15 @@ def _gather(
     _put(inp, _IM, m, inv_mass[i] + inv_mass[j])
     _put(inp, _III, m, inv_inertia[i])
     _put(inp, _IIJ, m, inv_inertia[j])
-    _put3(inp, _S, m, hist[k, 0], hist[k, 1], hist[k, 2])
+    h = near_hist
+    _put3(inp, _S, m, h[q, NH_S], h[q, NH_S + 1], h[q, NH_S + 2])
     if epsd:
-        _put3(inp, _R, m, hist[k, 3], hist[k, 4], hist[k, 5])
+        _put3(inp, _R, m, h[q, NH_R], h[q, NH_R + 1], h[q, NH_R + 2])
     if books:
-        _put(inp, _UT, m, hist[k, 6])
-        _put(inp, _UR, m, hist[k, 7])
-        _put3(inp, _A, m, hist[k, 8], hist[k, 9], hist[k, 10])
-        _put3(inp, _A + 3, m, hist[k, 11], hist[k, 12], hist[k, 13])
+        _put(inp, _UT, m, h[q, NH_UT])
+        _put(inp, _UR, m, h[q, NH_UR])
+        _put3(inp, _A, m, h[q, NH_A], h[q, NH_A + 1], h[q, NH_A + 2])
+        _put3(inp, _A + 3, m, h[q, NH_A + 3], h[q, NH_A + 4], h[q, NH_A + 5])
         _put3(
             inp, _E, m, vel_est[i, 0] - vel_est[j, 0], vel_est[i, 1] - vel_est[j, 1],
             vel_est[i, 2] - vel_est[j, 2],
@@ -271,15 +320,16 @@ def _book_impact(
 @njit(_nrt=False)
 def pair_forces_blocked(
     pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
-    pair_i, pair_j, near, n_near, hist, pp, rolling_model, cohesion_model, flags,
+    near, n_near, near_hist, pp, rolling_model, cohesion_model, flags,
     periodic_axis, period_len, overlap_limit, dt, force, torque, diss,
     impact_class, impact_stats, inp, out, lane,
 ):  # fmt: skip
-    """Add all particle–particle contact forces (out: force, torque, hist, diss).
+    """Add all particle–particle contact forces (out: force, torque, near_hist, diss).
 
-    Same contract and results as :func:`forces.pair_forces`; ``inp``, ``out``
-    and ``lane`` (each lane's pair index and particles) come from
-    :func:`block_buffers`.
+    Same contract and results as :func:`forces.pair_forces`, except that the
+    history of near pair ``q`` is row ``q`` of ``near_hist`` (see
+    :func:`gather_near_history`); ``inp``, ``out`` and ``lane`` (each lane's
+    near row and particles) come from :func:`block_buffers`.
     """
     status = 0
     bad = -1
@@ -302,7 +352,7 @@ def pair_forces_blocked(
         mb0 = np.uint64(0)
         uniform = True
         while q < n_near and m < BLOCK:
-            k = np.uint64(near[q, 0])
+            k = np.uint64(q)  # near row
             i = np.uint64(near[q, 1])
             j = np.uint64(near[q, 2])
             q += 1
@@ -315,17 +365,18 @@ def pair_forces_blocked(
             rj = radius[j]
             rs = ri + rj
             if r2 >= rs * rs:
-                if hist[k, LIVE] != 0.0:  # parted: the springs are released
-                    d_sep += hist[k, 6] + hist[k, 7]
-                    for col in range(hist.shape[1]):
-                        hist[k, col] = 0.0
+                if near_hist[k, NH_LIVE] != 0.0:  # parted: the springs are released
+                    if books:
+                        d_sep += near_hist[k, NH_UT] + near_hist[k, NH_UR]
+                    for col in range(near_hist.shape[1]):
+                        near_hist[k, col] = 0.0
                 continue
             lane[m, 0] = k
             lane[m, 1] = i
             lane[m, 2] = j
             _gather(
                 inp, m, k, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est,
-                inv_mass, inv_inertia, hist, epsd, books,
+                inv_mass, inv_inertia, near_hist, epsd, books,
             )  # fmt: skip
             ma = np.uint64(mat_id[i])
             mb = np.uint64(mat_id[j])
@@ -334,8 +385,8 @@ def pair_forces_blocked(
                 mb0 = mb
             elif ma != ma0 or mb != mb0:
                 uniform = False
-            if hist[k, LIVE] == 0.0:
-                hist[k, LIVE] = 1.0
+            if near_hist[k, NH_LIVE] == 0.0:
+                near_hist[k, NH_LIVE] = 1.0
                 cls = impact_class[ma, mb]
                 if cls >= 0:
                     _book_impact(
@@ -389,16 +440,19 @@ def pair_forces_blocked(
             torque[j, 0] += _get(out, _TJ, c)
             torque[j, 1] += _get(out, _TJ + 1, c)
             torque[j, 2] += _get(out, _TJ + 2, c)
-            hist[kk, 0] = _get(out, _H, c)
-            hist[kk, 1] = _get(out, _H + 1, c)
-            hist[kk, 2] = _get(out, _H + 2, c)
+            h = near_hist
+            h[kk, NH_S] = _get(out, _H, c)
+            h[kk, NH_S + 1] = _get(out, _H + 1, c)
+            h[kk, NH_S + 2] = _get(out, _H + 2, c)
             if epsd:
-                hist[kk, 3] = _get(out, _H + 3, c)
-                hist[kk, 4] = _get(out, _H + 4, c)
-                hist[kk, 5] = _get(out, _H + 5, c)
+                h[kk, NH_R] = _get(out, _H + 3, c)
+                h[kk, NH_R + 1] = _get(out, _H + 4, c)
+                h[kk, NH_R + 2] = _get(out, _H + 5, c)
             if books:
-                for col in range(6, 14):
-                    hist[kk, col] = _get(out, _H + col, c)
+                h[kk, NH_UT] = _get(out, _H + 6, c)
+                h[kk, NH_UR] = _get(out, _H + 7, c)
+                for col in range(6):
+                    h[kk, NH_A + col] = _get(out, _H + 8 + col, c)
                 d_nd += _get(out, _D, c)
                 d_td += _get(out, _D + 1, c)
                 d_sl += _get(out, _D + 2, c)

@@ -33,7 +33,12 @@ from .impacts import ImpactStats, impact_class_table, impact_stats_buffer, read_
 from .integrate import compute_forces, rebuild, run_chunk
 from .materials import P_K_COH, Interaction, Material, pair_table
 from .neighbors import assign_levels
-from .pair_block import block_buffers
+from .pair_block import (
+    block_buffers,
+    gather_near_history,
+    near_history_width,
+    scatter_near_history,
+)
 from .timestep import TimestepPolicy, TimestepReport, check_timestep, timestep_report
 from .walls import (
     FRAME_SLOTS,
@@ -262,6 +267,7 @@ class _Buffers:
     pair_j2: np.ndarray
     hist2: np.ndarray
     near: np.ndarray
+    near_hist: np.ndarray
     counts: np.ndarray = field(default_factory=lambda: np.zeros(7, dtype=np.int64))
 
 
@@ -554,8 +560,8 @@ class Simulation:
         self._cand_hist = np.zeros_like(self.wall_hist)
         self._rebuild()
 
-    @staticmethod
-    def _alloc_pairs(cap: int) -> _Buffers:
+    def _alloc_pairs(self, cap: int) -> _Buffers:
+        width = near_history_width(self._rolling, self.track_energy)
         return _Buffers(
             pair_i=np.zeros(cap, dtype=np.int32),
             pair_j=np.zeros(cap, dtype=np.int32),
@@ -564,6 +570,7 @@ class Simulation:
             pair_j2=np.zeros(cap, dtype=np.int32),
             hist2=np.zeros((cap, HIST_COLS)),
             near=np.zeros((cap, 3), dtype=np.int32),
+            near_hist=np.zeros((cap, width)),
         )
 
     def _grow_pairs(self, needed: int) -> None:
@@ -626,12 +633,13 @@ class Simulation:
         gather_candidate_history(
             self._cand_i, self._cand_w, n_cand, n_walls, wall_hist, self._cand_hist
         )
+        gather_near_history(b.near, n_near, hist, b.near_hist)
         status, bad = compute_forces(
             self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
             self.radius, self.mass,
             self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega,
-            self._gas_density, self._gas_viscosity, b.pair_i,
-            b.pair_j, b.near, n_near, hist, *self._block, self._walls.kind,
+            self._gas_density, self._gas_viscosity, b.near, n_near, b.near_hist,
+            *self._block, self._walls.kind,
             self._walls.geom, self._walls.motion, self._frame, self._walls.material,
             self._walls.static, self._cand_i, self._cand_w, n_cand, self._cand_hist,
             wall_hist, self._pp,
@@ -644,6 +652,7 @@ class Simulation:
         scatter_candidate_history(
             self._cand_i, self._cand_w, n_cand, n_walls, self._cand_hist, wall_hist
         )
+        scatter_near_history(b.near, n_near, b.near_hist, hist)
         # contacts present at the start are not impacts
         b.hist[:, LIVE] = hist[:, LIVE]
         self.wall_hist[:, LIVE] = wall_hist[:, LIVE]
@@ -826,7 +835,7 @@ class Simulation:
                 self._gas_viscosity, self.domain_lo, self.domain_hi,
                 self.level, self.level_cell, self.skin, ax, plo, plen,
                 self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
-                b.near, self._pos_near, self.near_skin, b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
+                b.near, self._pos_near, self.near_skin, b.near_hist, b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
                 *self._block,
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,

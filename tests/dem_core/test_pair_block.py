@@ -22,7 +22,14 @@ from dem_core import (
     insert_random,
 )
 from dem_core.forces import LIVE, near_pairs, pair_forces
-from dem_core.pair_block import BLOCK, block_buffers, pair_forces_blocked
+from dem_core.pair_block import (
+    BLOCK,
+    block_buffers,
+    gather_near_history,
+    near_history_width,
+    pair_forces_blocked,
+    scatter_near_history,
+)
 
 MATS = [Material("a", 5e6, 0.3, 2500), Material("b", 2e7, 0.25, 7800)]
 
@@ -65,7 +72,7 @@ def _packed(rolling: str, cohesion: float, books: bool, periodic: bool, seed: in
     return sim
 
 
-def _run(sim, kernel, extra=()):
+def _run(sim, blocked: bool):
     b = sim._buf
     ax, _, plen = sim._periodic_args()
     near = np.zeros((sim.n_pairs, 3), dtype=np.int32)
@@ -78,13 +85,21 @@ def _run(sim, kernel, extra=()):
     torque = np.zeros_like(sim.pos)
     diss = np.zeros(8)
     impacts = np.zeros_like(sim._impact_stats)
-    status = kernel(
-        sim.pos, sim.vel, sim.omega, sim._vel_est, sim._omega_est, sim.radius,
-        sim.inv_mass, sim.inv_inertia, sim.mat_id, b.pair_i, b.pair_j, near, n_near,
-        hist, sim._pp, sim._rolling, sim._cohesion, sim._flags, ax, plen,
-        sim.overlap_limit, sim.dt, force, torque, diss, sim._impact_class, impacts,
-        *extra,
-    )  # fmt: skip
+    state = (sim.pos, sim.vel, sim.omega, sim._vel_est, sim._omega_est, sim.radius,
+             sim.inv_mass, sim.inv_inertia, sim.mat_id)  # fmt: skip
+    model = (sim._pp, sim._rolling, sim._cohesion, sim._flags, ax, plen,
+             sim.overlap_limit, sim.dt, force, torque, diss, sim._impact_class, impacts)  # fmt: skip
+    if blocked:
+        # the blocked kernel works on the near pairs' own consecutive history rows
+        width = near_history_width(sim._rolling, sim.track_energy)
+        near_hist = np.zeros((n_near, width))
+        gather_near_history(near, n_near, hist, near_hist)
+        status = pair_forces_blocked(
+            *state, near, n_near, near_hist, *model, *block_buffers()
+        )
+        scatter_near_history(near, n_near, near_hist, hist)
+    else:
+        status = pair_forces(*state, b.pair_i, b.pair_j, near, n_near, hist, *model)
     return status, hist, force, torque, diss, impacts
 
 
@@ -102,23 +117,32 @@ def test_blocked_kernel_is_bit_identical_to_the_reference(
     rolling, cohesion, books, periodic
 ):
     sim = _packed(rolling, cohesion, books, periodic, seed=3)
-    ref = _run(sim, pair_forces)
-    got = _run(sim, pair_forces_blocked, block_buffers())
+    ref = _run(sim, blocked=False)
+    got = _run(sim, blocked=True)
     touching = int(np.count_nonzero(ref[1][: sim.n_pairs, LIVE]))
     assert touching > 3 * BLOCK  # several full blocks and a part-filled last one
     assert np.count_nonzero(ref[2]) > 0
-    cols = slice(None) if books else [0, 1, 2, 3, 4, 5, LIVE]  # 6-13: books only
+    # the springs' energies and accelerations (6-13) and the dissipation are
+    # kept only with the energy books on
+    cols = (
+        slice(None)
+        if books
+        else [0, 1, 2, LIVE] + ([3, 4, 5] if rolling == "epsd" else [])
+    )
     assert ref[0] == got[0]
     np.testing.assert_array_equal(got[1][:, cols], ref[1][:, cols])
-    for a, b in zip(ref[2:], got[2:], strict=True):
-        np.testing.assert_array_equal(b, a)
+    np.testing.assert_array_equal(got[2], ref[2])  # force
+    np.testing.assert_array_equal(got[3], ref[3])  # torque
+    if books:
+        np.testing.assert_array_equal(got[4], ref[4])
+    np.testing.assert_array_equal(got[5], ref[5])  # impact statistics
 
 
 def test_blocked_kernel_reports_a_too_large_overlap():
     sim = _packed("cdt", 0.0, False, False, seed=5)
     sim.radius[:] *= 1.6  # overlaps far beyond the limit
-    ref = _run(sim, pair_forces)
-    got = _run(sim, pair_forces_blocked, block_buffers())
+    ref = _run(sim, blocked=False)
+    got = _run(sim, blocked=True)
     assert ref[0][0] != 0
     assert got[0][0] == ref[0][0]
     assert got[0][1] >= 0
