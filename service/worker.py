@@ -159,15 +159,16 @@ class Heartbeat:
     def __call__(
         self, progress: float | None = None, info: Any = None, force: bool = False
     ) -> None:
-        t = time.monotonic()
-        if not force and t - self.last < self.every_s:
-            return
-        self.last = t
+        # a stop is honoured at every call; only the lease renewal is throttled
         w = self.worker
         if w is not None and (
             w.stopping or (w.parent_pid is not None and os.getppid() != w.parent_pid)
         ):
             raise JobStopped("shutdown")
+        t = time.monotonic()
+        if not force and t - self.last < self.every_s:
+            return
+        self.last = t
         state = self.queue.heartbeat(
             self.job_id, self.token, progress, info, self.lease_s
         )

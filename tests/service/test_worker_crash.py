@@ -158,7 +158,10 @@ def test_stopping_the_server_stops_its_workers_and_requeues_their_jobs(tmp_path)
         port = s.getsockname()[1]
     db = tmp_path / "srv.db"
     q = JobQueue(db)
-    job, _ = q.submit("simulate", {"scenario": LONG_MILL})
+    # long enough that it cannot finish while the server shuts down
+    job, _ = q.submit(
+        "simulate", {"scenario": {**LONG_MILL, "measure_revolutions": 60.0}}
+    )
     server = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
          "--workers", "1", "--no-reference"],
