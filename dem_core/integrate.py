@@ -138,6 +138,47 @@ def rebuild(
 
 
 @njit
+def open_chunk(
+    pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
+    near, pos_near, near_hist, cand_i, cand_w, n_walls, wall_hist, cand_hist,
+):  # fmt: skip
+    """Before :func:`run_chunk`: copy the wall candidates' history into
+    ``cand_hist`` and make the near list with its history rows."""
+    gather_candidate_history(cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist)
+    _make_near_list(
+        pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
+        near, pos_near, near_hist,
+    )  # fmt: skip
+
+
+@njit
+def close_chunk(
+    counts, near, near_hist, hist, cand_i, cand_w, n_walls, cand_hist, wall_hist
+):
+    """After :func:`run_chunk`: write the history rows back into ``hist`` and
+    ``wall_hist``."""
+    scatter_candidate_history(cand_i, cand_w, counts[3], n_walls, cand_hist, wall_hist)
+    scatter_near_history(near, counts[5], near_hist, hist)
+
+
+@njit
+def _make_near_list(
+    pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
+    near, pos_near, near_hist,
+):  # fmt: skip
+    counts[5] = near_pairs(
+        pos, radius, pair_i, pair_j, counts[0], hist, near_skin, periodic_axis,
+        period_len, near,
+    )  # fmt: skip
+    gather_near_history(near, counts[5], hist, near_hist)
+    counts[6] += 1
+    for i in range(pos.shape[0]):
+        pos_near[i, 0] = pos[i, 0]
+        pos_near[i, 1] = pos[i, 1]
+        pos_near[i, 2] = pos[i, 2]
+
+
+@njit
 def run_chunk(
     n_steps, step0, dt, resume_after_drift,
     pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
@@ -153,9 +194,9 @@ def run_chunk(
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps from step ``step0``.
 
-    While the chunk runs, the wall candidates' history lives in the
-    consecutive rows of ``cand_hist`` and the near pairs' history in those of
-    ``near_hist``; ``wall_hist`` and ``hist`` are up to date again on return.
+    A chunk is opened by :func:`open_chunk` and closed by :func:`close_chunk`:
+    while it runs, the wall candidates' history lives in the consecutive rows
+    of ``cand_hist`` and the near pairs' history in those of ``near_hist``.
 
     Times are formed as ``step * dt`` so that a run split into chunks is
     bit-identical to one long run.
@@ -177,62 +218,6 @@ def run_chunk(
         again with ``resume_after_drift=True``. Other bits mean divergence at
         particle ``particle``.
     """
-    n_walls = wall_kind.shape[0]
-    gather_candidate_history(cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist)
-    _make_near_list(
-        pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
-        near, pos_near, near_hist,
-    )  # fmt: skip
-    result = _run_steps(
-        n_steps, step0, dt, resume_after_drift,
-        pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
-        inv_inertia, mat_id,
-        gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
-        level, level_cell, skin, periodic_axis, period_lo, period_len,
-        meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin,
-        near_hist, pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out,
-        block_lane, wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
-        cand_i, cand_w, cand_hist, wall_hist,
-        pp, rolling_model, cohesion_model, flags, overlap_limit,
-        diss, wall_work, impact_class, impact_stats,
-    )  # fmt: skip
-    scatter_candidate_history(cand_i, cand_w, counts[3], n_walls, cand_hist, wall_hist)
-    scatter_near_history(near, counts[5], near_hist, hist)
-    return result
-
-
-@njit
-def _make_near_list(
-    pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis, period_len,
-    near, pos_near, near_hist,
-):  # fmt: skip
-    counts[5] = near_pairs(
-        pos, radius, pair_i, pair_j, counts[0], hist, near_skin, periodic_axis,
-        period_len, near,
-    )  # fmt: skip
-    gather_near_history(near, counts[5], hist, near_hist)
-    counts[6] += 1
-    for i in range(pos.shape[0]):
-        pos_near[i, 0] = pos[i, 0]
-        pos_near[i, 1] = pos[i, 1]
-        pos_near[i, 2] = pos[i, 2]
-
-
-@njit
-def _run_steps(
-    n_steps, step0, dt, resume_after_drift,
-    pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
-    inv_inertia, mat_id,
-    gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
-    level, level_cell, skin, periodic_axis, period_lo, period_len,
-    meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin, near_hist,
-    pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out, block_lane,
-    wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
-    cand_i, cand_w, cand_hist, wall_hist,
-    pp, rolling_model, cohesion_model, flags, overlap_limit,
-    diss, wall_work, impact_class, impact_stats,
-):  # fmt: skip
-    """The step loop of :func:`run_chunk` (candidate history already gathered)."""
     n = pos.shape[0]
     n_walls = wall_kind.shape[0]
     half = 0.5 * dt

@@ -23,21 +23,16 @@ from .errors import (
 )
 from .forces import (
     LIVE,
-    gather_candidate_history,
-    near_pairs,
-    scatter_candidate_history,
     stored_energy,
     wall_candidates,
 )
 from .impacts import ImpactStats, impact_class_table, impact_stats_buffer, read_impacts
-from .integrate import compute_forces, rebuild, run_chunk
+from .integrate import close_chunk, compute_forces, open_chunk, rebuild, run_chunk
 from .materials import P_K_COH, Interaction, Material, pair_table
 from .neighbors import assign_levels
 from .pair_block import (
     block_buffers,
-    gather_near_history,
     near_history_width,
-    scatter_near_history,
 )
 from .timestep import TimestepPolicy, TimestepReport, check_timestep, timestep_report
 from .walls import (
@@ -625,15 +620,13 @@ class Simulation:
         scratch_work = np.zeros(len(self.walls))
         hist = b.hist.copy()
         wall_hist = self.wall_hist.copy()
-        n_cand, n_walls = int(b.counts[3]), self._walls.kind.shape[0]
-        n_near = near_pairs(
-            self.pos, self.radius, b.pair_i, b.pair_j, int(b.counts[0]), b.hist,
-            self.near_skin, ax, plen, b.near,
+        n_walls = self._walls.kind.shape[0]
+        open_chunk(
+            self.pos, self.radius, b.pair_i, b.pair_j, b.counts, hist, self.near_skin,
+            ax, plen, b.near, self._pos_near, b.near_hist, self._cand_i, self._cand_w,
+            n_walls, wall_hist, self._cand_hist,
         )  # fmt: skip
-        gather_candidate_history(
-            self._cand_i, self._cand_w, n_cand, n_walls, wall_hist, self._cand_hist
-        )
-        gather_near_history(b.near, n_near, hist, b.near_hist)
+        n_near, n_cand = int(b.counts[5]), int(b.counts[3])
         status, bad = compute_forces(
             self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
             self.radius, self.mass,
@@ -649,10 +642,10 @@ class Simulation:
         )  # fmt: skip
         if status:
             self._raise_diverged(status, 0, bad)
-        scatter_candidate_history(
-            self._cand_i, self._cand_w, n_cand, n_walls, self._cand_hist, wall_hist
-        )
-        scatter_near_history(b.near, n_near, b.near_hist, hist)
+        close_chunk(
+            b.counts, b.near, b.near_hist, hist, self._cand_i, self._cand_w, n_walls,
+            self._cand_hist, wall_hist,
+        )  # fmt: skip
         # contacts present at the start are not impacts
         b.hist[:, LIVE] = hist[:, LIVE]
         self.wall_hist[:, LIVE] = wall_hist[:, LIVE]
@@ -826,6 +819,12 @@ class Simulation:
                 n_now = min(n_now, max(1, self.sort_every - self._steps_since_sort))
             b = self._buf
             t_wall = time.perf_counter()
+            n_walls = self._walls.kind.shape[0]
+            open_chunk(
+                self.pos, self.radius, b.pair_i, b.pair_j, b.counts, b.hist,
+                self.near_skin, ax, plen, b.near, self._pos_near, b.near_hist,
+                self._cand_i, self._cand_w, n_walls, self.wall_hist, self._cand_hist,
+            )  # fmt: skip
             status, done, bad = run_chunk(
                 n_now, self.step, self.dt, resume,
                 self.pos, self.vel, self.omega, self._vel_est, self._omega_est,
@@ -842,6 +841,10 @@ class Simulation:
                 self._cand_hist, self.wall_hist, self._pp, self._rolling,
                 self._cohesion, self._flags, self.overlap_limit,
                 self.diss, self.wall_work, self._impact_class, self._impact_stats,
+            )  # fmt: skip
+            close_chunk(
+                b.counts, b.near, b.near_hist, b.hist, self._cand_i, self._cand_w,
+                n_walls, self._cand_hist, self.wall_hist,
             )  # fmt: skip
             elapsed = time.perf_counter() - t_wall
             self.step += done
