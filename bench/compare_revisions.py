@@ -9,6 +9,7 @@ It prints one JSON object with the median particle-steps per CPU-second of each
 and the median of the per-round ratios b/a.
 
 Usage: python bench/compare_revisions.py REV_A REV_B [--n 8000] [--rounds 12]
+       [--energy-books]
        (REV may be a commit, a branch, or WORKTREE for the files on disk)
 """
 
@@ -51,7 +52,7 @@ def export(rev: str, dest: Path) -> None:
         (dest / Path(name).name).write_bytes(blob)
 
 
-def shaken_bed(m, n: int, seed: int = 32452843):
+def shaken_bed(m, n: int, seed: int = 32452843, energy_books: bool = False):
     """The reference bed of bench/dem_throughput.py built with engine module ``m``."""
     radius = np.full(n, 0.5 * D)
     vol = float(np.sum(4.0 / 3.0 * np.pi * radius**3))
@@ -70,7 +71,7 @@ def shaken_bed(m, n: int, seed: int = 32452843):
         walls.append(m.Plane(top, tuple(-c for c in normal), "bed", name=f"{name}1"))
     extra = {}
     if "track_energy" in inspect.signature(m.Simulation).parameters:
-        extra["track_energy"] = False  # older revisions always book energy
+        extra["track_energy"] = energy_books  # older revisions always book energy
     return m.Simulation(
         m.Particles(pos, radius, "bed"), [m.Material("bed", 5e6, 0.3, 2500)],
         {("bed", "bed"): m.Interaction(0.5, 0.5, 0.1)}, walls,
@@ -86,6 +87,11 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=8000)
     ap.add_argument("--rounds", type=int, default=12)
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument(
+        "--energy-books",
+        action="store_true",
+        help="time the bed with the energy books on",
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for tag, rev in (("a", args.rev_a), ("b", args.rev_b)):
@@ -94,7 +100,7 @@ def main() -> None:
         sims = {}
         for tag in ("a", "b"):
             m = importlib.import_module(f"dem_core_{tag}")
-            sim = shaken_bed(m, args.n)
+            sim = shaken_bed(m, args.n, energy_books=args.energy_books)
             sim.run(0.15)  # fall and settle (identical physics in both)
             sim.shake_with(m.Shake((0.001 * (2 * math.pi * 15) ** 2, 0.0, 0.0), 15.0))
             sim.run(steps=args.steps)
@@ -110,6 +116,7 @@ def main() -> None:
         json.dumps(
             {
                 "n": args.n,
+                "energy_books": args.energy_books,
                 "rev_a": args.rev_a,
                 "rev_b": args.rev_b,
                 "a_particle_steps_per_cpu_s": float(np.median(rates["a"])),
