@@ -245,8 +245,11 @@ class EnergyReport:
         }
 
 
-#: the near list's reach as a fraction of the Verlet skin (see forces.near_pairs)
+#: the near list's reach as a fraction of the Verlet skin (see forces.near_pairs);
+#: with the energy books on, each near list copies full history rows, so it is
+#: made to last longer
 NEAR_SKIN_FRACTION = 0.0625
+NEAR_SKIN_FRACTION_BOOKS = 0.25
 HIST_COLS = 15  # contact history columns (see contact.hertz_mindlin; 14: contact live)
 N_DISS = 7  # energy books: the five dissipation channels, body work, drag
 
@@ -411,7 +414,9 @@ class Simulation:
         )
         #: gap [m] below which a listed pair enters the near list that the
         #: force loop visits (rebuilt when a particle has moved half of it)
-        self.near_skin = NEAR_SKIN_FRACTION * self.skin
+        self.near_skin = self.skin * (
+            NEAR_SKIN_FRACTION_BOOKS if self.track_energy else NEAR_SKIN_FRACTION
+        )
         if periodic is not None:
             cut = 2.0 * float(self.radius.max()) + self.skin
             if periodic.length < 2.0 * cut:
