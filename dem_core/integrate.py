@@ -199,7 +199,9 @@ def run_chunk(
     of ``cand_hist`` and the near pairs' history in those of ``near_hist``.
 
     Times are formed as ``step * dt`` so that a run split into chunks is
-    bit-identical to one long run.
+    bit-identical to one long run. ``flags`` bit 0: tangential damping while
+    sticking, bit 1: energy books, bit 2: keep the full-step velocity estimates
+    ``vel_est``, ``omega_est`` (read by the energy books and impact statistics).
 
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
@@ -226,6 +228,7 @@ def run_chunk(
     # the closing half kick of a step is applied by the next step's pass over
     # the particles (same operations, one pass fewer); the last step applies it
     kick_pending = False
+    estimates = (flags & 4) != 0
     for s in range(n_steps):
         t_start = (step0 + s) * dt
         need_rebuild = True
@@ -254,17 +257,20 @@ def run_chunk(
                 vel[i, 0] = vx
                 vel[i, 1] = vy
                 vel[i, 2] = vz
-                # full-step estimate with the last acceleration, for the energy books
-                vel_est[i, 0] = vx + half * force[i, 0] * im
-                vel_est[i, 1] = vy + half * force[i, 1] * im
-                vel_est[i, 2] = vz + half * force[i, 2] * im
+                # full-step estimate with the last acceleration, for the energy
+                # books and the impact statistics (flag bit 2: someone reads it)
+                if estimates:
+                    vel_est[i, 0] = vx + half * force[i, 0] * im
+                    vel_est[i, 1] = vy + half * force[i, 1] * im
+                    vel_est[i, 2] = vz + half * force[i, 2] * im
                 for d in range(3):
                     wh = omega[i, d]
                     if kick_pending:
                         wh += half * torque[i, d] * ii
                     wh = wh + half * torque[i, d] * ii
                     omega[i, d] = wh
-                    omega_est[i, d] = wh + half * torque[i, d] * ii
+                    if estimates:
+                        omega_est[i, d] = wh + half * torque[i, d] * ii
                 x = pos[i, 0] + dt * vx
                 y = pos[i, 1] + dt * vy
                 z = pos[i, 2] + dt * vz

@@ -467,6 +467,8 @@ class Simulation:
             impact_classes, self.table.index, len(self.table.materials)
         )
         self._impact_stats = impact_stats_buffer(len(self.impact_labels))
+        if self.track_energy or np.any(self._impact_class >= 0):
+            self._flags |= 4  # the full-step velocity estimates are read
 
         self.time = 0.0
         self.step = 0
