@@ -134,8 +134,6 @@ def pair_forces(
     inv_mass,
     inv_inertia,
     mat_id,
-    pair_i,
-    pair_j,
     near,
     n_near,
     hist,

@@ -31,6 +31,15 @@ _NONFINITE = 2
 _ESCAPED = 4
 
 
+@njit(inline="always")
+def _moved2(ref, i, x, y, z):
+    """Squared distance [m²] of (x, y, z) from row ``i`` of ``ref``."""
+    ex = x - ref[i, 0]
+    ey = y - ref[i, 1]
+    ez = z - ref[i, 2]
+    return ex * ex + ey * ey + ez * ez
+
+
 @njit
 def body_acceleration(t, gravity, shake_acc, shake_omega):
     """Uniform body acceleration [m/s²] at time t: gravity plus a sinusoidal frame shake."""
@@ -281,16 +290,10 @@ def run_chunk(
                 v2 = vx * vx + vy * vy + vz * vz
                 if v2 > max_v2:
                     max_v2 = v2
-                ex = x - pos_build[i, 0]
-                ey = y - pos_build[i, 1]
-                ez = z - pos_build[i, 2]
-                d2 = ex * ex + ey * ey + ez * ez
+                d2 = _moved2(pos_build, i, x, y, z)
                 if d2 > max_d2:
                     max_d2 = d2
-                ex = x - pos_near[i, 0]
-                ey = y - pos_near[i, 1]
-                ez = z - pos_near[i, 2]
-                n2 = ex * ex + ey * ey + ez * ez
+                n2 = _moved2(pos_near, i, x, y, z)
                 if n2 > max_n2:
                     max_n2 = n2
                 if not d2 < math.inf:  # NaN or infinite

@@ -352,7 +352,7 @@ def pair_forces_blocked(
         mb0 = np.uint64(0)
         uniform = True
         while q < n_near and m < BLOCK:
-            k = np.uint64(q)  # near row
+            r = np.uint64(q)  # near row: this pair's history row
             i = np.uint64(near[q, 1])
             j = np.uint64(near[q, 2])
             q += 1
@@ -365,17 +365,17 @@ def pair_forces_blocked(
             rj = radius[j]
             rs = ri + rj
             if r2 >= rs * rs:
-                if near_hist[k, NH_LIVE] != 0.0:  # parted: the springs are released
+                if near_hist[r, NH_LIVE] != 0.0:  # parted: the springs are released
                     if books:
-                        d_sep += near_hist[k, NH_UT] + near_hist[k, NH_UR]
+                        d_sep += near_hist[r, NH_UT] + near_hist[r, NH_UR]
                     for col in range(near_hist.shape[1]):
-                        near_hist[k, col] = 0.0
+                        near_hist[r, col] = 0.0
                 continue
-            lane[m, 0] = k
+            lane[m, 0] = r
             lane[m, 1] = i
             lane[m, 2] = j
             _gather(
-                inp, m, k, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est,
+                inp, m, r, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est,
                 inv_mass, inv_inertia, near_hist, epsd, books,
             )  # fmt: skip
             ma = np.uint64(mat_id[i])
@@ -385,8 +385,8 @@ def pair_forces_blocked(
                 mb0 = mb
             elif ma != ma0 or mb != mb0:
                 uniform = False
-            if near_hist[k, NH_LIVE] == 0.0:
-                near_hist[k, NH_LIVE] = 1.0
+            if near_hist[r, NH_LIVE] == 0.0:
+                near_hist[r, NH_LIVE] = 1.0
                 cls = impact_class[ma, mb]
                 if cls >= 0:
                     _book_impact(

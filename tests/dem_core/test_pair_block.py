@@ -99,7 +99,7 @@ def _run(sim, blocked: bool):
         )
         scatter_near_history(near, n_near, near_hist, hist)
     else:
-        status = pair_forces(*state, b.pair_i, b.pair_j, near, n_near, hist, *model)
+        status = pair_forces(*state, near, n_near, hist, *model)
     return status, hist, force, torque, diss, impacts
 
 
