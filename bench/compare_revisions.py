@@ -93,6 +93,9 @@ def main() -> None:
         help="time the bed with the energy books on",
     )
     args = ap.parse_args()
+    for name in ("n", "rounds", "steps"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name} must be at least 1; got {getattr(args, name)}")
     with tempfile.TemporaryDirectory() as tmp:
         for tag, rev in (("a", args.rev_a), ("b", args.rev_b)):
             export(rev, Path(tmp) / f"dem_core_{tag}")
