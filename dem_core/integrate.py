@@ -22,6 +22,7 @@ from .neighbors import build_pairs, merge_history
 from .pair_block import (
     gather_near_history,
     pair_forces_blocked,
+    renew_near_list,
     scatter_near_history,
 )
 from .walls import wall_frames
@@ -181,10 +182,27 @@ def _make_near_list(
     )  # fmt: skip
     gather_near_history(near, counts[5], hist, near_hist)
     counts[6] += 1
+    _copy_positions(pos, pos_near)
+
+
+@njit(inline="always")
+def _copy_positions(pos, dst):
     for i in range(pos.shape[0]):
-        pos_near[i, 0] = pos[i, 0]
-        pos_near[i, 1] = pos[i, 1]
-        pos_near[i, 2] = pos[i, 2]
+        dst[i, 0] = pos[i, 0]
+        dst[i, 1] = pos[i, 1]
+        dst[i, 2] = pos[i, 2]
+
+
+@njit(inline="always")
+def _copy_near_home(swapped, n_near, near, near_hist, home, home_hist):
+    """Copy the near list in use into its home buffers when it is the spare."""
+    if swapped:
+        for q in range(n_near):
+            home[q, 0] = near[q, 0]
+            home[q, 1] = near[q, 1]
+            home[q, 2] = near[q, 2]
+            for c in range(near_hist.shape[1]):
+                home_hist[q, c] = near_hist[q, c]
 
 
 @njit
@@ -195,6 +213,7 @@ def run_chunk(
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
     meta, cell_of, cell_start, cell_sorted, pos_build, near, pos_near, near_skin, near_hist,
+    near2, near_hist2,
     pair_i, pair_j, counts, hist, pair_i2, pair_j2, hist2, block_in, block_out, block_lane,
     wall_kind, wall_geom, wall_motion, wall_frame, wall_mat, wall_static,
     cand_i, cand_w, cand_hist, wall_hist,
@@ -206,6 +225,9 @@ def run_chunk(
     A chunk is opened by :func:`open_chunk` and closed by :func:`close_chunk`:
     while it runs, the wall candidates' history lives in the consecutive rows
     of ``cand_hist`` and the near pairs' history in those of ``near_hist``.
+    Between neighbour rebuilds, each new near list is made from the last one
+    into the spare buffers ``near2``, ``near_hist2`` and the two swap roles; the
+    list in use is copied home into ``near``, ``near_hist`` before returning.
 
     Times are formed as ``step * dt`` so that a run split into chunks is
     bit-identical to one long run. ``flags`` bit 0: tangential damping while
@@ -238,6 +260,10 @@ def run_chunk(
     # the particles (same operations, one pass fewer); the last step applies it
     kick_pending = False
     estimates = (flags & 4) != 0
+    # near list in use and the spare; `swapped`: the spare pair is in use
+    near_alt = near2
+    near_hist_alt = near_hist2
+    swapped = False
     for s in range(n_steps):
         t_start = (step0 + s) * dt
         need_rebuild = True
@@ -297,21 +323,24 @@ def run_chunk(
                 if n2 > max_n2:
                     max_n2 = n2
                 if not d2 < math.inf:  # NaN or infinite
+                    _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
+                                    near_hist_alt)  # fmt: skip
                     return _NONFINITE, s, i
                 if (
                     x < domain_lo[0] or x > domain_hi[0]
                     or y < domain_lo[1] or y > domain_hi[1]
                     or z < domain_lo[2] or z > domain_hi[2]
                 ):  # fmt: skip
+                    _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
+                                    near_hist_alt)  # fmt: skip
                     return _ESCAPED, s, i
             diss[5] += w_body
             need_rebuild = max_d2 > half_skin2
             need_near = max_n2 > half_near2
             if max_v2 * dt * dt > half_skin2:
                 counts[4] += 1  # two particles could close the skin in one step
-        if need_rebuild or need_near:
-            scatter_near_history(near, counts[5], near_hist, hist)
         if need_rebuild:
+            scatter_near_history(near, counts[5], near_hist, hist)
             n_new = rebuild(
                 pos, radius, level, level_cell, skin, periodic_axis, period_lo,
                 period_len, meta, cell_of, cell_start, cell_sorted, pos_build,
@@ -319,6 +348,10 @@ def run_chunk(
             )  # fmt: skip
             if n_new > pair_i2.shape[0]:
                 counts[2] = n_new
+                # the history is all in `hist` now; the near list is remade
+                # from it when the chunk resumes
+                _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
+                                near_hist_alt)  # fmt: skip
                 return _PAIR_OVERFLOW, s, -1
             counts[0] = n_new
             counts[1] += 1
@@ -332,11 +365,20 @@ def run_chunk(
             gather_candidate_history(
                 cand_i, cand_w, counts[3], n_walls, wall_hist, cand_hist
             )
-        if need_near or need_rebuild:
             _make_near_list(
                 pos, radius, pair_i, pair_j, counts, hist, near_skin, periodic_axis,
                 period_len, near, pos_near, near_hist,
             )  # fmt: skip
+        elif need_near:
+            counts[5] = renew_near_list(
+                pos, radius, pair_i, pair_j, counts[0], near_skin, periodic_axis,
+                period_len, near, counts[5], near_hist, hist, near_alt, near_hist_alt,
+            )  # fmt: skip
+            near, near_alt = near_alt, near
+            near_hist, near_hist_alt = near_hist_alt, near_hist
+            swapped = not swapped
+            counts[6] += 1
+            _copy_positions(pos, pos_near)
         status, bad = compute_forces(
             (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
             inv_mass, inv_inertia, mat_id,
@@ -348,6 +390,8 @@ def run_chunk(
             overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
         )  # fmt: skip
         if status != 0:
+            _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
+                            near_hist_alt)  # fmt: skip
             return status, s, bad
         if s < n_steps - 1:
             kick_pending = True
@@ -361,4 +405,5 @@ def run_chunk(
             omega[i, 0] += half * torque[i, 0] * ii
             omega[i, 1] += half * torque[i, 1] * ii
             omega[i, 2] += half * torque[i, 2] * ii
+    _copy_near_home(swapped, counts[5], near, near_hist, near_alt, near_hist_alt)
     return 0, n_steps, -1

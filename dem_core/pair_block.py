@@ -78,6 +78,58 @@ def scatter_near_history(near, n_near, near_hist, hist):
             hist[k, _hist_column(c)] = near_hist[q, c]
 
 
+@njit(_nrt=False)
+def renew_near_list(
+    pos, radius, pair_i, pair_j, n_pairs, near_skin, periodic_axis, period_len,
+    near, n_near, near_hist, hist, near_new, near_hist_new,
+):  # fmt: skip
+    """Make the next near list from the current one (out: near_new,
+    near_hist_new, hist); return its length.
+
+    The result is the list and rows that :func:`scatter_near_history`,
+    :func:`forces.near_pairs` and :func:`gather_near_history` would give, without
+    touching the full history rows of the pairs that stay listed. This holds
+    because every pair whose contact holds history is in the current list (a
+    contact starts and is released only in the force loop, which visits only
+    listed pairs), so an unlisted pair is never live: its row is read from
+    ``hist`` only when it joins the list, and a row that leaves the list is
+    written back to ``hist``. Both lists are in increasing pair order, so the
+    current one is read by a pointer that advances with the pair index.
+    """
+    width = near_hist.shape[1]
+    p = 0
+    m = 0
+    for k in range(n_pairs):
+        i = np.uint64(pair_i[k])
+        j = np.uint64(pair_j[k])
+        dx, dy, dz = _min_image(
+            pos[i, 0] - pos[j, 0],
+            pos[i, 1] - pos[j, 1],
+            pos[i, 2] - pos[j, 2],
+            periodic_axis,
+            period_len,
+        )
+        reach = radius[i] + radius[j] + near_skin
+        keep = dx * dx + dy * dy + dz * dz < reach * reach
+        if p < n_near and near[p, 0] == k:
+            keep = keep or near_hist[p, NH_LIVE] != 0.0
+            if keep:
+                for c in range(width):
+                    near_hist_new[m, c] = near_hist[p, c]
+            else:
+                for c in range(width):
+                    hist[k, _hist_column(c)] = near_hist[p, c]
+            p += 1
+        elif keep:
+            for c in range(width):
+                near_hist_new[m, c] = hist[k, _hist_column(c)]
+        near_new[m, 0] = k
+        near_new[m, 1] = i
+        near_new[m, 2] = j
+        m += keep
+    return m
+
+
 #: contacts per vector sweep (the two buffers, about 40 KiB, stay in the L1 cache)
 BLOCK = 64
 

@@ -266,6 +266,8 @@ class _Buffers:
     hist2: np.ndarray
     near: np.ndarray
     near_hist: np.ndarray
+    near2: np.ndarray  # spare near list and history rows, swapped in by run_chunk
+    near_hist2: np.ndarray
     counts: np.ndarray = field(default_factory=lambda: np.zeros(7, dtype=np.int64))
 
 
@@ -573,6 +575,8 @@ class Simulation:
             hist2=np.zeros((cap, HIST_COLS)),
             near=np.zeros((cap, 3), dtype=np.int32),
             near_hist=np.zeros((cap, width)),
+            near2=np.zeros((cap, 3), dtype=np.int32),
+            near_hist2=np.zeros((cap, width)),
         )
 
     def _grow_pairs(self, needed: int) -> None:
@@ -841,7 +845,8 @@ class Simulation:
                 self._gas_viscosity, self.domain_lo, self.domain_hi,
                 self.level, self.level_cell, self.skin, ax, plo, plen,
                 self._meta, self._cell_of, self._cell_start, self._cell_sorted, self._pos_build,
-                b.near, self._pos_near, self.near_skin, b.near_hist, b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
+                b.near, self._pos_near, self.near_skin, b.near_hist, b.near2, b.near_hist2,
+                b.pair_i, b.pair_j, b.counts, b.hist, b.pair_i2, b.pair_j2, b.hist2,
                 *self._block,
                 self._walls.kind, self._walls.geom, self._walls.motion, self._frame,
                 self._walls.material, self._walls.static, self._cand_i, self._cand_w,

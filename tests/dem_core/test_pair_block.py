@@ -28,6 +28,7 @@ from dem_core.pair_block import (
     gather_near_history,
     near_history_width,
     pair_forces_blocked,
+    renew_near_list,
     scatter_near_history,
 )
 
@@ -146,3 +147,60 @@ def test_blocked_kernel_reports_a_too_large_overlap():
     assert ref[0][0] != 0
     assert got[0][0] == ref[0][0]
     assert got[0][1] >= 0
+
+
+@pytest.mark.parametrize(
+    ("rolling", "books", "periodic"),
+    [("cdt", False, False), ("epsd", False, True), ("none", True, False)],
+)
+def test_renewed_near_list_equals_one_made_from_the_full_history(rolling, books, periodic):
+    """Between rebuilds a near list is made from the last one. The list, its
+    history rows and the full history afterwards must equal what writing the
+    rows back, listing from the full history and copying the rows out gives."""
+    rng = np.random.default_rng(5)
+    sim = _packed(rolling, 0.0, books, periodic, seed=9)
+    b = sim._buf
+    ax, _, plen = sim._periodic_args()
+    p = sim.n_pairs
+    near = np.zeros((p, 3), dtype=np.int32)
+    hist = b.hist.copy()
+    # only listed pairs can hold a contact (the force loop visits no other)
+    n_near = near_pairs(
+        sim.pos, sim.radius, b.pair_i, b.pair_j, p, hist, sim.near_skin, ax, plen, near
+    )
+    listed = np.zeros(hist.shape[0], dtype=bool)
+    listed[near[:n_near, 0]] = True
+    hist[~listed, LIVE] = 0.0
+    width = near_history_width(sim._rolling, sim.track_energy)
+    near_hist = np.zeros((p, width))
+    gather_near_history(near, n_near, hist, near_hist)
+    # the force loop changed the rows: springs moved, some contacts parted
+    near_hist[:n_near] += rng.normal(0.0, 1e-7, (n_near, width))
+    parted = rng.random(n_near) < 0.3
+    near_hist[:n_near][parted] = 0.0
+    # the particles moved by up to half the near reach
+    pos = sim.pos + rng.uniform(-0.5, 0.5, sim.pos.shape) * sim.near_skin / np.sqrt(3)
+
+    expect_hist = hist.copy()
+    scatter_near_history(near, n_near, near_hist, expect_hist)
+    expect_near = np.zeros_like(near)
+    n_expect = near_pairs(
+        pos, sim.radius, b.pair_i, b.pair_j, p, expect_hist, sim.near_skin, ax, plen,
+        expect_near,
+    )  # fmt: skip
+    expect_rows = np.zeros_like(near_hist)
+    gather_near_history(expect_near, n_expect, expect_hist, expect_rows)
+
+    got_hist = hist.copy()
+    got_near = np.zeros_like(near)
+    got_rows = np.zeros_like(near_hist)
+    n_got = renew_near_list(
+        pos, sim.radius, b.pair_i, b.pair_j, p, sim.near_skin, ax, plen, near, n_near,
+        near_hist, got_hist, got_near, got_rows,
+    )  # fmt: skip
+    assert n_got == n_expect
+    assert 0 < np.sum(parted) and n_got != n_near  # pairs joined and left
+    np.testing.assert_array_equal(got_near[:n_got], expect_near[:n_expect])
+    np.testing.assert_array_equal(got_rows[:n_got], expect_rows[:n_expect])
+    scatter_near_history(got_near, n_got, got_rows, got_hist)
+    np.testing.assert_array_equal(got_hist, expect_hist)
