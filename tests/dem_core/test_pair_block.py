@@ -199,7 +199,10 @@ def test_renewed_near_list_equals_one_made_from_the_full_history(rolling, books,
         near_hist, got_hist, got_near, got_rows,
     )  # fmt: skip
     assert n_got == n_expect
-    assert 0 < np.sum(parted) and n_got != n_near  # pairs joined and left
+    before = set(near[:n_near, 0].tolist())
+    after = set(got_near[:n_got, 0].tolist())
+    assert after - before  # pairs joined the list
+    assert before - after  # and pairs left it
     np.testing.assert_array_equal(got_near[:n_got], expect_near[:n_expect])
     np.testing.assert_array_equal(got_rows[:n_got], expect_rows[:n_expect])
     scatter_near_history(got_near, n_got, got_rows, got_hist)
