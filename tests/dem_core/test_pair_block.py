@@ -153,7 +153,9 @@ def test_blocked_kernel_reports_a_too_large_overlap():
     ("rolling", "books", "periodic"),
     [("cdt", False, False), ("epsd", False, True), ("none", True, False)],
 )
-def test_renewed_near_list_equals_one_made_from_the_full_history(rolling, books, periodic):
+def test_renewed_near_list_equals_one_made_from_the_full_history(
+    rolling, books, periodic
+):
     """Between rebuilds a near list is made from the last one. The list, its
     history rows and the full history afterwards must equal what writing the
     rows back, listing from the full history and copying the rows out gives."""
