@@ -110,6 +110,127 @@ def compute_forces(
     return st2, bad2
 
 
+@njit(inline="always")
+def _kick_drift_pass(
+    dt, kick_pending, estimates, pos, vel, omega, vel_est, omega_est, force, torque,
+    inv_mass, inv_inertia,
+):  # fmt: skip
+    half = 0.5 * dt
+    for i in range(inv_mass.shape[0]):
+        b = 3 * i
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        for d in range(3):
+            v = vel[b + d]
+            if kick_pending:
+                v += half * force[b + d] * im
+            v = v + half * force[b + d] * im
+            vel[b + d] = v
+            if estimates:
+                vel_est[b + d] = v + half * force[b + d] * im
+            pos[b + d] = pos[b + d] + dt * v
+            w = omega[b + d]
+            if kick_pending:
+                w += half * torque[b + d] * ii
+            w = w + half * torque[b + d] * ii
+            omega[b + d] = w
+            if estimates:
+                omega_est[b + d] = w + half * torque[b + d] * ii
+
+
+@njit(inline="always")
+def _moved2_flat(ref, b, x, y, z):
+    ex = x - ref[b]
+    ey = y - ref[b + 1]
+    ez = z - ref[b + 2]
+    return ex * ex + ey * ey + ez * ez
+
+
+@njit(_nrt=False)
+def kick_drift(
+    dt, kick_pending, estimates, pos, vel, omega, vel_est, omega_est, force, torque,
+    inv_mass, inv_inertia, pos_build, pos_near, half_skin2, half_near2, domain_lo,
+    domain_hi,
+):  # fmt: skip
+    """Half kick (after the previous step's pending one), then drift by ``dt`` [s]
+    (out: vel, omega, pos and, with ``estimates``, the full-step estimates
+    ``vel_est``, ``omega_est``).
+
+    The vector arrays are the flat (3 N,) views of the (N, 3) state. Returns
+    how many particles have moved more than ``sqrt(half_skin2)`` [m] from
+    ``pos_build`` and more than ``sqrt(half_near2)`` from ``pos_near``, how
+    many move more than that first distance per step, and how many are not
+    finite or left the domain. The update and the checks are separate loops
+    over flat arrays without exits (the checks count instead of taking maxima),
+    and each flag combination has its own copy of the update: so the compiler
+    vectorises both (about three times faster than one loop over the rows).
+    """
+    if kick_pending:
+        if estimates:
+            _kick_drift_pass(dt, True, True, pos, vel, omega, vel_est, omega_est,
+                             force, torque, inv_mass, inv_inertia)  # fmt: skip
+        else:
+            _kick_drift_pass(dt, True, False, pos, vel, omega, vel_est, omega_est,
+                             force, torque, inv_mass, inv_inertia)  # fmt: skip
+    elif estimates:
+        _kick_drift_pass(dt, False, True, pos, vel, omega, vel_est, omega_est,
+                         force, torque, inv_mass, inv_inertia)  # fmt: skip
+    else:
+        _kick_drift_pass(dt, False, False, pos, vel, omega, vel_est, omega_est,
+                         force, torque, inv_mass, inv_inertia)  # fmt: skip
+    far = 0
+    far_near = 0
+    fast = 0
+    flawed = 0
+    for i in range(inv_mass.shape[0]):
+        b = 3 * i
+        x = pos[b]
+        y = pos[b + 1]
+        z = pos[b + 2]
+        vx = vel[b]
+        vy = vel[b + 1]
+        vz = vel[b + 2]
+        v2 = vx * vx + vy * vy + vz * vz
+        d2 = _moved2_flat(pos_build, b, x, y, z)
+        far += d2 > half_skin2
+        far_near += _moved2_flat(pos_near, b, x, y, z) > half_near2
+        fast += v2 * dt * dt > half_skin2
+        flawed += (not d2 < math.inf) | (
+            (x < domain_lo[0]) | (x > domain_hi[0])
+            | (y < domain_lo[1]) | (y > domain_hi[1])
+            | (z < domain_lo[2]) | (z > domain_hi[2])
+        )  # fmt: skip
+    return far, far_near, fast, flawed
+
+
+@njit
+def _first_flawed(pos, pos_build, domain_lo, domain_hi):
+    """(status, particle) of the first particle that is not finite or left the domain."""
+    for i in range(pos.shape[0]):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        z = pos[i, 2]
+        if not _moved2(pos_build, i, x, y, z) < math.inf:  # NaN or infinite
+            return _NONFINITE, i
+        if (
+            x < domain_lo[0] or x > domain_hi[0]
+            or y < domain_lo[1] or y > domain_hi[1]
+            or z < domain_lo[2] or z > domain_hi[2]
+        ):  # fmt: skip
+            return _ESCAPED, i
+    return 0, -1
+
+
+@njit(_nrt=False)
+def body_work(mass, vel, ax, ay, az, dt):
+    """Work [J] of the body acceleration (ax, ay, az) [m/s²] over a step of
+    ``dt`` [s] at the velocities ``vel``, summed in particle order."""
+    w = 0.0
+    for i in range(mass.shape[0]):
+        w += mass[i] * (ax * vel[i, 0] + ay * vel[i, 1] + az * vel[i, 2]) * dt
+    return w
+
+
 @njit
 def rebuild(
     pos, radius, level, level_cell, skin, periodic_axis, period_lo, period_len,
@@ -264,6 +385,16 @@ def run_chunk(
     near_alt = near2
     near_hist_alt = near_hist2
     swapped = False
+    # flat (3 N,) views of the vector state for the kick-drift pass
+    flat_pos = pos.reshape(3 * n)
+    flat_vel = vel.reshape(3 * n)
+    flat_omega = omega.reshape(3 * n)
+    flat_vel_est = vel_est.reshape(3 * n)
+    flat_omega_est = omega_est.reshape(3 * n)
+    flat_force = force.reshape(3 * n)
+    flat_torque = torque.reshape(3 * n)
+    flat_pos_build = pos_build.reshape(3 * n)
+    flat_pos_near = pos_near.reshape(3 * n)
     for s in range(n_steps):
         t_start = (step0 + s) * dt
         need_rebuild = True
@@ -272,72 +403,21 @@ def run_chunk(
             ax, ay, az = body_acceleration(
                 t_start + half, gravity, shake_acc, shake_omega
             )
-            w_body = 0.0
-            max_d2 = 0.0
-            max_n2 = 0.0
-            max_v2 = 0.0
-            for i in range(n):
-                im = inv_mass[i]
-                ii = inv_inertia[i]
-                vx = vel[i, 0]
-                vy = vel[i, 1]
-                vz = vel[i, 2]
-                if kick_pending:
-                    vx += half * force[i, 0] * im
-                    vy += half * force[i, 1] * im
-                    vz += half * force[i, 2] * im
-                vx = vx + half * force[i, 0] * im
-                vy = vy + half * force[i, 1] * im
-                vz = vz + half * force[i, 2] * im
-                vel[i, 0] = vx
-                vel[i, 1] = vy
-                vel[i, 2] = vz
-                # full-step estimate with the last acceleration, for the energy
-                # books and the impact statistics (flag bit 2: someone reads it)
-                if estimates:
-                    vel_est[i, 0] = vx + half * force[i, 0] * im
-                    vel_est[i, 1] = vy + half * force[i, 1] * im
-                    vel_est[i, 2] = vz + half * force[i, 2] * im
-                for d in range(3):
-                    wh = omega[i, d]
-                    if kick_pending:
-                        wh += half * torque[i, d] * ii
-                    wh = wh + half * torque[i, d] * ii
-                    omega[i, d] = wh
-                    if estimates:
-                        omega_est[i, d] = wh + half * torque[i, d] * ii
-                x = pos[i, 0] + dt * vx
-                y = pos[i, 1] + dt * vy
-                z = pos[i, 2] + dt * vz
-                pos[i, 0] = x
-                pos[i, 1] = y
-                pos[i, 2] = z
-                w_body += mass[i] * (ax * vx + ay * vy + az * vz) * dt
-                v2 = vx * vx + vy * vy + vz * vz
-                if v2 > max_v2:
-                    max_v2 = v2
-                d2 = _moved2(pos_build, i, x, y, z)
-                if d2 > max_d2:
-                    max_d2 = d2
-                n2 = _moved2(pos_near, i, x, y, z)
-                if n2 > max_n2:
-                    max_n2 = n2
-                if not d2 < math.inf:  # NaN or infinite
-                    _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
-                                    near_hist_alt)  # fmt: skip
-                    return _NONFINITE, s, i
-                if (
-                    x < domain_lo[0] or x > domain_hi[0]
-                    or y < domain_lo[1] or y > domain_hi[1]
-                    or z < domain_lo[2] or z > domain_hi[2]
-                ):  # fmt: skip
-                    _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
-                                    near_hist_alt)  # fmt: skip
-                    return _ESCAPED, s, i
-            diss[5] += w_body
-            need_rebuild = max_d2 > half_skin2
-            need_near = max_n2 > half_near2
-            if max_v2 * dt * dt > half_skin2:
+            far, far_near, fast, flawed = kick_drift(
+                dt, kick_pending, estimates, flat_pos, flat_vel, flat_omega,
+                flat_vel_est, flat_omega_est, flat_force, flat_torque, inv_mass,
+                inv_inertia, flat_pos_build, flat_pos_near, half_skin2, half_near2,
+                domain_lo, domain_hi,
+            )  # fmt: skip
+            if flawed:
+                status, bad = _first_flawed(pos, pos_build, domain_lo, domain_hi)
+                _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
+                                near_hist_alt)  # fmt: skip
+                return status, s, bad
+            diss[5] += body_work(mass, vel, ax, ay, az, dt)
+            need_rebuild = far > 0
+            need_near = far_near > 0
+            if fast:
                 counts[4] += 1  # two particles could close the skin in one step
         if need_rebuild:
             scatter_near_history(near, counts[5], near_hist, hist)
