@@ -147,6 +147,7 @@ class Counter:
         self.seed = 1000
         self.save: str | None = None
         self.budget = 40
+        self.n_initial: int | None = None
 
     def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[float]:
         """Run (test, params) jobs; every one counts as a DEM run."""
@@ -208,7 +209,7 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
     t0 = time.perf_counter()
     camp = AdaptiveCampaign(
         counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=1,
-        batch=2,
+        batch=2, n_initial=counter.n_initial,
     )  # fmt: skip
     res = camp.run(evaluate)
     if counter.save:
@@ -318,6 +319,10 @@ def main() -> None:
         "--budget", type=int, default=40, help="millcal's budget of DEM runs"
     )
     ap.add_argument(
+        "--n-initial", type=int, default=None,
+        help="millcal's initial design, in parameter sets (default: the campaign's)",
+    )
+    ap.add_argument(
         "--save", help="write millcal's whole campaign result (runs included) here"
     )
     args = ap.parse_args()
@@ -325,6 +330,7 @@ def main() -> None:
     counter = Counter(args.workers, problem)
     counter.save = args.save
     counter.budget = args.budget
+    counter.n_initial = args.n_initial
     tg = targets(counter)
     print(json.dumps({"problem": args.problem, "hidden": problem.hidden,
                       "targets": {k: {"observable": t.observable, "conditions": t.conditions,
