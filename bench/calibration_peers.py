@@ -148,6 +148,7 @@ class Counter:
         self.save: str | None = None
         self.budget = 40
         self.n_initial: int | None = None
+        self.method_seed = 1
 
     def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[float]:
         """Run (test, params) jobs; every one counts as a DEM run."""
@@ -208,7 +209,7 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
 
     t0 = time.perf_counter()
     camp = AdaptiveCampaign(
-        counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=1,
+        counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=counter.method_seed,
         batch=2, n_initial=counter.n_initial,
     )  # fmt: skip
     res = camp.run(evaluate)
@@ -228,7 +229,7 @@ def run_cma(counter: Counter, tg: dict[str, Target]) -> dict:
     space = counter.problem.space
     t0 = time.perf_counter()
     es = cma.CMAEvolutionStrategy(
-        [0.5] * space.n_free, 0.3, {"bounds": [0.0, 1.0], "seed": 1, "verbose": -9}
+        [0.5] * space.n_free, 0.3, {"bounds": [0.0, 1.0], "seed": counter.method_seed, "verbose": -9}
     )
     best = (math.inf, None, None)
     found = None
@@ -319,6 +320,10 @@ def main() -> None:
         "--budget", type=int, default=40, help="millcal's budget of DEM runs"
     )
     ap.add_argument(
+        "--seed", type=int, default=1,
+        help="seed of the methods (millcal, CMA-ES); the DEM seeds start at 1000 × it",
+    )
+    ap.add_argument(
         "--n-initial", type=int, default=None,
         help="millcal's initial design, in parameter sets (default: the campaign's)",
     )
@@ -331,6 +336,8 @@ def main() -> None:
     counter.save = args.save
     counter.budget = args.budget
     counter.n_initial = args.n_initial
+    counter.method_seed = args.seed
+    counter.seed = 1000 * args.seed
     tg = targets(counter)
     print(json.dumps({"problem": args.problem, "hidden": problem.hidden,
                       "targets": {k: {"observable": t.observable, "conditions": t.conditions,

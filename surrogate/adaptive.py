@@ -9,7 +9,9 @@ outputs, so an interrupted campaign resumes by replaying: runs already done
 
 Budget accounting (every DEM run counts):
 
-- an initial Latin hypercube of parameter sets, run in every kind;
+- an initial Latin hypercube of parameter sets, run in every kind (by
+  default p + 2 sets for p free parameters: the smallest design that fits a
+  trend in every parameter with some room to spare);
 - infill batches of parameter sets where the posterior has mass and the
   surrogate is least sure relative to the measurement σ
   (``max_t s_t(θ) / σ_t`` over posterior samples). Each set is run only in the
@@ -168,8 +170,11 @@ class AdaptiveCampaign:
                 f"{K} run kinds (an initial design of {p + 2} sets plus verification); got {budget!r}"
             )
         self.budget = budget
-        default_n0 = max(p + 2, (budget - K) // (2 * K))
-        self.n_initial = n_initial or default_n0
+        # a small first design: the loop then spends the budget where the
+        # posterior is, which a large space-filling design does not (on the
+        # calibration peers' 3-parameter problem, 5 first sets needed 16-28 runs
+        # in all against 28-38 with 9)
+        self.n_initial = n_initial or p + 2
         if self.n_initial * K + K > budget:
             raise SpaceError(
                 f"`n_initial` = {self.n_initial} leaves no room for verification in `budget`"
