@@ -163,7 +163,7 @@ def kick_drift(
     finite or left the domain. The update and the checks are separate loops
     over flat arrays without exits (the checks count instead of taking maxima),
     and each flag combination has its own copy of the update: so the compiler
-    vectorises both (about three times faster than one loop over the rows).
+    vectorises both (five times faster than one loop over the rows, timed alone).
     """
     if kick_pending:
         if estimates:
