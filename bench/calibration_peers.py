@@ -229,7 +229,9 @@ def run_cma(counter: Counter, tg: dict[str, Target]) -> dict:
     space = counter.problem.space
     t0 = time.perf_counter()
     es = cma.CMAEvolutionStrategy(
-        [0.5] * space.n_free, 0.3, {"bounds": [0.0, 1.0], "seed": counter.method_seed, "verbose": -9}
+        [0.5] * space.n_free,
+        0.3,
+        {"bounds": [0.0, 1.0], "seed": counter.method_seed, "verbose": -9},
     )
     best = (math.inf, None, None)
     found = None
@@ -320,11 +322,15 @@ def main() -> None:
         "--budget", type=int, default=40, help="millcal's budget of DEM runs"
     )
     ap.add_argument(
-        "--seed", type=int, default=1,
+        "--seed",
+        type=int,
+        default=1,
         help="seed of the methods (millcal, CMA-ES); the DEM seeds start at 1000 × it",
     )
     ap.add_argument(
-        "--n-initial", type=int, default=None,
+        "--n-initial",
+        type=int,
+        default=None,
         help="millcal's initial design, in parameter sets (default: the campaign's)",
     )
     ap.add_argument(

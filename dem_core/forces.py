@@ -69,6 +69,23 @@ def log_impact(stats, c, approach, m_eff):
     stats[c, 3 + b] += 1.0
 
 
+@njit(inline="always")
+def within_reach(pos, radius, pair_i, pair_j, k, reach, periodic_axis, period_len):
+    """Particles ``(i, j)`` of pair ``k`` (uint64) and whether their gap is under
+    ``reach`` [m]."""
+    i = np.uint64(pair_i[k])
+    j = np.uint64(pair_j[k])
+    dx, dy, dz = _min_image(
+        pos[i, 0] - pos[j, 0],
+        pos[i, 1] - pos[j, 1],
+        pos[i, 2] - pos[j, 2],
+        periodic_axis,
+        period_len,
+    )
+    cut = radius[i] + radius[j] + reach
+    return i, j, dx * dx + dy * dy + dz * dz < cut * cut
+
+
 @njit
 def near_pairs(
     pos, radius, pair_i, pair_j, n_pairs, hist, near_skin, periodic_axis, period_len,
@@ -88,17 +105,10 @@ def near_pairs(
     """
     m = 0
     for k in range(n_pairs):
-        i = np.uint64(pair_i[k])
-        j = np.uint64(pair_j[k])
-        dx, dy, dz = _min_image(
-            pos[i, 0] - pos[j, 0],
-            pos[i, 1] - pos[j, 1],
-            pos[i, 2] - pos[j, 2],
-            periodic_axis,
-            period_len,
+        i, j, close = within_reach(
+            pos, radius, pair_i, pair_j, k, near_skin, periodic_axis, period_len
         )
-        reach = radius[i] + radius[j] + near_skin
-        keep = (dx * dx + dy * dy + dz * dz < reach * reach) | (hist[k, LIVE] != 0.0)
+        keep = close | (hist[k, LIVE] != 0.0)
         near[m, 0] = k
         near[m, 1] = i
         near[m, 2] = j

@@ -121,21 +121,23 @@ def _kick_drift_pass(
         im = inv_mass[i]
         ii = inv_inertia[i]
         for d in range(3):
-            v = vel[b + d]
-            if kick_pending:
-                v += half * force[b + d] * im
-            v = v + half * force[b + d] * im
+            v = _half_kicks(vel[b + d], force[b + d], im, half, kick_pending)
             vel[b + d] = v
             if estimates:
                 vel_est[b + d] = v + half * force[b + d] * im
             pos[b + d] = pos[b + d] + dt * v
-            w = omega[b + d]
-            if kick_pending:
-                w += half * torque[b + d] * ii
-            w = w + half * torque[b + d] * ii
+            w = _half_kicks(omega[b + d], torque[b + d], ii, half, kick_pending)
             omega[b + d] = w
             if estimates:
                 omega_est[b + d] = w + half * torque[b + d] * ii
+
+
+@njit(inline="always")
+def _half_kicks(x, f, inv, half, kick_pending):
+    """``x`` after the pending half kick (if any) and this step's one."""
+    if kick_pending:
+        x += half * f * inv
+    return x + half * f * inv
 
 
 @njit(inline="always")

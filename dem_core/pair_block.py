@@ -28,7 +28,7 @@ import numpy as np
 
 from ._jit import njit, sqrt
 from .contact import contact_law, sjkr_area_sphere
-from .forces import LIVE, _min_image, log_impact
+from .forces import LIVE, _min_image, log_impact, within_reach
 
 # columns of the near history (see gather_near_history): the tangential
 # spring, the live flag, the EPSD spring torque, the springs' energies and the
@@ -100,17 +100,9 @@ def renew_near_list(
     p = 0
     m = 0
     for k in range(n_pairs):
-        i = np.uint64(pair_i[k])
-        j = np.uint64(pair_j[k])
-        dx, dy, dz = _min_image(
-            pos[i, 0] - pos[j, 0],
-            pos[i, 1] - pos[j, 1],
-            pos[i, 2] - pos[j, 2],
-            periodic_axis,
-            period_len,
+        i, j, keep = within_reach(
+            pos, radius, pair_i, pair_j, k, near_skin, periodic_axis, period_len
         )
-        reach = radius[i] + radius[j] + near_skin
-        keep = dx * dx + dy * dy + dz * dz < reach * reach
         if p < n_near and near[p, 0] == k:
             keep = keep or near_hist[p, NH_LIVE] != 0.0
             if keep:
