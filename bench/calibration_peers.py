@@ -337,6 +337,10 @@ def main() -> None:
         "--save", help="write millcal's whole campaign result (runs included) here"
     )
     args = ap.parse_args()
+    if args.seed < 0:
+        ap.error(f"--seed must be at least 0; got {args.seed}")
+    if args.n_initial is not None and args.n_initial < 3:
+        ap.error(f"--n-initial must be at least 3 parameter sets; got {args.n_initial}")
     problem = PROBLEMS[args.problem]
     counter = Counter(args.workers, problem)
     counter.save = args.save

@@ -174,7 +174,16 @@ class AdaptiveCampaign:
         # posterior is, which a large space-filling design does not (on the
         # calibration peers' 3-parameter problem, 5 first sets needed 16-28 runs
         # in all against 28-38 with 9)
-        self.n_initial = n_initial or p + 2
+        if n_initial is not None and (
+            isinstance(n_initial, bool)
+            or not isinstance(n_initial, int | np.integer)
+            or n_initial < 3
+        ):
+            raise SpaceError(
+                f"`n_initial` must be an integer of at least 3 parameter sets (a kriging "
+                f"model needs three runs); got {n_initial!r}"
+            )
+        self.n_initial = int(n_initial) if n_initial is not None else p + 2
         if self.n_initial * K + K > budget:
             raise SpaceError(
                 f"`n_initial` = {self.n_initial} leaves no room for verification in `budget`"

@@ -107,6 +107,14 @@ def test_too_small_a_budget_is_refused():
         AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=10)
 
 
+@pytest.mark.parametrize("n_initial", [0, 2, -4, 3.5, True])
+def test_a_too_small_or_fractional_first_design_is_refused(n_initial):
+    with pytest.raises(
+        SpaceError, match="`n_initial` must be an integer of at least 3"
+    ):
+        AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, n_initial=n_initial)
+
+
 def test_a_target_nobody_measures_is_refused():
     with pytest.raises(SpaceError, match="produced by no run kind"):
         AdaptiveCampaign(SPACE, KINDS, [Target("flow_rate", 1.0, 0.1)], budget=40)
