@@ -170,10 +170,6 @@ class AdaptiveCampaign:
                 f"{K} run kinds (an initial design of {p + 2} sets plus verification); got {budget!r}"
             )
         self.budget = budget
-        # a small first design: the loop then spends the budget where the
-        # posterior is, which a large space-filling design does not (on the
-        # calibration peers' 3-parameter problem, 5 first sets needed 16-28 runs
-        # in all against 28-38 with 9)
         if n_initial is not None and (
             isinstance(n_initial, bool)
             or not isinstance(n_initial, int | np.integer)
@@ -183,6 +179,10 @@ class AdaptiveCampaign:
                 f"`n_initial` must be an integer of at least 3 parameter sets (a kriging "
                 f"model needs three runs); got {n_initial!r}"
             )
+        # a small first design: the loop then spends the budget where the
+        # posterior is, which a large space-filling design does not (on the
+        # calibration peers' 3-parameter problem, 5 first sets needed 16-28 runs
+        # in all against 28-38 with 9)
         self.n_initial = int(n_initial) if n_initial is not None else p + 2
         if self.n_initial * K + K > budget:
             raise SpaceError(
