@@ -244,6 +244,25 @@ def rebuild(
     Returns the new number of pairs; a value larger than the capacity means the
     buffers must grow (the old list and history are then left untouched).
     """
+    n_new = rebuild_into(
+        pos, radius, level, level_cell, skin, periodic_axis, period_lo, period_len,
+        meta, cell_of, cell_start, cell_sorted, pos_build,
+        pair_i, pair_j, n_pairs, hist, pair_i2, pair_j2, hist2,
+    )  # fmt: skip
+    if n_new > pair_i2.shape[0]:
+        return n_new
+    _copy_pairs(n_new, pair_i2, pair_j2, hist2, pair_i, pair_j, hist)
+    return n_new
+
+
+@njit
+def rebuild_into(
+    pos, radius, level, level_cell, skin, periodic_axis, period_lo, period_len,
+    meta, cell_of, cell_start, cell_sorted, pos_build,
+    pair_i, pair_j, n_pairs, hist, pair_i2, pair_j2, hist2,
+):  # fmt: skip
+    """:func:`rebuild` leaving the new list and history in ``pair_i2``,
+    ``pair_j2``, ``hist2`` (the caller swaps the buffers' roles)."""
     n = pos.shape[0]
     if periodic_axis >= 0:
         for i in range(n):
@@ -258,11 +277,6 @@ def rebuild(
     if n_new > pair_i2.shape[0]:
         return n_new
     merge_history(n, pair_i, pair_j, n_pairs, hist, pair_i2, pair_j2, n_new, hist2)
-    for k in range(n_new):
-        pair_i[k] = pair_i2[k]
-        pair_j[k] = pair_j2[k]
-        for c in range(hist.shape[1]):
-            hist[k, c] = hist2[k, c]
     for i in range(n):
         pos_build[i, 0] = pos[i, 0]
         pos_build[i, 1] = pos[i, 1]
@@ -317,6 +331,25 @@ def _copy_positions(pos, dst):
 
 
 @njit(inline="always")
+def _copy_pairs(n_pairs, pair_i, pair_j, hist, dst_i, dst_j, dst_hist):
+    for k in range(n_pairs):
+        dst_i[k] = pair_i[k]
+        dst_j[k] = pair_j[k]
+        for c in range(hist.shape[1]):
+            dst_hist[k, c] = hist[k, c]
+
+
+@njit(inline="always")
+def _copy_home(swapped, n_near, near, near_hist, home, home_hist, pairs_swapped,
+               n_pairs, pair_i, pair_j, hist, home_i, home_j, home_pair_hist):  # fmt: skip
+    """Copy the near list and the pair list in use into their home buffers
+    where they are the spares."""
+    _copy_near_home(swapped, n_near, near, near_hist, home, home_hist)
+    if pairs_swapped:
+        _copy_pairs(n_pairs, pair_i, pair_j, hist, home_i, home_j, home_pair_hist)
+
+
+@njit(inline="always")
 def _copy_near_home(swapped, n_near, near, near_hist, home, home_hist):
     """Copy the near list in use into its home buffers when it is the spare."""
     if swapped:
@@ -350,7 +383,10 @@ def run_chunk(
     of ``cand_hist`` and the near pairs' history in those of ``near_hist``.
     Between neighbour rebuilds, each new near list is made from the last one
     into the spare buffers ``near2``, ``near_hist2`` and the two swap roles; the
-    list in use is copied home into ``near``, ``near_hist`` before returning.
+    list in use is copied home into ``near``, ``near_hist`` before returning. A
+    rebuild likewise makes the pair list and its history in ``pair_i2``,
+    ``pair_j2``, ``hist2``, which then swap roles with ``pair_i``, ``pair_j``,
+    ``hist``.
 
     Times are formed as ``step * dt`` so that a run split into chunks is
     bit-identical to one long run. ``flags`` bit 0: tangential damping while
@@ -386,6 +422,10 @@ def run_chunk(
     # near list in use and the spare; `swapped`: the spare pair is in use
     near_alt = near2
     near_hist_alt = near_hist2
+    # pair list in use and the spare, as for the near list
+    home_i, home_j, home_hist = pair_i, pair_j, hist
+    pair_i_alt, pair_j_alt, hist_alt = pair_i2, pair_j2, hist2
+    pairs_swapped = False
     swapped = False
     # flat (3 N,) views of the vector state for the kick-drift pass
     flat_pos = pos.reshape(3 * n)
@@ -413,8 +453,9 @@ def run_chunk(
             )  # fmt: skip
             if flawed:
                 status, bad = _first_flawed(pos, pos_build, domain_lo, domain_hi)
-                _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
-                                near_hist_alt)  # fmt: skip
+                _copy_home(swapped, counts[5], near, near_hist, near_alt,
+                           near_hist_alt, pairs_swapped, counts[0], pair_i, pair_j,
+                           hist, home_i, home_j, home_hist)  # fmt: skip
                 return status, s, bad
             diss[5] += body_work(mass, vel, ax, ay, az, dt)
             need_rebuild = far > 0
@@ -423,18 +464,23 @@ def run_chunk(
                 counts[4] += 1  # two particles could close the skin in one step
         if need_rebuild:
             scatter_near_history(near, counts[5], near_hist, hist)
-            n_new = rebuild(
+            n_new = rebuild_into(
                 pos, radius, level, level_cell, skin, periodic_axis, period_lo,
                 period_len, meta, cell_of, cell_start, cell_sorted, pos_build,
-                pair_i, pair_j, counts[0], hist, pair_i2, pair_j2, hist2,
+                pair_i, pair_j, counts[0], hist, pair_i_alt, pair_j_alt, hist_alt,
             )  # fmt: skip
-            if n_new > pair_i2.shape[0]:
+            if n_new > pair_i_alt.shape[0]:
                 counts[2] = n_new
                 # the history is all in `hist` now; the near list is remade
                 # from it when the chunk resumes
-                _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
-                                near_hist_alt)  # fmt: skip
+                _copy_home(swapped, counts[5], near, near_hist, near_alt,
+                           near_hist_alt, pairs_swapped, counts[0], pair_i, pair_j,
+                           hist, home_i, home_j, home_hist)  # fmt: skip
                 return _PAIR_OVERFLOW, s, -1
+            pair_i, pair_i_alt = pair_i_alt, pair_i
+            pair_j, pair_j_alt = pair_j_alt, pair_j
+            hist, hist_alt = hist_alt, hist
+            pairs_swapped = not pairs_swapped
             counts[0] = n_new
             counts[1] += 1
             scatter_candidate_history(
@@ -472,8 +518,9 @@ def run_chunk(
             overlap_limit, force, torque, diss, wall_work, impact_class, impact_stats,
         )  # fmt: skip
         if status != 0:
-            _copy_near_home(swapped, counts[5], near, near_hist, near_alt,
-                            near_hist_alt)  # fmt: skip
+            _copy_home(swapped, counts[5], near, near_hist, near_alt, near_hist_alt,
+                       pairs_swapped, counts[0], pair_i, pair_j, hist, home_i, home_j,
+                       home_hist)  # fmt: skip
             return status, s, bad
         if s < n_steps - 1:
             kick_pending = True
@@ -487,5 +534,7 @@ def run_chunk(
             omega[i, 0] += half * torque[i, 0] * ii
             omega[i, 1] += half * torque[i, 1] * ii
             omega[i, 2] += half * torque[i, 2] * ii
-    _copy_near_home(swapped, counts[5], near, near_hist, near_alt, near_hist_alt)
+    _copy_home(swapped, counts[5], near, near_hist, near_alt, near_hist_alt,
+               pairs_swapped, counts[0], pair_i, pair_j, hist, home_i, home_j,
+               home_hist)  # fmt: skip
     return 0, n_steps, -1

@@ -112,6 +112,32 @@ def _cell_coord(meta, lv, d, x):
     return c
 
 
+@njit(inline="always")
+def _neighbour_cells(meta, lv, d, x, periodic_axis, offs):
+    """Write the cell coordinates along ``d`` next to (and of) coordinate ``x``
+    at level ``lv`` into ``offs[d]``, in increasing order without repeats where
+    ``d`` is not periodic; return how many."""
+    nc = int(meta[lv, 6 + d])
+    c0 = _cell_coord(meta, lv, d, x)
+    if d != periodic_axis:
+        lo = max(c0 - 1, 0)
+        hi = min(c0 + 1, nc - 1)
+        for k in range(hi - lo + 1):
+            offs[d, k] = lo + k
+        return hi - lo + 1
+    k = 0
+    for o in (-1, 0, 1):
+        c = (c0 + o) % nc
+        dup = False
+        for q in range(k):
+            if offs[d, q] == c:
+                dup = True
+        if not dup:
+            offs[d, k] = c
+            k += 1
+    return k
+
+
 @njit
 def build_pairs(
     pos,
@@ -196,30 +222,25 @@ def build_pairs(
         for lv in range(li, n_levels):
             base = int(meta[lv, 9])
             for d in range(3):
-                nc = int(meta[lv, 6 + d])
-                c0 = _cell_coord(meta, lv, d, pos[i, d])
-                k = 0
-                for o in (-1, 0, 1):
-                    c = c0 + o
-                    if d == periodic_axis:
-                        c = c % nc
-                    elif c < 0 or c >= nc:
-                        continue
-                    dup = False
-                    for q in range(k):
-                        if offs[d, q] == c:
-                            dup = True
-                    if not dup:
-                        offs[d, k] = c
-                        k += 1
-                n_offs[d] = k
+                n_offs[d] = _neighbour_cells(
+                    meta, lv, d, pos[i, d], periodic_axis, offs
+                )
             ny = int(meta[lv, 7])
             nz = int(meta[lv, 8])
+            # the z neighbours of a cell are consecutive cells (z varies fastest):
+            # without a periodic wrap along z their members are one run
+            z_run = periodic_axis != 2
             for a in range(n_offs[0]):
                 for b in range(n_offs[1]):
-                    for e in range(n_offs[2]):
-                        c = base + (offs[0, a] * ny + offs[1, b]) * nz + offs[2, e]
-                        for s in range(cell_start[c], cell_start[c + 1]):
+                    row = base + (offs[0, a] * ny + offs[1, b]) * nz
+                    for e in range(1 if z_run else n_offs[2]):
+                        if z_run:
+                            s0 = cell_start[row + offs[2, 0]]
+                            s1 = cell_start[row + offs[2, n_offs[2] - 1] + 1]
+                        else:
+                            s0 = cell_start[row + offs[2, e]]
+                            s1 = cell_start[row + offs[2, e] + 1]
+                        for s in range(s0, s1):
                             j = cell_sorted[s]
                             if lv == li and j <= i:
                                 continue
