@@ -56,10 +56,19 @@ OUT_OF_LIBRARY = {"power_meter_gain": [0.35]}
 EFFECTS_FAST = ("cohesion", "wall_friction", "size_distribution", "drive_losses")
 
 
-def cases(fast: bool, n_null: int, large_only: bool = False) -> list[dict]:
+def template_path(fast: bool, template: str | None = None) -> Path:
+    """The recordings template of the suite (``template`` overrides the full one)."""
+    if template:
+        return Path(template)
+    return TEMPLATES["fast" if fast else "full"]
+
+
+def cases(
+    fast: bool, n_null: int, large_only: bool = False, template: str | None = None
+) -> list[dict]:
     """The suite's cases. Each case's hidden parameters are drawn from its label
     alone, so a case is the same whatever else the suite holds."""
-    tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
+    tpl = json.loads(template_path(fast, template).read_text())
     free = [p for p in tpl["parameters"] if "lower" in p]
 
     def theta(label: str) -> dict[str, float]:
@@ -103,14 +112,15 @@ def generate(
     n_null: int,
     large_only: bool = False,
     only: str | None = None,
+    template: str | None = None,
 ) -> None:
     from service.twin import case_seed, make_recording
 
-    tpl = json.loads(TEMPLATES["fast" if fast else "full"].read_text())
+    tpl = json.loads(template_path(fast, template).read_text())
     (out / "recordings").mkdir(parents=True, exist_ok=True)
     (out / "answers").mkdir(parents=True, exist_ok=True)
     answers = {}
-    for c in cases(fast, n_null, large_only):
+    for c in cases(fast, n_null, large_only, template):
         if only and c["label"] not in only.split(","):
             continue
         blind = blind_name(c["label"])
@@ -275,10 +285,14 @@ def main() -> int:
         help="each effect at its larger magnitude only",
     )
     ap.add_argument("--only", help="comma-separated case labels to generate (a subset)")
+    ap.add_argument(
+        "--template",
+        help="a millcal.recordings/1 template to use instead of the full one",
+    )
     a = ap.parse_args()
     out = Path(a.out)
     if a.step in ("generate", "all"):
-        generate(out, a.fast, a.nulls, a.large_only, a.only)
+        generate(out, a.fast, a.nulls, a.large_only, a.only, a.template)
     if a.step in ("analyse", "all"):
         analyse(out, a.fast, a.workers)
     if a.step in ("score", "all"):
