@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import norm
 
 from dem_core import ConfigError
 from surrogate import discrepancy as dsc
@@ -904,6 +905,74 @@ def run_diagnosis(
     diag = dsc.diagnose(model, data, names, [p.name for p in model.free], top=opts.top,
                         seed=opts.seed, base=start, unreliable=unreliable)  # fmt: skip
     return report(model, diag, rec, build, opts, baseline_set)
+
+
+#: non-centrality that a 1-degree-of-freedom likelihood-ratio test at the
+#: naming level (ALPHA_NAME over the six candidates of the library) detects with
+#: 80 % power: (z_{1-α/2} + z_{0.8})²
+LAMBDA_80 = float((norm.isf(dsc.ALPHA_NAME / len(LIBRARY) / 2) + norm.isf(0.2)) ** 2)
+
+
+def detectability(
+    model: RecordingModel,
+    theta: Mapping[str, float],
+    directions: Mapping[str, Sequence[float]],
+) -> dict[str, dict[str, Any]]:
+    """Linearised power of the recorded experiments against each effect.
+
+    At the baseline parameters ``theta`` (physical values) the model's noise-free
+    predictions are taken as data with the recorded σ; for effect ``e`` at
+    ``φ = directions[e]`` (physical units) the whitened change of every value is
+    split into the part a shift of θ absorbs and the visible rest. Returns, per
+    effect, ``lambda`` (the expected rise of the baseline χ² the effect causes,
+    its non-centrality), ``mde_factor`` (the multiple of ``φ`` that a test of
+    the effect detects with 80 % power: sqrt(LAMBDA_80 / lambda)), and, per
+    experiment, the non-centrality left when θ is fitted to that experiment
+    alone (a family that fits alone has a small one)."""
+    unit = np.array([float(p.to_unit(theta[p.name])) for p in model.free])
+    data = _data(model)
+    mean, _ = model.predict(unit)
+    clean = dsc.Data(mean, data.sigma, data.experiment, data.group, data.conditions)
+    base = dsc.fit(model, clean, starts=[unit], n_random_starts=0)
+    out: dict[str, dict[str, Any]] = {}
+    for name, phi in directions.items():
+        eff = LIBRARY[name]
+        ref = np.array([par.reference for par in eff.parameters])
+        sig = dsc.signature(model, clean, base, name) @ (np.asarray(phi, float) / ref)
+        lam = _visible_power(base.jac, sig)
+        alone = {}
+        for exp in dict.fromkeys(data.experiment):
+            rows = np.array([i for i, e in enumerate(data.experiment) if e == exp])
+            alone[exp] = _visible_power(
+                _rows_jacobian(model, clean, base, rows), sig[rows]
+            )
+        out[name] = {"lambda": lam, "mde_factor": math.sqrt(LAMBDA_80 / lam) if lam > 0
+                     else math.inf, "lambda_alone": alone}  # fmt: skip
+    return out
+
+
+def _visible_power(jac: np.ndarray, sig: np.ndarray) -> float:
+    """‖(I - H) s‖²: the part of ``sig`` outside the span of ``jac``'s columns."""
+    q = dsc._orth(-jac)
+    visible = sig - q @ (q.T @ sig) if q.size else sig
+    return float(np.sum(visible**2))
+
+
+def _rows_jacobian(
+    model: RecordingModel, data: dsc.Data, base: dsc.Fit, rows: np.ndarray
+) -> np.ndarray:
+    """Whitened ∂(model)/∂θ of ``rows`` at ``base`` by central differences."""
+    h = 1e-3
+    cols = []
+    for j in range(len(base.theta)):
+        up = base.theta.copy()
+        dn = base.theta.copy()
+        up[j] = min(up[j] + h, 1.0)
+        dn[j] = max(dn[j] - h, 0.0)
+        m1, _ = model.predict(up)
+        m0, _ = model.predict(dn)
+        cols.append((m1[rows] - m0[rows]) / ((up[j] - dn[j]) * base.sd[rows]))
+    return np.column_stack(cols)
 
 
 def finite(obj: Any) -> Any:

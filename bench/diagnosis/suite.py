@@ -2,6 +2,13 @@
 
 Three steps, each a subcommand, so that the analysis never sees the labels:
 
+* ``plan`` (optional, before ``generate``): the linearised power of the
+  template's experiments against each effect at each case's hidden
+  parameters (``service.diagnosis.detectability``), from the DEM designs the
+  analysis will share; writes ``DIR/answers/power.json``. With it,
+  ``generate --magnitudes mde`` sets each effect's small and large magnitude
+  to one and two times its minimum detectable effect (80 % power at the
+  naming level), clipped to the library's bounds;
 * ``generate``: recordings made by the DEM at hidden baseline parameters with
   one hidden effect (or none), seeds of the generator's own, Gaussian noise of
   the recorded σ; writes ``DIR/recordings/*.json`` and, apart,
@@ -64,10 +71,16 @@ def template_path(fast: bool, template: str | None = None) -> Path:
 
 
 def cases(
-    fast: bool, n_null: int, large_only: bool = False, template: str | None = None
+    fast: bool,
+    n_null: int,
+    large_only: bool = False,
+    template: str | None = None,
+    power: dict | None = None,
 ) -> list[dict]:
     """The suite's cases. Each case's hidden parameters are drawn from its label
-    alone, so a case is the same whatever else the suite holds."""
+    alone, so a case is the same whatever else the suite holds. With ``power``
+    (see :func:`plan`), an effect's magnitudes are one and two times its
+    minimum detectable effect at the case's parameters."""
     tpl = json.loads(template_path(fast, template).read_text())
     free = [p for p in tpl["parameters"] if "lower" in p]
 
@@ -90,6 +103,8 @@ def cases(
             if (fast or large_only) and size == "small":
                 continue
             label = f"{e}-{size}"
+            if power is not None:
+                phi = mde_magnitude(e, power[label], 1.0 if size == "small" else 2.0)
             out.append({"label": label, "effect": e, "phi": phi, "theta": theta(label)})
     for e, phi in OUT_OF_LIBRARY.items():
         label = f"outside-{e}"
@@ -98,6 +113,56 @@ def cases(
         out.append({"label": f"confusable-{e}", "effect": e, "phi": phi,
                     "theta": {"sliding_friction": 0.5}, "template": "confusable"})  # fmt: skip
     return out
+
+
+def mde_magnitude(effect: str, power: dict, multiple: float) -> list[float]:
+    """``multiple`` times the minimum detectable φ along the suite's direction of
+    ``effect``, clipped to the library's bounds."""
+    from surrogate.effects import LIBRARY
+
+    lo, hi = LIBRARY[effect].bounds()
+    f = multiple * power["mde_factor"]
+    return [float(np.clip(f * v, a, b)) for v, a, b in
+            zip(MAGNITUDES[effect][1], lo, hi, strict=True)]  # fmt: skip
+
+
+def plan(out: Path, fast: bool, n_null: int, large_only: bool, template: str | None,
+         workers: int) -> dict:  # fmt: skip
+    """Power of the template against every effect case (see the module notes)."""
+    from service.campaign import local_executor
+    from service.diagnosis import (
+        DiagnosisOptions,
+        RunCache,
+        build_model,
+        detectability,
+        load_recording,
+    )
+    from surrogate.effects import LIBRARY
+
+    tpl = json.loads(template_path(fast, template).read_text())
+    rec = load_recording(tpl)
+    kinds = {e.kind for e in rec.experiments}
+    names = EFFECTS_FAST if fast else tuple(
+        n for n, e in LIBRARY.items() if set(e.kinds) & kinds)  # fmt: skip
+    opts = DiagnosisOptions(
+        runs_per_dim=4 if fast else 5,
+        effect_runs_per_dim=4,
+        cache_dir=str(out / "cache"),
+    )
+    model, _ = build_model(rec, opts, names, local_executor(workers),
+                           RunCache(str(out / "cache")))  # fmt: skip
+    power = {}
+    for c in cases(fast, n_null, False, template=template):
+        if c["effect"] in names and "template" not in c:
+            d = detectability(
+                model, c["theta"], {c["effect"]: MAGNITUDES[c["effect"]][1]}
+            )
+            power[c["label"]] = d[c["effect"]] | {
+                "direction": MAGNITUDES[c["effect"]][1]
+            }
+    (out / "answers").mkdir(parents=True, exist_ok=True)
+    (out / "answers" / "power.json").write_text(json.dumps(power, indent=1))
+    return power
 
 
 def blind_name(label: str) -> str:
@@ -113,6 +178,7 @@ def generate(
     large_only: bool = False,
     only: str | None = None,
     template: str | None = None,
+    power: dict | None = None,
 ) -> None:
     from service.twin import case_seed, make_recording
 
@@ -120,7 +186,7 @@ def generate(
     (out / "recordings").mkdir(parents=True, exist_ok=True)
     (out / "answers").mkdir(parents=True, exist_ok=True)
     answers = {}
-    for c in cases(fast, n_null, large_only, template):
+    for c in cases(fast, n_null, large_only, template, power):
         if only and c["label"] not in only.split(","):
             continue
         blind = blind_name(c["label"])
@@ -274,7 +340,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("step", choices=["generate", "analyse", "score", "all"])
+    ap.add_argument("step", choices=["plan", "generate", "analyse", "score", "all"])
     ap.add_argument("--out", default="var/diag-bench")
     ap.add_argument("--fast", action="store_true")
     ap.add_argument("--nulls", type=int, default=20)
@@ -289,10 +355,26 @@ def main() -> int:
         "--template",
         help="a millcal.recordings/1 template to use instead of the full one",
     )
+    ap.add_argument(
+        "--magnitudes",
+        choices=["fixed", "mde"],
+        default="fixed",
+        help="effect magnitudes: the fixed table, or 1x and 2x the minimum "
+        "detectable effect from `plan` (answers/power.json)",
+    )
     a = ap.parse_args()
     out = Path(a.out)
+    if a.step == "plan" or (a.step == "all" and a.magnitudes == "mde"):
+        print(json.dumps(plan(out, a.fast, a.nulls, a.large_only, a.template,
+                              a.workers), indent=1))  # fmt: skip
+    power = None
+    if a.magnitudes == "mde" and a.step in ("generate", "all"):
+        path = out / "answers" / "power.json"
+        if not path.exists():
+            ap.error("--magnitudes mde needs `plan` first (answers/power.json)")
+        power = json.loads(path.read_text())
     if a.step in ("generate", "all"):
-        generate(out, a.fast, a.nulls, a.large_only, a.only, a.template)
+        generate(out, a.fast, a.nulls, a.large_only, a.only, a.template, power)
     if a.step in ("analyse", "all"):
         analyse(out, a.fast, a.workers)
     if a.step in ("score", "all"):

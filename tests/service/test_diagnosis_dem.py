@@ -94,3 +94,26 @@ def test_bad_recordings_name_the_field(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["diagnose", str(src)])
     assert exc.value.code == 2
+
+
+def test_detectability_names_the_experiments_that_see_an_effect(cache):
+    """The linearised power tool: drive losses stand out in the empty bowl; a
+    trace of cohesion, which the powder parameters can absorb, is below the
+    80 %-power threshold; and each family's own share is reported."""
+    from service.campaign import local_executor
+    from service.diagnosis import LAMBDA_80, RunCache, build_model, detectability
+
+    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
+                            cache_dir=cache, workers=2)  # fmt: skip
+    model, _ = build_model(load_recording(TEMPLATE), opts, EFFECTS, local_executor(2),
+                           RunCache(cache))  # fmt: skip
+    power = detectability(model, THETA, {"drive_losses": [0.004, 1e-4],
+                                         "cohesion": [1e3]})  # fmt: skip
+    losses = power["drive_losses"]
+    assert losses["lambda"] > LAMBDA_80
+    assert losses["mde_factor"] == pytest.approx((LAMBDA_80 / losses["lambda"]) ** 0.5)
+    alone = losses["lambda_alone"]
+    assert max(alone, key=alone.get) == "mill-empty"
+    assert alone["pour"] == pytest.approx(0.0, abs=1e-9)  # the pour draws no power
+    assert power["cohesion"]["lambda"] < LAMBDA_80
+    assert power["cohesion"]["mde_factor"] > 1.0
