@@ -918,36 +918,70 @@ def detectability(
     theta: Mapping[str, float],
     directions: Mapping[str, Sequence[float]],
 ) -> dict[str, dict[str, Any]]:
-    """Linearised power of the recorded experiments against each effect.
+    """Power of the recorded experiments against each effect, linearised in θ.
 
     At the baseline parameters ``theta`` (physical values) the model's noise-free
-    predictions are taken as data with the recorded σ; for effect ``e`` at
-    ``φ = directions[e]`` (physical units) the whitened change of every value is
-    split into the part a shift of θ absorbs and the visible rest. Returns, per
-    effect, ``lambda`` (the expected rise of the baseline χ² the effect causes,
-    its non-centrality), ``mde_factor`` (the multiple of ``φ`` that a test of
-    the effect detects with 80 % power: sqrt(LAMBDA_80 / lambda)), and, per
-    experiment, the non-centrality left when θ is fitted to that experiment
-    alone (a family that fits alone has a small one)."""
+    predictions are taken as data with the recorded σ. For effect ``e`` at
+    ``φ = directions[e]`` (physical units) the whitened change of every value,
+    ``(m(θ, φ) - m(θ, 0)) / sd``, is split into the part a shift of θ absorbs
+    and the visible rest. Returns, per effect:
+
+    * ``lambda``: the squared norm of the visible rest, the rise of the
+      baseline χ² the effect causes (its non-centrality);
+    * ``mde_factor``: the multiple ``f`` of ``φ`` at which the non-centrality
+      reaches LAMBDA_80 (80 % power at the naming level), found by fixed-point
+      steps ``f ← f sqrt(LAMBDA_80 / lambda(f φ))`` (effects are not linear in
+      φ), within the library's bounds (``inf`` if even the bound falls short);
+    * ``lambda_alone``: per experiment, the non-centrality left when θ is
+      fitted to that experiment alone (a family that fits alone has a small one).
+    """
     unit = np.array([float(p.to_unit(theta[p.name])) for p in model.free])
     data = _data(model)
     mean, _ = model.predict(unit)
     clean = dsc.Data(mean, data.sigma, data.experiment, data.group, data.conditions)
     base = dsc.fit(model, clean, starts=[unit], n_random_starts=0)
+    m0 = base.mean
+
+    def visible(name: str, phi: np.ndarray) -> np.ndarray:
+        m1, _ = model.predict(base.theta, name, phi)
+        return (m1 - m0) / base.sd
+
     out: dict[str, dict[str, Any]] = {}
-    for name, phi in directions.items():
+    for name, direction in directions.items():
         eff = LIBRARY[name]
-        ref = np.array([par.reference for par in eff.parameters])
-        sig = dsc.signature(model, clean, base, name) @ (np.asarray(phi, float) / ref)
+        phi = np.asarray(direction, float)
+        lo, hi = eff.bounds()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            limits = np.where(phi > 0, hi / phi, np.where(phi < 0, lo / phi, np.inf))
+        f_max = float(np.min(limits))
+        sig = visible(name, phi)
         lam = _visible_power(base.jac, sig)
+        f = 1.0
+        lam_f = lam
+        for _ in range(6):
+            if lam_f <= 0.0:
+                f = math.inf
+                break
+            f_new = f * math.sqrt(LAMBDA_80 / lam_f)
+            if f_new > f_max:
+                f_new = f_max
+            if abs(f_new - f) <= 0.01 * f:
+                f = f_new
+                break
+            f = f_new
+            lam_f = _visible_power(base.jac, visible(name, f * phi))
+        if (
+            f >= f_max
+            and _visible_power(base.jac, visible(name, f_max * phi)) < LAMBDA_80
+        ):
+            f = math.inf
         alone = {}
         for exp in dict.fromkeys(data.experiment):
             rows = np.array([i for i, e in enumerate(data.experiment) if e == exp])
             alone[exp] = _visible_power(
                 _rows_jacobian(model, clean, base, rows), sig[rows]
             )
-        out[name] = {"lambda": lam, "mde_factor": math.sqrt(LAMBDA_80 / lam) if lam > 0
-                     else math.inf, "lambda_alone": alone}  # fmt: skip
+        out[name] = {"lambda": lam, "mde_factor": f, "lambda_alone": alone}
     return out
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import sys
 import time
 import zlib
@@ -263,7 +264,11 @@ def analyse(out: Path, fast: bool, workers: int) -> None:
 
 def score(out: Path) -> dict:
     answers = json.loads((out / "answers" / "answers.json").read_text())
+    from service.diagnosis import LAMBDA_80
     from surrogate.effects import LIBRARY
+
+    power_path = out / "answers" / "power.json"
+    power = json.loads(power_path.read_text()) if power_path.exists() else {}
 
     confusion: Counter = Counter()
     rows = []
@@ -298,9 +303,12 @@ def score(out: Path) -> dict:
             "chi2_after": after["chi2"] if after else None,
             "interval_covers_truth": covered, "concealed": concealed,
             "analysis_s": rep["provenance"].get("analysis_s"),
+            "power_lambda_at_direction": (power.get(ans["label"]) or {}).get("lambda"),
+            "detectable": _detectable(power.get(ans["label"]), ans["phi"]),
         })  # fmt: skip
     null = [r for r in rows if r["truth"] == "none"]
     single = [r for r in rows if r["truth"] in LIBRARY]
+    detectable = [r for r in single if r["detectable"]]
     outside = [r for r in rows if r["truth"] not in LIBRARY and r["truth"] != "none"]
     cover = [
         r["interval_covers_truth"]
@@ -326,6 +334,13 @@ def score(out: Path) -> dict:
         "correct_or_tied": (sum(r["correct"] for r in single) / len(single))
         if single
         else None,
+        "detectable_single_effect_cases": len(detectable) if power else None,
+        "top1_accuracy_detectable": (
+            sum(r["said"] == r["truth"] for r in detectable) / len(detectable)
+        )
+        if detectable
+        else None,
+        "power_threshold_lambda": LAMBDA_80 if power else None,
         "outside_unexplained": [r["said"] for r in outside],
         "interval_coverage": (sum(cover) / len(cover)) if cover else None,
         "median_chi2_improvement": float(np.median(improve)) if improve else None,
@@ -334,6 +349,19 @@ def score(out: Path) -> dict:
         "rows": rows,
     }
     return summary
+
+
+def _detectable(power: dict | None, phi: list[float]) -> bool | None:
+    """Whether the case's magnitude reaches its minimum detectable effect (from
+    ``plan``; None without it)."""
+    if not power:
+        return None
+    f = power["mde_factor"]
+    d = power["direction"]
+    if not math.isfinite(f):
+        return False
+    scale = max(abs(p) / abs(v) for p, v in zip(phi, d, strict=True) if v != 0)
+    return scale >= f * (1 - 1e-9)
 
 
 def main() -> int:
