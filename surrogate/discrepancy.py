@@ -42,9 +42,11 @@ ALPHA_NAME = 0.01
 #: an augmented fit explains the data when its χ² has p at least this (lower
 #: than ALPHA_DETECT: the surrogates' own error is only partly in their variance)
 ALPHA_ADEQUATE = 0.001
-#: two candidates are tied when their AIC differ by less than this
-#: (an evidence ratio below e)
-TIE_AIC = 2.0
+#: two candidates that both pass are tied unless the better one leads by at
+#: least this much AIC: an evidence ratio of e³ ≈ 20, "strong" on Kass and
+#: Raftery's scale (a lead of 2, a ratio of e, is not enough to prefer one of two
+#: effects that each explain the data)
+TIE_AIC = 6.0
 #: Δχ² of a profile-likelihood 90 % interval (one parameter)
 PROFILE_90 = float(stats.chi2.ppf(0.90, 1))
 #: weak prior of the drift fits: standard deviation in the unit cube

@@ -153,6 +153,6 @@ def test_first_order_lag_matches_the_step_response():
 def test_decision_thresholds_are_declared():
     th = dsc.thresholds()
     assert th["alpha_detect"] == 0.01
-    assert th["tie_aic"] == 2.0
+    assert th["tie_aic"] == 6.0
     assert th["profile_delta_chi2_90"] == pytest.approx(2.7055, abs=1e-3)
     assert not math.isnan(th["alpha_name"])
