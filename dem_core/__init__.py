@@ -5,6 +5,7 @@ from .drag import Gas
 from .errors import (
     ConfigError,
     DangerousStepWarning,
+    MeasurementError,
     NeighborOverflowError,
     SimulationDivergedError,
     SimulationError,
@@ -37,6 +38,7 @@ __all__ = [
     "ImpactStats",
     "Interaction",
     "Material",
+    "MeasurementError",
     "Motion",
     "NeighborOverflowError",
     "Particles",

@@ -7,6 +7,11 @@ class ConfigError(ValueError):
     """A configuration value is invalid; the message names the field and range."""
 
 
+class MeasurementError(ConfigError):
+    """The scenario ran, but its observable could not be measured (a drum
+    charge that turns with the drum has no free surface to fit)."""
+
+
 class TimeStepError(ConfigError):
     """The requested time step is unstable for the materials in the scenario."""
 

@@ -254,10 +254,15 @@ def _simulate_one(
     config: dict[str, Any], observables: dict[str, str]
 ) -> dict[str, Any]:
     """Run one scenario (in a worker process) and pick its observed result fields
-    (numbers, or lists of numbers for a series)."""
+    (numbers, or lists of numbers for a series). A run whose observable cannot
+    be measured returns ``{"unmeasurable": reason}`` instead."""
+    from dem_core.errors import MeasurementError
     from dem_core.scenarios import load_config, run_scenario
 
-    result = run_scenario(load_config(config))
+    try:
+        result = run_scenario(load_config(config))
+    except MeasurementError as exc:
+        return {"unmeasurable": str(exc)}
     out: dict[str, Any] = {}
     for name, f in observables.items():
         v = getattr(result, f)
@@ -343,6 +348,11 @@ def run_campaign(
         outs: list[dict[str, float] | None] = [None] * len(runs)
 
         def done(k: int, out: dict[str, float]) -> None:
+            if "unmeasurable" in out:
+                raise ConfigError(
+                    f"run {runs[k].kind} at {runs[k].params} could not be measured: "
+                    f"{out['unmeasurable']}; narrow the parameter bounds"
+                )
             outs[k] = out
             save(runs[k], out)  # every finished run survives an interruption
             if progress:

@@ -579,17 +579,29 @@ def build_model(
             continue
         all_rows = list(rows) if eff is None else designs[(k, None)] + list(rows)
         X, Y = [], []
+        unmeasurable = 0
         for theta, cond, phi, cfg in all_rows:
             out = cache.runs[run_key(cfg, _observables(plan.kind))]
+            if "unmeasurable" in out:  # e.g. a drum charge that turns with the drum
+                unmeasurable += 1
+                continue
             X.append(emu.inputs(theta, [cond], phi)[0])
             if plan.kind == "mill_power_series":
                 Y.append(np.interp(plan.times, out["t"], out["value"]))
             else:
                 Y.append(out["value"])
+        if len(X) < 3:
+            raise ConfigError(
+                f"`experiments`: {plan.exp.id!r} could be measured in only {len(X)} of "
+                f"{len(all_rows)} design runs"
+                + (f" with {ename}" if ename else "")
+                + "; narrow the parameter bounds"
+            )
         emu.fit(np.array(X).reshape(len(X), emu.dim), np.array(Y), seed=opts.seed)
         emulators[(k, ename)] = emu
         quality.setdefault(plan.exp.id, {})[ename or "baseline"] = {
-            "runs": len(all_rows),
+            "runs": len(X),
+            "unmeasurable": unmeasurable,
             "inputs": emu.dim,
             "log": emu.log,
             "components": emu.quality,

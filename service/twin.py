@@ -98,9 +98,13 @@ def make_recording(
     doc = copy.deepcopy(dict(template))
     if name:
         doc["name"] = name
+    unmeasurable: list[tuple[int, int]] = []
     for (k, i), out in zip(where, outs, strict=True):
         plan = plans[k]
         exp = doc["experiments"][k]
+        if "unmeasurable" in out:  # the lab could not have recorded this value
+            unmeasurable.append((k, i))
+            continue
         if plan.times is None:
             value = np.array([out["value"]])
             conds = [plan.row_conditions[i]]
@@ -128,10 +132,35 @@ def make_recording(
             s = exp["series"]["sigma"]
             sig = np.asarray(s if isinstance(s, list) else [s] * len(value), float)
             exp["series"]["value"] = [float(v) for v in value + rng.normal(0.0, sig)]
+    dropped = _drop_unmeasured(doc, plans, unmeasurable)
     answer = {"effect": effect or "none", "phi": list(map(float, phi)),
               "theta": dict(theta), "seed": seed,
-              "in_library": effect is None or effect in LIBRARY}  # fmt: skip
+              "in_library": effect is None or effect in LIBRARY,
+              "unmeasurable": dropped}  # fmt: skip
     return doc, answer
+
+
+def _drop_unmeasured(
+    doc: dict[str, Any], plans: Sequence[Any], where: Sequence[tuple[int, int]]
+) -> list[str]:
+    """Remove the points (or series) that could not be measured, and experiments
+    left without any; return their labels."""
+    labels = []
+    drop_exp = set()
+    for k, i in sorted(where, reverse=True):
+        exp = doc["experiments"][k]
+        if plans[k].times is None:
+            pt = exp["points"].pop(i)
+            labels.append(f"{exp['id']} {pt.get('conditions', {})}")
+            if not exp["points"]:
+                drop_exp.add(k)
+        else:
+            labels.append(str(exp["id"]))
+            drop_exp.add(k)
+    doc["experiments"] = [
+        e for k, e in enumerate(doc["experiments"]) if k not in drop_exp
+    ]
+    return labels
 
 
 def case_seed(label: str, base: int = 1_000_003) -> int:

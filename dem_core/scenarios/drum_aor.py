@@ -41,7 +41,7 @@ import numpy as np
 
 from .._validate import in_range, positive
 from ..drag import Gas
-from ..errors import ConfigError
+from ..errors import ConfigError, MeasurementError
 from ..insertion import CylinderRegion, insert_random
 from ..materials import Interaction, Material
 from ..observables import (
@@ -334,7 +334,7 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
         phi_b = surface.bulk_fraction
     ok = np.isfinite(f_angles)
     if not np.any(ok):
-        raise ConfigError(
+        raise MeasurementError(
             "no free surface could be fitted in any frame: raise `fill_fraction` or "
             "lower `rpm` (the charge may be centrifuging)"
         )

@@ -1,0 +1,100 @@
+"""A run that completes but whose observable cannot be measured (a drum charge
+that turns with the drum has no free surface): the diagnosis fits its
+surrogates without it, a twin recording leaves the value out, and a campaign
+stops with an error that names the run."""
+
+import pytest
+
+from dem_core import ConfigError, MeasurementError
+from service.campaign import _simulate_one, load_campaign, run_campaign
+from service.twin import _drop_unmeasured
+
+CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
+       "pour_height": 0.0}  # fmt: skip
+
+
+def test_a_run_that_cannot_be_measured_reports_why(monkeypatch):
+    def no_surface(config, progress=None):
+        raise MeasurementError("no free surface could be fitted in any frame")
+
+    monkeypatch.setattr("dem_core.scenarios.run_scenario", no_surface)
+    out = _simulate_one(CUP, {"bulk": "bulk_density"})
+    assert out == {"unmeasurable": "no free surface could be fitted in any frame"}
+
+
+def test_a_campaign_names_the_run_it_could_not_measure():
+    c = load_campaign({
+        "schema": "millcal.campaign/1", "name": "unmeasurable",
+        "parameters": [{"name": "particle_density", "lower": 3000.0, "upper": 5000.0,
+                        "fields": ["particle.material.density"]}],
+        "tests": {"fill": {"scenario": CUP, "observables": {"bulk": "bulk_density"}}},
+        "targets": [{"test": "fill", "observable": "bulk", "value": 2050.0, "sigma": 40.0}],
+        "budget": 8, "seed": 2, "workers": 1,
+    })  # fmt: skip
+
+    def execute(jobs, done):
+        for k, _ in enumerate(jobs):
+            done(k, {"unmeasurable": "no free surface"})
+
+    with pytest.raises(ConfigError, match=r"run fill at .* could not be measured"):
+        run_campaign(c, execute=execute)
+
+
+def test_a_twin_recording_leaves_out_what_could_not_be_measured():
+    class Plan:
+        def __init__(self, times):
+            self.times = times
+
+    doc = {"experiments": [
+        {"id": "drum", "points": [{"conditions": {"rpm": 10.0}}, {"conditions": {"rpm": 35.0}}]},
+        {"id": "walled", "points": [{"conditions": {"rpm": 35.0}}]},
+        {"id": "trace", "series": {"t": [0.1, 0.2]}},
+        {"id": "pour", "points": [{"conditions": {}}]},
+    ]}  # fmt: skip
+    plans = [Plan(None), Plan(None), Plan([0.1, 0.2]), Plan(None)]
+    dropped = _drop_unmeasured(doc, plans, [(0, 1), (1, 0), (2, 0)])
+    assert [e["id"] for e in doc["experiments"]] == ["drum", "pour"]
+    assert doc["experiments"][0]["points"] == [{"conditions": {"rpm": 10.0}}]
+    assert sorted(dropped) == ["drum {'rpm': 35.0}", "trace", "walled {'rpm': 35.0}"]
+
+
+def _fake_dem(unmeasurable_every: int):
+    """An executor that answers from the config (a smooth function of the
+    particle density) and finds every ``unmeasurable_every``-th pour unmeasurable."""
+    count = [0]
+
+    def execute(jobs, done):
+        for k, (_, cfg, obs) in enumerate(jobs):
+            rho = cfg.get("particle", {}).get("material", {}).get("density", 4000.0)
+            if cfg["scenario"] == "bulk_density":
+                count[0] += 1
+                if count[0] % unmeasurable_every == 0:
+                    done(k, {"unmeasurable": "no free surface"})
+                    continue
+            done(k, {name: 0.5 * rho + (cfg.get("seed", 0) % 7) for name in obs})
+
+    return execute
+
+
+def test_the_diagnosis_fits_its_surrogates_without_the_unmeasured_runs(tmp_path):
+    import json
+    from pathlib import Path
+
+    from service.diagnosis import (
+        DiagnosisOptions,
+        RunCache,
+        build_model,
+        load_recording,
+    )
+
+    root = Path(__file__).resolve().parents[2]
+    rec = load_recording(json.loads(
+        (root / "examples/recordings/p7_twin_template_fast.json").read_text()))  # fmt: skip
+    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=(),
+                            cache_dir=str(tmp_path))  # fmt: skip
+    _, build = build_model(rec, opts, (), _fake_dem(4), RunCache(str(tmp_path)))
+    pour = build["quality"]["pour"]["baseline"]
+    assert pour["unmeasurable"] > 0
+    assert pour["runs"] > 3  # fitted on the rest
+    with pytest.raises(ConfigError, match="could be measured in only 0 of"):
+        build_model(rec, opts, (), _fake_dem(1), RunCache(str(tmp_path / "all")))
