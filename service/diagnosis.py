@@ -947,6 +947,17 @@ def detectability(
     * ``lambda_alone``: per experiment, the non-centrality left when θ is
       fitted to that experiment alone (a family that fits alone has a small one).
     """
+    for p in model.free:
+        if p.name not in theta or not p.lower <= float(theta[p.name]) <= p.upper:
+            raise ConfigError(
+                f"`theta.{p.name}`: a value in [{p.lower:g}, {p.upper:g}] is needed; "
+                f"got {theta.get(p.name)!r}"
+            )
+    unknown = [n for n in directions if n not in LIBRARY]
+    if unknown:
+        raise ConfigError(
+            f"`directions`: unknown effects {unknown}; known: {list(LIBRARY)}"
+        )
     unit = np.array([float(p.to_unit(theta[p.name])) for p in model.free])
     data = _data(model)
     mean, _ = model.predict(unit)

@@ -392,6 +392,8 @@ def main() -> int:
     )
     a = ap.parse_args()
     out = Path(a.out)
+    if a.template and not Path(a.template).is_file():
+        ap.error(f"--template: no such file: {a.template}")
     if a.step == "plan" or (a.step == "all" and a.magnitudes == "mde"):
         print(json.dumps(plan(out, a.fast, a.nulls, a.large_only, a.template,
                               a.workers), indent=1))  # fmt: skip

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from dem_core import ConfigError
 from service.cli import main
 from service.diagnosis import DiagnosisOptions, finite, load_recording, run_diagnosis
 from service.twin import case_seed, make_recording
@@ -117,3 +118,7 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     assert alone["pour"] == pytest.approx(0.0, abs=1e-9)  # the pour draws no power
     assert power["cohesion"]["lambda"] < LAMBDA_80
     assert power["cohesion"]["mde_factor"] > 1.0
+    with pytest.raises(ConfigError, match=r"`theta.sliding_friction`: a value in"):
+        detectability(model, {**THETA, "sliding_friction": 2.0}, {"cohesion": [1e3]})
+    with pytest.raises(ConfigError, match="`directions`: unknown effects"):
+        detectability(model, THETA, {"static_electricity": [1.0]})
