@@ -804,33 +804,6 @@ def _discriminating(
 Q2_ATTRIBUTION = 0.5
 
 
-#: a surrogate whose leave-one-out errors stay within this many of its own
-#: standard deviations (root mean square), with a seed scatter no larger than
-#: this many replicate standard deviations, is honest even where Q² is low: its
-#: observable is mostly seed scatter, which the likelihood carries as variance
-Z_RMS_HONEST = 1.5
-
-
-def component_reliable(c: Mapping[str, Any]) -> bool:
-    """Whether one kriged component can carry an attribution: it explains its
-    runs (Q² ≥ Q2_ATTRIBUTION), or its predictions are honest about an
-    observable that is mostly seed scatter (leave-one-out residuals within
-    Z_RMS_HONEST standard deviations, and a fitted scatter within Z_RMS_HONEST
-    of the replicates', so that no signal was passed off as scatter)."""
-    q2 = c.get("q2")
-    if q2 is None or q2 >= Q2_ATTRIBUTION:
-        return True
-    z_rms = c.get("loo_z_rms")
-    rep_sd = c.get("replicate_sd")
-    return (
-        z_rms is not None
-        and z_rms <= Z_RMS_HONEST
-        and rep_sd is not None
-        and rep_sd > 0.0
-        and c["noise_std"] <= Z_RMS_HONEST * rep_sd
-    )
-
-
 def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
     """Effects whose surrogate, in some experiment, fails leave-one-out validation."""
     out: dict[str, str] = {}
@@ -838,13 +811,11 @@ def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
         for name, q in variants.items():
             if name == "baseline":
                 continue
-            bad = [c for c in q["components"] if not component_reliable(c)]
-            if bad:
-                q2 = min(c["q2"] for c in bad)
+            q2s = [c["q2"] for c in q["components"] if c.get("q2") is not None]
+            if q2s and min(q2s) < Q2_ATTRIBUTION:
                 out[name] = (
                     f"its surrogate of {exp!r} is not good enough (leave-one-out Q² = "
-                    f"{q2:.2f} < {Q2_ATTRIBUTION}, and its errors exceed its stated "
-                    "uncertainty); add DEM runs (effect_runs_per_dim)"
+                    f"{min(q2s):.2f} < {Q2_ATTRIBUTION}); add DEM runs (effect_runs_per_dim)"
                 )
     return out
 
