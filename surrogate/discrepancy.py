@@ -542,7 +542,8 @@ def decide(
     """The verdict, by the thresholds declared at the top of this module.
 
     * ``none``: the baseline fits (p ≥ ALPHA_DETECT) and no candidate's
-      likelihood-ratio test clears ALPHA_NAME / n_tried;
+      likelihood-ratio test clears ALPHA_NAME / n_tried (candidates whose
+      surrogates failed validation, ``unreliable``, are not counted);
     * an effect: its likelihood-ratio test clears ALPHA_NAME / n_tried, its
       90 % interval excludes "absent", the augmented fit is adequate
       (p ≥ ALPHA_ADEQUATE) and it predicts held-out conditions better than the
@@ -552,7 +553,10 @@ def decide(
     * ``unexplained``: a mismatch is detected but no candidate passes.
     """
     level = ALPHA_NAME / max(n_tried, 1)
-    detected = base.p_value < ALPHA_DETECT or any(c.lr_p_value < level for c in cands)
+    # a candidate whose surrogate failed its validation cannot raise the alarm
+    # either: its likelihood ratio may come from the surrogate, not the data
+    trusted = [c for c in cands if c.effect not in (unreliable or {})]
+    detected = base.p_value < ALPHA_DETECT or any(c.lr_p_value < level for c in trusted)
     for c in cands:
         c.reasons = []
         if c.lr_p_value >= level:

@@ -156,3 +156,26 @@ def test_decision_thresholds_are_declared():
     assert th["tie_aic"] == 6.0
     assert th["profile_delta_chi2_90"] == pytest.approx(2.7055, abs=1e-3)
     assert not math.isnan(th["alpha_name"])
+
+
+def _fit(chi2: float, n: int = 20, phi: tuple[float, ...] = ()) -> dsc.Fit:
+    z = np.zeros(n)
+    k = 2 + len(phi)
+    return dsc.Fit(None, np.zeros(2), np.array(phi), chi2, n, k, z, np.ones(n), z,
+                   np.zeros((n, k)), np.eye(k), np.ones(len(phi)))  # fmt: skip
+
+
+def test_a_candidate_with_a_failed_surrogate_raises_no_alarm():
+    """The baseline fits; one candidate's likelihood ratio clears the level, but
+    its surrogate failed validation: its ratio may come from the surrogate, so the
+    verdict is `none`. With the surrogate valid, the same candidate is named."""
+    base = _fit(18.0)
+
+    def cand():
+        return dsc.Candidate("air_drag", {}, _fit(2.0, phi=(4.0,)), 16.0, 6e-5,
+                             interval90=[(3.0, 5.0)], delta_elpd=6.0,
+                             excludes_zero=True)  # fmt: skip
+
+    bad = {"air_drag": "its surrogate of 'mill-start' is not good enough"}
+    assert dsc.decide(base, [cand()], 6, bad)["effect"] == "none"
+    assert dsc.decide(base, [cand()], 6, {})["effect"] == "air_drag"
