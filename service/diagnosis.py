@@ -934,9 +934,11 @@ def detectability(
     mean, _ = model.predict(unit)
     clean = dsc.Data(mean, data.sigma, data.experiment, data.group, data.conditions)
     base = dsc.fit(model, clean, starts=[unit], n_random_starts=0)
-    m0 = base.mean
 
     def visible(name: str, phi: np.ndarray) -> np.ndarray:
+        # both from the effect's own emulator, which at φ = 0 is not exactly
+        # the baseline's: their difference is no part of the effect
+        m0, _ = model.predict(base.theta, name, np.zeros(len(phi)))
         m1, _ = model.predict(base.theta, name, phi)
         return (m1 - m0) / base.sd
 
