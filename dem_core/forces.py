@@ -70,18 +70,24 @@ def log_impact(stats, c, approach, m_eff):
 
 
 @njit(inline="always")
-def within_reach(pos, radius, pair_i, pair_j, k, reach, periodic_axis, period_len):
-    """Particles ``(i, j)`` of pair ``k`` (uint64) and whether their gap is under
-    ``reach`` [m]."""
-    i = np.uint64(pair_i[k])
-    j = np.uint64(pair_j[k])
-    dx, dy, dz = _min_image(
+def separation(pos, i, j, periodic_axis, period_len):
+    """Centre of ``i`` minus centre of ``j`` [m], the nearest periodic image."""
+    return _min_image(
         pos[i, 0] - pos[j, 0],
         pos[i, 1] - pos[j, 1],
         pos[i, 2] - pos[j, 2],
         periodic_axis,
         period_len,
     )
+
+
+@njit(inline="always")
+def within_reach(pos, radius, pair_i, pair_j, k, reach, periodic_axis, period_len):
+    """Particles ``(i, j)`` of pair ``k`` (uint64) and whether their gap is under
+    ``reach`` [m]."""
+    i = np.uint64(pair_i[k])
+    j = np.uint64(pair_j[k])
+    dx, dy, dz = separation(pos, i, j, periodic_axis, period_len)
     cut = radius[i] + radius[j] + reach
     return i, j, dx * dx + dy * dy + dz * dz < cut * cut
 
@@ -189,13 +195,7 @@ def pair_forces(
         k = np.uint64(near[q, 0])
         i = np.uint64(near[q, 1])
         j = np.uint64(near[q, 2])
-        dx, dy, dz = _min_image(
-            pos[i, 0] - pos[j, 0],
-            pos[i, 1] - pos[j, 1],
-            pos[i, 2] - pos[j, 2],
-            periodic_axis,
-            period_len,
-        )
+        dx, dy, dz = separation(pos, i, j, periodic_axis, period_len)
         r2 = dx * dx + dy * dy + dz * dz
         rs = radius[i] + radius[j]
         if r2 >= rs * rs:
@@ -472,13 +472,7 @@ def stored_energy(
     for k in range(n_pairs):
         i = pair_i[k]
         j = pair_j[k]
-        dx, dy, dz = _min_image(
-            pos[i, 0] - pos[j, 0],
-            pos[i, 1] - pos[j, 1],
-            pos[i, 2] - pos[j, 2],
-            periodic_axis,
-            period_len,
-        )
+        dx, dy, dz = separation(pos, i, j, periodic_axis, period_len)
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         rs = radius[i] + radius[j]
         if r >= rs:

@@ -28,7 +28,7 @@ import numpy as np
 
 from ._jit import njit, sqrt
 from .contact import contact_law, sjkr_area_sphere
-from .forces import LIVE, _min_image, log_impact, within_reach
+from .forces import LIVE, log_impact, separation, within_reach
 
 # columns of the near history (see gather_near_history): the tangential
 # spring, the live flag, the EPSD spring torque, the springs' energies and the
@@ -400,10 +400,7 @@ def pair_forces_blocked(
             i = np.uint64(near[q, 1])
             j = np.uint64(near[q, 2])
             q += 1
-            dx, dy, dz = _min_image(
-                pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], pos[i, 2] - pos[j, 2],
-                periodic_axis, period_len,
-            )  # fmt: skip
+            dx, dy, dz = separation(pos, i, j, periodic_axis, period_len)
             r2 = dx * dx + dy * dy + dz * dz
             ri = radius[i]
             rj = radius[j]
