@@ -10,7 +10,8 @@ on it and the conditions its points vary (snapped to the measured levels):
   input), and
 * for every constitutive candidate effect (:mod:`surrogate.effects`) that
   changes this scenario, extra runs with the effect's parameter φ as one more
-  input (φ = 0 is the baseline slice, so the baseline runs are shared).
+  input; the effect's emulator is the baseline's plus a departure that
+  vanishes at φ = 0 (see :class:`Emulator`).
 
 Each design is fitted by kriging (a power trace by kriging of its principal
 components); observation effects (drive losses, sensor lag) are applied to the
@@ -265,14 +266,28 @@ class Emulator:
     A series is reduced to its principal components (over the recorded times)
     and each component's score is kriged; a design whose outputs do not vary
     (an empty bowl) is a constant with the replicates' scatter.
+
+    An effect's emulator is *nested* in the baseline's (``base``): it predicts
+    ``m0(x) + s(φ) h(x, φ)``, where ``m0`` is the baseline emulator, ``s`` is φ
+    over the width of its bounds (0 at φ = 0) and ``h`` is kriged from the
+    effect runs' departures from ``m0``, each divided by its ``s``. So at
+    φ = 0 it is the baseline emulator exactly, and a likelihood-ratio test of
+    the effect compares nested models. Each run's departure is known only to
+    the baseline's predictive variance (surrogate and seed scatter), which
+    enters ``h`` as that run's noise (divided by ``s²``: runs at small φ say
+    little about ``h``).
     """
 
     #: kinds whose values are positive and span decades: kriged as logarithms
     LOG_KINDS = ("mill_power",)
+    #: effect runs with |s(φ)| below this carry no weight in ``h`` and are left out
+    S_MIN = 0.05
 
-    def __init__(self, plan: Plan, effect: Effect | None) -> None:
+    def __init__(self, plan: Plan, effect: Effect | None,
+                 base: Emulator | None = None) -> None:  # fmt: skip
         self.plan = plan
         self.effect = effect
+        self.base = base
         self.quality: list[dict[str, Any]] = []
         self.n_runs = 0
         self.log = False
@@ -285,6 +300,11 @@ class Emulator:
     def phi_unit(self, phi: float) -> float:
         lo, hi = self.effect.bounds()
         return (phi - lo[0]) / (hi[0] - lo[0])
+
+    def phi_scale(self, unit: np.ndarray) -> np.ndarray:
+        """``s``: φ over the width of its bounds, from φ's unit value (0 at φ = 0)."""
+        lo, hi = self.effect.bounds()
+        return lo[0] / (hi[0] - lo[0]) + np.asarray(unit, float)
 
     def inputs(self, theta: np.ndarray, conds: Sequence[Mapping[str, float]],
                phi: float | None) -> np.ndarray:  # fmt: skip
@@ -307,7 +327,11 @@ class Emulator:
                          "warnings": [], "constant": True, "empty": True}]  # fmt: skip
 
     def fit(self, X: np.ndarray, Y: np.ndarray, seed: int) -> None:
-        """``Y`` is (runs,) for points or (runs, times) for a series."""
+        """``Y`` is (runs,) for points or (runs, times) for a series (for a
+        nested emulator: the effect's runs only)."""
+        if self.base is not None:
+            self._fit_nested(X, Y, seed)
+            return
         self.n_runs = len(X)
         Y = np.asarray(Y, float)
         self.series = Y.ndim == 2
@@ -352,9 +376,95 @@ class Emulator:
                                      q.standardized_residuals**2))),
                                  "ok": q.ok, "warnings": list(q.warnings)})  # fmt: skip
 
+    def _fit_nested(self, X: np.ndarray, Y: np.ndarray, seed: int) -> None:
+        base = self.base
+        X = np.asarray(X, float)
+        Y = np.asarray(Y, float)
+        self.series = base.series
+        self.log = base.log
+        self.constant = False
+        if self.log:
+            if not np.all(Y > 0):
+                raise ConfigError(
+                    f"`experiments`: {self.plan.exp.id!r} gave a value <= 0 with "
+                    f"{self.effect.name}; its baseline is kriged as a logarithm"
+                )
+            Y = np.log(Y)
+        Y2 = Y if Y.ndim == 2 else Y[:, None]
+        s = self.phi_scale(X[:, -1])
+        keep = np.abs(s) >= self.S_MIN
+        self.n_runs = int(np.count_nonzero(keep))
+        if self.n_runs < 3:
+            raise ConfigError(
+                f"`experiments`: {self.plan.exp.id!r} has only {self.n_runs} runs with "
+                f"{self.effect.name} away from φ = 0; add DEM runs (effect_runs_per_dim)"
+            )
+        X, Y2, s = X[keep], Y2[keep], s[keep]
+        m0 = np.empty_like(Y2)
+        v0 = np.empty(len(X))
+        for i in range(len(X)):
+            mean, var = base._predict_raw(X[i : i + 1, :-1])
+            m0[i] = mean
+            v0[i] = float(np.mean(var))
+        T = (Y2 - m0) / s[:, None]
+        noise = v0 / s**2
+        if self.series:
+            w = s**2 / np.sum(s**2)
+            self.h_mu = w @ T
+            C = T - self.h_mu
+            _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * C, full_matrices=False)
+            frac = np.cumsum(sv**2) / max(np.sum(sv**2), 1e-300)
+            k = int(min(np.searchsorted(frac, 0.995) + 1, 4, len(sv)))
+            self.h_basis = vt[:k]
+            scores = C @ self.h_basis.T
+            self.h_resid_var = w @ ((C - scores @ self.h_basis) ** 2)
+        else:
+            self.h_mu = np.zeros(1)
+            self.h_basis = np.ones((1, 1))
+            scores = T
+            self.h_resid_var = np.zeros(1)
+        self.models = []
+        self.quality = []
+        for j in range(scores.shape[1]):
+            m = KrigingModel(name=f"{self.plan.exp.id}[{j}]/{self.effect.name}",
+                             seed=seed + j, restarts=3)  # fmt: skip
+            m.fit(X, scores[:, j], noise_variances=noise)
+            self.models.append(m)
+            q = m.quality
+            self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
+                                 "loo_z_rms": float(np.sqrt(np.mean(
+                                     q.standardized_residuals**2))),
+                                 "nested": True, "ok": q.ok,
+                                 "warnings": list(q.warnings)})  # fmt: skip
+
+    def _predict_nested(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean, var = self.base._predict_raw(X[:, :-1])
+        s = self.phi_scale(X[:, -1])
+        if self.series:
+            x = X[:1]
+            h = self.h_mu.copy()
+            h_var = self.h_resid_var.copy()
+            for j, m in enumerate(self.models):
+                mj, sj = m.predict(x)
+                h += mj[0] * self.h_basis[j]
+                h_var += sj[0] ** 2 * self.h_basis[j] ** 2
+            return mean + s[0] * h, var + s[0] ** 2 * h_var
+        mh, sh = self.models[0].predict(X)
+        return mean + s * mh, var + s**2 * sh**2
+
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and variance (surrogate + one run's seed scatter) of each row of X;
         for a series every row of X is one time and the value is that time's."""
+        mean, var = self._predict_raw(X)
+        if self.log:
+            mean = np.exp(mean)
+            var = var * mean**2  # the delta method
+        return mean, var
+
+    def _predict_raw(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict` in kriged units (logarithms for ``LOG_KINDS``)."""
+        if self.base is not None:
+            return self._predict_nested(X)
         if self.constant:
             if self.series:
                 return self.mu.copy(), self.const_var.copy()
@@ -371,15 +481,12 @@ class Emulator:
             return mean, var
         m = self.models[0]
         mean, sd = m.predict(X)
-        mean = mean + self.mu[0]
-        var = sd**2 + m.noise_variance()
-        if self.log:
-            mean = np.exp(mean)
-            var = var * mean**2  # the delta method
-        return mean, var
+        return mean + self.mu[0], sd**2 + m.noise_variance()
 
     def noise_variance(self) -> float:
         """The fitted seed scatter (variance, in kriged units)."""
+        if self.base is not None:
+            return self.base.noise_variance()
         if self.constant:
             return float(np.mean(self.const_var))
         return float(np.mean([m.noise_variance() for m in self.models]))
@@ -566,7 +673,7 @@ def build_model(
     ):
         plan = plans[k]
         eff = LIBRARY[ename] if ename else None
-        emu = Emulator(plan, eff)
+        emu = Emulator(plan, eff, emulators[(k, None)] if eff else None)
         if plan.empty:
             emu.set_empty()
             emulators[(k, None)] = emu
@@ -577,10 +684,9 @@ def build_model(
                 "components": emu.quality,
             }
             continue
-        all_rows = list(rows) if eff is None else designs[(k, None)] + list(rows)
         X, Y = [], []
         unmeasurable = 0
-        for theta, cond, phi, cfg in all_rows:
+        for theta, cond, phi, cfg in rows:
             out = cache.runs[run_key(cfg, _observables(plan.kind))]
             if "unmeasurable" in out:  # e.g. a drum charge that turns with the drum
                 unmeasurable += 1
@@ -593,7 +699,7 @@ def build_model(
         if len(X) < 3:
             raise ConfigError(
                 f"`experiments`: {plan.exp.id!r} could be measured in only {len(X)} of "
-                f"{len(all_rows)} design runs"
+                f"{len(rows)} design runs"
                 + (f" with {ename}" if ename else "")
                 + "; narrow the parameter bounds"
             )
@@ -800,8 +906,13 @@ def _discriminating(
 
 
 #: a surrogate that explains less than this share of its runs' variance
-#: (leave-one-out Q²) cannot carry an attribution
+#: (leave-one-out Q²) cannot carry an attribution ...
 Q2_ATTRIBUTION = 0.5
+#: ... unless it is an effect's departure from the baseline (nested) and its
+#: leave-one-out errors stay within this many of its own standard deviations
+#: (root mean square): a departure that is mostly seed scatter then predicts
+#: "little change, uncertain", which no test mistakes for an effect
+Z_HONEST = 1.5
 
 
 def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
@@ -811,12 +922,20 @@ def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
         for name, q in variants.items():
             if name == "baseline":
                 continue
-            q2s = [c["q2"] for c in q["components"] if c.get("q2") is not None]
-            if q2s and min(q2s) < Q2_ATTRIBUTION:
+            for c in q["components"]:
+                q2 = c.get("q2")
+                if q2 is None or q2 >= Q2_ATTRIBUTION:
+                    continue
+                z = c.get("loo_z_rms")
+                if c.get("nested") and z is not None and z <= Z_HONEST:
+                    continue
                 out[name] = (
                     f"its surrogate of {exp!r} is not good enough (leave-one-out Q² = "
-                    f"{min(q2s):.2f} < {Q2_ATTRIBUTION}); add DEM runs (effect_runs_per_dim)"
+                    f"{q2:.2f} < {Q2_ATTRIBUTION}"
+                    + (f", errors {z:.2f} of its σ" if z is not None else "")
+                    + "); add DEM runs (effect_runs_per_dim)"
                 )
+                break
     return out
 
 
@@ -936,8 +1055,7 @@ def detectability(
     base = dsc.fit(model, clean, starts=[unit], n_random_starts=0)
 
     def visible(name: str, phi: np.ndarray) -> np.ndarray:
-        # both from the effect's own emulator, which at φ = 0 is not exactly
-        # the baseline's: their difference is no part of the effect
+        # both from the effect's own emulator (at φ = 0 the baseline's)
         m0, _ = model.predict(base.theta, name, np.zeros(len(phi)))
         m1, _ = model.predict(base.theta, name, phi)
         return (m1 - m0) / base.sd

@@ -88,20 +88,36 @@ class KrigingModel:
         self.gp: GaussianProcessRegressor | None = None
         self.quality: FitQuality | None = None
 
-    def fit(self, unit: np.ndarray, y: np.ndarray) -> KrigingModel:
-        """Fit to inputs ``unit`` (n, d) in [0, 1] and outputs ``y`` (n,)."""
+    def fit(
+        self, unit: np.ndarray, y: np.ndarray, noise_variances: np.ndarray | None = None
+    ) -> KrigingModel:
+        """Fit to inputs ``unit`` (n, d) in [0, 1] and outputs ``y`` (n,).
+
+        ``noise_variances`` (n,), in output units², is a known error variance of
+        each output, added to the fitted white noise (points known less well
+        then weigh less).
+        """
         X = np.atleast_2d(np.asarray(unit, dtype=float))
         y = np.asarray(y, dtype=float).ravel()
         if X.shape[0] != y.shape[0]:
             raise ValueError(
                 f"`{self.name}`: {X.shape[0]} inputs but {y.shape[0]} outputs"
             )
-        ok = np.isfinite(y) & np.all(np.isfinite(X), axis=1)
+        known = (
+            np.zeros(len(y))
+            if noise_variances is None
+            else np.asarray(noise_variances, dtype=float).ravel()
+        )
+        if known.shape != y.shape or np.any(~(known >= 0)):
+            raise ValueError(
+                f"`{self.name}`: noise_variances must be {len(y)} values >= 0"
+            )
+        ok = np.isfinite(y) & np.all(np.isfinite(X), axis=1) & np.isfinite(known)
         if np.count_nonzero(ok) < 3:
             raise ValueError(
                 f"`{self.name}`: at least 3 finite runs are needed to fit; got {np.count_nonzero(ok)}"
             )
-        X, y = X[ok], y[ok]
+        X, y, known = X[ok], y[ok], known[ok]
         d = X.shape[1]
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
             length_scale=np.full(d, 0.5), length_scale_bounds=(1e-2, 1e2), nu=self.nu
@@ -116,9 +132,10 @@ class KrigingModel:
             sd = float(np.std(y)) or 1.0
             lo = min(max(1e-8, 0.5 * self.min_noise_variance / sd**2), 0.5)
             kernel = kernel + WhiteKernel(max(1e-2, 2 * lo), (lo, 1.0))
+        sd_y = float(np.std(y)) or 1.0
         self.gp = GaussianProcessRegressor(
             kernel=kernel, normalize_y=True, n_restarts_optimizer=self.restarts,
-            random_state=self.seed, alpha=1e-10,
+            random_state=self.seed, alpha=1e-10 + known / sd_y**2,
         )  # fmt: skip
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)

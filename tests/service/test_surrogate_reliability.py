@@ -1,15 +1,15 @@
 """Which effect surrogates may carry an attribution: one whose every kriged
-component explains its runs (leave-one-out Q² ≥ 0.5). An effect surrogate of an
-observable that is mostly seed scatter fails, even when its predictions are
-honest about the scatter: its emulator at φ = 0 is not the baseline's, so a
-likelihood-ratio test against the baseline would reward it for fitting noise."""
+component explains its runs (leave-one-out Q² ≥ 0.5), or, for an effect's
+departure from the baseline (nested in it, so zero at φ = 0), one whose
+leave-one-out errors stay within its own standard deviations: a departure that
+is mostly seed scatter then predicts "little change, uncertain"."""
 
-from service.diagnosis import unreliable_effects
+from service.diagnosis import Z_HONEST, unreliable_effects
 
 
-def _component(q2):
+def _component(q2, z=1.0, nested=False):
     return {"component": 0, "q2": q2, "noise_std": 1.0, "replicate_sd": 1.0,
-            "loo_z_rms": 1.0}  # fmt: skip
+            "loo_z_rms": z, "nested": nested}  # fmt: skip
 
 
 def test_only_effect_surrogates_that_fail_leave_one_out_are_flagged():
@@ -25,3 +25,17 @@ def test_only_effect_surrogates_that_fail_leave_one_out_are_flagged():
     assert set(out) == {"air_drag"}  # the baseline is judged elsewhere
     assert "'mill-start'" in out["air_drag"]
     assert "0.20" in out["air_drag"]
+
+
+def test_a_nested_departure_passes_when_it_is_honest_about_its_errors():
+    quality = {
+        "drum": {
+            "baseline": {"components": [_component(0.9)]},
+            "air_drag": {"components": [_component(-0.1, 1.1, nested=True)]},
+            "cohesion": {"components": [_component(-0.1, Z_HONEST + 0.5, nested=True)]},
+            "size_distribution": {"components": [_component(0.7, 3.0, nested=True)]},
+        }
+    }
+    out = unreliable_effects(quality)
+    assert set(out) == {"cohesion"}
+    assert "2.00 of its σ" in out["cohesion"]

@@ -1,0 +1,110 @@
+"""An effect's emulator is the baseline's plus a departure that vanishes at φ = 0:
+at φ = 0 it predicts exactly what the baseline predicts (so tests of the effect
+compare nested models), and away from it the departure learnt from the effect's
+runs (points, power traces, and logarithmic kinds)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from dem_core import ConfigError
+from service.diagnosis import Emulator
+from surrogate.effects import LIBRARY
+
+RNG = np.random.default_rng(7)
+
+
+def _plan(kind: str = "drum_aor", times: np.ndarray | None = None) -> SimpleNamespace:
+    return SimpleNamespace(kind=kind, dim=2, times=times, exp=SimpleNamespace(id="e"))
+
+
+def _baseline(x: np.ndarray) -> np.ndarray:
+    return 30.0 + 4.0 * x[:, 0] - 2.0 * x[:, 1] ** 2
+
+
+def _departure(x: np.ndarray) -> np.ndarray:
+    """Change per unit s of φ."""
+    return 3.0 + 2.0 * x[:, 0]
+
+
+def _fit_pair(effect: str, kind: str = "drum_aor", noise: float = 0.05):
+    base = Emulator(_plan(kind), None)
+    xb = RNG.random((24, 2))
+    base.fit(xb, _baseline(xb) + noise * RNG.standard_normal(len(xb)), seed=1)
+    eff = Emulator(_plan(kind), LIBRARY[effect], base)
+    xe = RNG.random((16, 3))
+    s = eff.phi_scale(xe[:, 2])
+    ye = _baseline(xe) + s * _departure(xe) + noise * RNG.standard_normal(len(xe))
+    eff.fit(xe, ye, seed=1)
+    return base, eff
+
+
+@pytest.mark.parametrize("effect", ["cohesion", "wall_friction"])
+def test_at_phi_zero_the_effect_emulator_is_the_baseline(effect):
+    base, eff = _fit_pair(effect)
+    x = RNG.random((10, 2))
+    zero = np.full((10, 1), eff.phi_unit(0.0))
+    m0, v0 = base.predict(x)
+    m1, v1 = eff.predict(np.hstack([x, zero]))
+    assert np.array_equal(m0, m1)
+    assert np.array_equal(v0, v1)
+
+
+@pytest.mark.parametrize("effect", ["cohesion", "wall_friction"])
+def test_the_departure_is_learnt_from_the_effect_runs(effect):
+    _, eff = _fit_pair(effect)
+    x = RNG.random((10, 2))
+    hi = np.full((10, 1), 1.0)  # φ at its upper bound
+    mean, var = eff.predict(np.hstack([x, hi]))
+    s = eff.phi_scale(hi[:, 0])
+    truth = _baseline(x) + s * _departure(x)
+    assert np.max(np.abs(mean - truth)) < 0.3
+    assert np.all(np.abs(mean - truth) < 4 * np.sqrt(var))
+    assert all(q["nested"] for q in eff.quality)
+
+
+def test_a_logarithmic_kind_nests_in_logarithms():
+    base = Emulator(_plan("mill_power"), None)
+    xb = RNG.random((24, 2))
+    base.fit(xb, np.exp(0.1 * _baseline(xb)), seed=1)
+    eff = Emulator(_plan("mill_power"), LIBRARY["cohesion"], base)
+    xe = RNG.random((16, 3))
+    s = eff.phi_scale(xe[:, 2])
+    eff.fit(xe, np.exp(0.1 * _baseline(xe) + 0.2 * s), seed=1)
+    x = RNG.random((5, 2))
+    mean, _ = eff.predict(np.hstack([x, np.ones((5, 1))]))
+    assert mean == pytest.approx(np.exp(0.1 * _baseline(x) + 0.2), rel=0.02)
+    with pytest.raises(ConfigError, match="logarithm"):
+        eff.fit(xe, -np.ones(len(xe)), seed=1)
+
+
+def test_a_series_departure_is_kriged_by_its_components():
+    times = np.linspace(0.0, 1.0, 12)
+    plan = _plan("mill_power_series", times)
+    base = Emulator(plan, None)
+    xb = RNG.random((20, 2))
+    shape = np.outer(_baseline(xb), 1 - np.exp(-5 * times))
+    base.fit(xb, shape + 0.01 * RNG.standard_normal(shape.shape), seed=1)
+    eff = Emulator(plan, LIBRARY["air_drag"], base)
+    xe = RNG.random((14, 3))
+    s = eff.phi_scale(xe[:, 2])
+    ye = np.outer(_baseline(xe), 1 - np.exp(-5 * times)) - np.outer(s * 2.0, times)
+    eff.fit(xe, ye, seed=1)
+    x = np.array([[0.4, 0.6, 1.0]])
+    mean, _ = eff.predict(np.repeat(x, len(times), axis=0))
+    want = _baseline(x)[0] * (1 - np.exp(-5 * times)) - eff.phi_scale(1.0) * 2.0 * times
+    assert np.max(np.abs(mean - want)) < 0.3
+    m0, _ = base.predict(np.repeat(x[:, :2], len(times), axis=0))
+    z, _ = eff.predict(np.repeat([[0.4, 0.6, eff.phi_unit(0.0)]], len(times), axis=0))
+    assert np.array_equal(m0, z)
+
+
+def test_too_few_runs_away_from_phi_zero_is_an_error():
+    base, _ = _fit_pair("wall_friction")
+    eff = Emulator(_plan(), LIBRARY["wall_friction"], base)
+    xe = np.column_stack([RNG.random((6, 2)), np.full(6, eff.phi_unit(0.0))])
+    with pytest.raises(ConfigError, match="away from φ = 0"):
+        eff.fit(xe, _baseline(xe), seed=1)
