@@ -409,15 +409,24 @@ class Emulator:
         T = (Y2 - m0) / s[:, None]
         noise = v0 / s**2
         if self.series:
+            # not centred: a mean departure is a component like any other, kriged
+            # with its uncertainty (a plain mean of the runs' r / s would be
+            # taken as known)
             w = s**2 / np.sum(s**2)
-            self.h_mu = w @ T
-            C = T - self.h_mu
+            self.h_mu = np.zeros(T.shape[1])
+            C = T
             _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * C, full_matrices=False)
             frac = np.cumsum(sv**2) / max(np.sum(sv**2), 1e-300)
             k = int(min(np.searchsorted(frac, 0.995) + 1, 4, len(sv)))
             self.h_basis = vt[:k]
             scores = C @ self.h_basis.T
             self.h_resid_var = w @ ((C - scores @ self.h_basis) ** 2)
+            # a trace's seed scatter is correlated over time: the baseline's
+            # uncertainty of each run's departure, projected on each component
+            noise = np.column_stack([
+                [base.projected_variance(X[i : i + 1, :-1], u) for i in range(len(X))]
+                for u in self.h_basis
+            ]) / (s**2)[:, None]  # fmt: skip
         else:
             self.h_mu = np.zeros(1)
             self.h_basis = np.ones((1, 1))
@@ -426,9 +435,12 @@ class Emulator:
         self.models = []
         self.quality = []
         for j in range(scores.shape[1]):
+            # a departure's prior mean is zero (its plain mean would be that of
+            # r / s, dominated by the runs at small s)
             m = KrigingModel(name=f"{self.plan.exp.id}[{j}]/{self.effect.name}",
-                             seed=seed + j, restarts=3)  # fmt: skip
-            m.fit(X, scores[:, j], noise_variances=noise)
+                             seed=seed + j, restarts=3, centre=False)  # fmt: skip
+            m.fit(X, scores[:, j],
+                  noise_variances=noise[:, j] if noise.ndim == 2 else noise)  # fmt: skip
             self.models.append(m)
             q = m.quality
             self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
@@ -460,6 +472,20 @@ class Emulator:
             mean = np.exp(mean)
             var = var * mean**2  # the delta method
         return mean, var
+
+    def projected_variance(self, x: np.ndarray, u: np.ndarray) -> float:
+        """Variance of ``u · y`` for one run of a series at input row ``x``
+        (surrogate and seed scatter, in kriged units): ``y``'s covariance over
+        the times is that of its kriged components plus the unresolved rest."""
+        if self.base is not None:
+            raise ValueError("a nested emulator's departure has no projection")
+        if self.constant:
+            return float(np.sum(self.const_var * u**2))
+        var = float(np.sum(self.resid_var * u**2))
+        for j, m in enumerate(self.models):
+            _, sj = m.predict(x[:1])
+            var += (sj[0] ** 2 + m.noise_variance()) * float(self.basis[j] @ u) ** 2
+        return var
 
     def _predict_raw(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`predict` in kriged units (logarithms for ``LOG_KINDS``)."""
@@ -1029,7 +1055,9 @@ def detectability(
     and the visible rest. Returns, per effect:
 
     * ``lambda``: the squared norm of the visible rest, the rise of the
-      baseline χ² the effect causes (its non-centrality);
+      baseline χ² the effect causes (its non-centrality); the change is
+      whitened with the effect model's variance at φ, so an effect whose
+      change the DEM runs leave uncertain counts for less;
     * ``mde_factor``: the multiple ``f`` of ``φ`` at which the non-centrality
       reaches LAMBDA_80 (80 % power at the naming level), found by fixed-point
       steps ``f ← f sqrt(LAMBDA_80 / lambda(f φ))`` (effects are not linear in
@@ -1055,10 +1083,12 @@ def detectability(
     base = dsc.fit(model, clean, starts=[unit], n_random_starts=0)
 
     def visible(name: str, phi: np.ndarray) -> np.ndarray:
-        # both from the effect's own emulator (at φ = 0 the baseline's)
+        # both from the effect's own emulator (at φ = 0 the baseline's); the
+        # change is whitened with the effect model's own variance at φ, which
+        # holds the uncertainty of the learnt departure
         m0, _ = model.predict(base.theta, name, np.zeros(len(phi)))
-        m1, _ = model.predict(base.theta, name, phi)
-        return (m1 - m0) / base.sd
+        m1, v1 = model.predict(base.theta, name, phi)
+        return (m1 - m0) / np.sqrt(data.sigma**2 + v1)
 
     out: dict[str, dict[str, Any]] = {}
     for name, direction in directions.items():

@@ -64,6 +64,12 @@ class KrigingModel:
     ``min_noise_variance`` (output units²) is a lower bound of the white-noise
     term, e.g. the seed scatter measured by replicate runs; the fitted bound
     is half of it, to leave room for the estimate's own uncertainty.
+
+    With ``centre=False`` the outputs are scaled but not centred: the prior
+    mean is zero, and an offset is learnt only as far as the data support it
+    (through the kernel's constant term). That suits outputs expected to be
+    near zero, such as a departure from another model, whose plain mean
+    would be dominated by its noisiest points.
     """
 
     def __init__(
@@ -76,8 +82,10 @@ class KrigingModel:
         name: str = "observable",
         trend: bool = True,
         min_noise_variance: float = 0.0,
+        centre: bool = True,
     ) -> None:
         self.noise = noise
+        self.centre = centre
         self.min_noise_variance = min_noise_variance
         self.trend = trend
         self.restarts = restarts
@@ -129,24 +137,29 @@ class KrigingModel:
         if self.noise:
             # a seed scatter measured by replicate runs bounds the noise from below
             # (in normalised units), so the model cannot explain scatter as signal
-            sd = float(np.std(y)) or 1.0
+            sd = self._scale_of(y)
             lo = min(max(1e-8, 0.5 * self.min_noise_variance / sd**2), 0.5)
             kernel = kernel + WhiteKernel(max(1e-2, 2 * lo), (lo, 1.0))
-        sd_y = float(np.std(y)) or 1.0
+        self._scale = self._scale_of(y)
         self.gp = GaussianProcessRegressor(
-            kernel=kernel, normalize_y=True, n_restarts_optimizer=self.restarts,
-            random_state=self.seed, alpha=1e-10 + known / sd_y**2,
+            kernel=kernel, normalize_y=self.centre, n_restarts_optimizer=self.restarts,
+            random_state=self.seed, alpha=1e-10 + known / self._scale**2,
         )  # fmt: skip
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            self.gp.fit(X, y)
+            self.gp.fit(X, y if self.centre else y / self._scale)
         self.X, self.y = X, y
         self.quality = self._loo()
         return self
 
+    def _scale_of(self, y: np.ndarray) -> float:
+        """The output scale: the standard deviation, or without centring the rms."""
+        s = float(np.std(y)) if self.centre else float(np.sqrt(np.mean(y**2)))
+        return s or 1.0
+
     @property
     def _y_scale(self) -> float:
-        return float(np.atleast_1d(self.gp._y_train_std)[0])
+        return self._scale
 
     def noise_variance(self) -> float:
         """Variance of the white-noise term in output units² (the seed scatter)."""
@@ -164,6 +177,9 @@ class KrigingModel:
             raise RuntimeError(f"`{self.name}` is not fitted")
         X = np.atleast_2d(np.asarray(unit, dtype=float))
         mean, std = self.gp.predict(X, return_std=True)
+        if not self.centre:
+            mean = mean * self._scale
+            std = std * self._scale
         var = std**2
         if not include_noise:
             var = np.maximum(var - self.noise_variance(), 1e-12 * self._y_scale**2)

@@ -108,3 +108,29 @@ def test_too_few_runs_away_from_phi_zero_is_an_error():
     xe = np.column_stack([RNG.random((6, 2)), np.full(6, eff.phi_unit(0.0))])
     with pytest.raises(ConfigError, match="away from φ = 0"):
         eff.fit(xe, _baseline(xe), seed=1)
+
+
+def test_scatter_correlated_over_a_trace_is_not_learnt_as_a_departure():
+    """Runs whose whole trace shifts from seed to seed, and an effect that
+    changes nothing: the departure stays within its own uncertainty."""
+    times = np.linspace(0.0, 1.0, 20)
+    plan = _plan("mill_power_series", times)
+    rng = np.random.default_rng(11)
+
+    def runs(x):
+        shift = 0.5 * rng.standard_normal(len(x))
+        return np.outer(_baseline(x), 1 - np.exp(-5 * times)) + shift[:, None]
+
+    base = Emulator(plan, None)
+    xb = rng.random((20, 2))
+    base.fit(xb, runs(xb), seed=1)
+    eff = Emulator(plan, LIBRARY["air_drag"], base)
+    xe = rng.random((14, 3))
+    eff.fit(xe, runs(xe), seed=1)
+    for x in rng.random((5, 2)):
+        row = np.repeat([[x[0], x[1], 1.0]], len(times), axis=0)
+        m1, v1 = eff.predict(row)
+        m0, v0 = base.predict(row[:, :2])
+        z = (m1 - m0) / np.sqrt(np.maximum(v1 - v0, 1e-300))
+        assert np.sqrt(np.mean(z**2)) < 2.5
+        assert np.sqrt(np.mean((m1 - m0) ** 2)) < 0.5 * 0.5  # half the scatter

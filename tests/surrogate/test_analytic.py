@@ -184,3 +184,21 @@ def test_sobol_indices_of_an_additive_function():
     res = sobol_indices(lambda u: u[:, 0] + 2.0 * u[:, 1], 3, n=20000, seed=1)
     assert res["first"] == pytest.approx([0.2, 0.8, 0.0], abs=0.03)
     assert res["total"] == pytest.approx([0.2, 0.8, 0.0], abs=0.03)
+
+
+def test_without_centring_the_prior_mean_is_zero_and_known_noise_weighs_points():
+    """A departure near zero, observed precisely at some points and very noisily
+    at others (large values): uncentred kriging with the known noise follows
+    the precise points and is not pulled by the noisy ones' mean."""
+    rng = np.random.default_rng(3)
+    X = rng.random((30, 1))
+    truth = 0.2 * X[:, 0]
+    noise = np.where(np.arange(30) % 3 == 0, 100.0, 1e-4)
+    y = truth + np.sqrt(noise) * rng.standard_normal(30)
+    m = KrigingModel(seed=1, restarts=2, centre=False).fit(X, y, noise_variances=noise)
+    test = np.linspace(0.1, 0.9, 5)[:, None]
+    mean, sd = m.predict(test)
+    assert np.max(np.abs(mean - 0.2 * test[:, 0])) < 0.05
+    assert np.all(sd < 0.1)
+    with pytest.raises(ValueError, match="noise_variances"):
+        m.fit(X, y, noise_variances=-noise)
