@@ -86,12 +86,20 @@ class Data:
 
 @dataclass
 class Fit:
-    """A weighted least-squares fit of θ (and φ) to some of the rows."""
+    """A maximum-likelihood fit of θ (and φ) to some of the rows.
+
+    Each row's variance is σ² plus the model's own, which depends on θ and φ;
+    so the fit minimises the deviance, χ² plus Σ ln(v / σ²) over the rows,
+    not χ² alone (which a model could lower by being less sure of itself).
+    Model comparisons (likelihood ratios, AIC, BIC, profiles) use the
+    deviance; goodness of fit uses χ².
+    """
 
     effect: str | None
     theta: np.ndarray  # unit cube
     phi: np.ndarray  # physical units
     chi2: float
+    log_var: float  # Σ ln((σ² + model variance) / σ²) over the used rows
     n: int
     k: int
     mean: np.ndarray  # all rows
@@ -110,12 +118,17 @@ class Fit:
         return float(stats.chi2.sf(self.chi2, self.dof))
 
     @property
+    def deviance(self) -> float:
+        """-2 ln L up to a constant: χ² + Σ ln(v / σ²)."""
+        return self.chi2 + self.log_var
+
+    @property
     def aic(self) -> float:
-        return self.chi2 + 2.0 * self.k
+        return self.deviance + 2.0 * self.k
 
     @property
     def bic(self) -> float:
-        return self.chi2 + self.k * math.log(max(self.n, 2))
+        return self.deviance + self.k * math.log(max(self.n, 2))
 
     def theta_sd(self) -> np.ndarray:
         p = len(self.theta)
@@ -144,7 +157,9 @@ def fit(
     seed: int = 0,
     n_random_starts: int = 6,
 ) -> Fit:
-    """Fit θ (and φ of ``effect``) to ``rows`` of ``data`` by weighted least squares.
+    """Fit θ (and φ of ``effect``) to ``rows`` of ``data`` by maximum likelihood
+    (see :class:`Fit`), as a least-squares problem in the terms ``z_i`` and
+    ``sqrt(ln(v_i / σ_i²) + 1)``.
 
     ``starts`` are initial points in the scaled coordinates ``[θ, φ / scale]``;
     random starts are added. ``prior`` = (θ₀, sd) adds a Gaussian prior in the
@@ -176,9 +191,13 @@ def fit(
         theta, phi = unpack(x)
         return model.predict(theta, effect, phi if eff is not None else None)
 
+    sig2 = data.sigma[rows] ** 2
+
     def residual(x: np.ndarray) -> np.ndarray:
         mean, var = predict(x)
-        r = (data.y[rows] - mean[rows]) / np.sqrt(data.sigma[rows] ** 2 + var[rows])
+        v = sig2 + var[rows]
+        r = (data.y[rows] - mean[rows]) / np.sqrt(v)
+        r = np.concatenate([r, np.sqrt(np.log(v / sig2) + 1.0)])
         if prior is not None:
             r = np.concatenate([r, (x[:p] - prior[0]) / prior[1]])
         return r
@@ -214,8 +233,9 @@ def fit(
     cov[np.ix_(idx, idx)] = cov_free
     theta, phi = unpack(x)
     chi2 = float(np.sum(z[rows] ** 2))
-    return Fit(effect, theta, phi, chi2, len(rows), p + len(free_phi), mean, sd, z,
-               J, cov, scale)  # fmt: skip
+    log_var = float(np.sum(np.log(sd[rows] ** 2 / sig2)))
+    return Fit(effect, theta, phi, chi2, log_var, len(rows), p + len(free_phi), mean,
+               sd, z, J, cov, scale)  # fmt: skip
 
 
 def _start(f: Fit) -> np.ndarray:
@@ -265,7 +285,7 @@ def incompatible_pairs(
             rows = np.array([k for k, x in enumerate(data.experiment) if x in (a, b)])
             joint = fit(model, data, rows=rows,
                         starts=[alone[a].theta, alone[b].theta], n_random_starts=2)  # fmt: skip
-            d = max(joint.chi2 - alone[a].chi2 - alone[b].chi2, 0.0)
+            d = max(joint.deviance - alone[a].deviance - alone[b].deviance, 0.0)
             p = float(stats.chi2.sf(d, model.n_theta))
             out.append({"experiments": [a, b], "delta_chi2": d, "p_value": p,
                         "compatible": p >= ALPHA_DETECT})  # fmt: skip
@@ -383,19 +403,19 @@ def profile_interval(
     def chi2_at(v: float) -> float:
         g = fit(model, data, f.effect, starts=[_start(f)], fixed_phi={j: v},
                 n_random_starts=0)  # fmt: skip
-        return g.chi2
+        return g.deviance
 
     def edge(direction: int) -> float:
         end = hi[j] if direction > 0 else lo[j]
         grid = np.linspace(f.phi[j], end, points)[1:]
         prev = f.phi[j]
         for v in grid:
-            if chi2_at(v) - f.chi2 > level_delta:
+            if chi2_at(v) - f.deviance > level_delta:
                 # the crossing lies between prev and v: bisect a little
                 a, b = prev, v
                 for _ in range(4):
                     m = 0.5 * (a + b)
-                    if chi2_at(m) - f.chi2 > level_delta:
+                    if chi2_at(m) - f.deviance > level_delta:
                         b = m
                     else:
                         a = m
@@ -495,7 +515,7 @@ def diagnose(
         starts.append(np.concatenate([base.theta, ref]))
         starts.append(np.concatenate([base.theta, -ref]))
         f = fit(model, data, e, starts=starts, n_random_starts=2, seed=seed)
-        d = max(base.chi2 - f.chi2, 0.0)
+        d = max(base.deviance - f.deviance, 0.0)
         cands.append(Candidate(e, sc, f, d, float(stats.chi2.sf(d, eff.n_params))))
     cands.sort(key=lambda c: c.fit.aic)
 

@@ -161,7 +161,7 @@ def test_decision_thresholds_are_declared():
 def _fit(chi2: float, n: int = 20, phi: tuple[float, ...] = ()) -> dsc.Fit:
     z = np.zeros(n)
     k = 2 + len(phi)
-    return dsc.Fit(None, np.zeros(2), np.array(phi), chi2, n, k, z, np.ones(n), z,
+    return dsc.Fit(None, np.zeros(2), np.array(phi), chi2, 0.0, n, k, z, np.ones(n), z,
                    np.zeros((n, k)), np.eye(k), np.ones(len(phi)))  # fmt: skip
 
 
