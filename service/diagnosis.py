@@ -453,13 +453,8 @@ class Emulator:
         mean, var = self.base._predict_raw(X[:, :-1])
         s = self.phi_scale(X[:, -1])
         if self.series:
-            x = X[:1]
-            h = self.h_mu.copy()
-            h_var = self.h_resid_var.copy()
-            for j, m in enumerate(self.models):
-                mj, sj = m.predict(x)
-                h += mj[0] * self.h_basis[j]
-                h_var += sj[0] ** 2 * self.h_basis[j] ** 2
+            h, h_var = _kriged_series(self.models, self.h_basis, X[:1], self.h_mu,
+                                      self.h_resid_var, scatter=False)  # fmt: skip
             return mean + s[0] * h, var + s[0] ** 2 * h_var
         mh, sh = self.models[0].predict(X)
         return mean + s * mh, var + s**2 * sh**2
@@ -497,14 +492,8 @@ class Emulator:
             n = len(X)
             return np.full(n, self.mu[0]), np.full(n, self.const_var[0])
         if self.series:
-            x = X[:1]
-            mean = self.mu.copy()
-            var = self.resid_var.copy()
-            for j, m in enumerate(self.models):
-                mj, sj = m.predict(x)
-                mean += mj[0] * self.basis[j]
-                var += (sj[0] ** 2 + m.noise_variance()) * self.basis[j] ** 2
-            return mean, var
+            return _kriged_series(self.models, self.basis, X[:1], self.mu,
+                                  self.resid_var, scatter=True)  # fmt: skip
         m = self.models[0]
         mean, sd = m.predict(X)
         return mean + self.mu[0], sd**2 + m.noise_variance()
@@ -516,6 +505,22 @@ class Emulator:
         if self.constant:
             return float(np.mean(self.const_var))
         return float(np.mean([m.noise_variance() for m in self.models]))
+
+
+def _kriged_series(
+    models: Sequence[KrigingModel], basis: np.ndarray, x: np.ndarray,
+    mean0: np.ndarray, var0: np.ndarray, scatter: bool,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """A series from its kriged component scores at input row ``x``: ``mean0``
+    plus each score times its basis row, and ``var0`` plus each score's
+    variance (with its seed scatter if ``scatter``) times the row squared."""
+    mean = mean0.copy()
+    var = var0.copy()
+    for j, m in enumerate(models):
+        mj, sj = m.predict(x)
+        mean += mj[0] * basis[j]
+        var += (sj[0] ** 2 + (m.noise_variance() if scatter else 0.0)) * basis[j] ** 2
+    return mean, var
 
 
 class RecordingModel:
