@@ -179,3 +179,34 @@ def test_a_candidate_with_a_failed_surrogate_raises_no_alarm():
     bad = {"air_drag": "its surrogate of 'mill-start' is not good enough"}
     assert dsc.decide(base, [cand()], 6, bad)["effect"] == "none"
     assert dsc.decide(base, [cand()], 6, {})["effect"] == "air_drag"
+
+
+class UnsureModel(ToyModel):
+    """Cohesion changes nothing but the model's own variance, which grows with it."""
+
+    def predict(self, theta, effect=None, phi=None):
+        mean, var = super().predict(theta)
+        if effect == "cohesion":
+            var = var + (float(phi[0]) / 5.0e4) ** 2 * np.array(
+                [SIGMA[e] ** 2 for e, _ in self.rows]
+            )
+        return mean, var
+
+
+def test_a_model_gains_nothing_by_being_unsure():
+    """Null data: χ² alone falls as the model's variance grows with φ, and would
+    clear the naming level on some draws; the likelihood (the deviance) charges
+    for the variance, and its ratio clears the level on none of 20 draws."""
+    from scipy import stats
+
+    model = UnsureModel()
+    level = stats.chi2.isf(dsc.ALPHA_NAME / 6, 1)
+    d_chi2, d_dev = [], []
+    for seed in range(20):
+        data = toy_data(model, model.charge(THETA, 0.0), seed)
+        base = dsc.fit(model, data, seed=seed)
+        f = dsc.fit(model, data, "cohesion", seed=seed)
+        d_chi2.append(base.chi2 - f.chi2)
+        d_dev.append(base.deviance - f.deviance)
+    assert max(d_chi2) > level  # the loophole exists in this model
+    assert max(d_dev) < level
