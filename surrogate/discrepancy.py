@@ -400,7 +400,7 @@ def profile_interval(
     eff = LIBRARY[f.effect]
     lo, hi = eff.bounds()
 
-    def chi2_at(v: float) -> float:
+    def deviance_at(v: float) -> float:
         g = fit(model, data, f.effect, starts=[_start(f)], fixed_phi={j: v},
                 n_random_starts=0)  # fmt: skip
         return g.deviance
@@ -410,12 +410,12 @@ def profile_interval(
         grid = np.linspace(f.phi[j], end, points)[1:]
         prev = f.phi[j]
         for v in grid:
-            if chi2_at(v) - f.deviance > level_delta:
+            if deviance_at(v) - f.deviance > level_delta:
                 # the crossing lies between prev and v: bisect a little
                 a, b = prev, v
                 for _ in range(4):
                     m = 0.5 * (a + b)
-                    if chi2_at(m) - f.deviance > level_delta:
+                    if deviance_at(m) - f.deviance > level_delta:
                         b = m
                     else:
                         a = m
