@@ -275,7 +275,12 @@ class Emulator:
     the effect compares nested models. Each run's departure is known only to
     the baseline's predictive variance (surrogate and seed scatter), which
     enters ``h`` as that run's noise (divided by ``s²``: runs at small φ say
-    little about ``h``).
+    little about ``h``). A component of ``h`` that fails leave-one-out
+    validation (Q² < ``Q2_ATTRIBUTION``) is left out: the runs do not resolve
+    that change from seed scatter, and a likelihood fitted with it would
+    absorb the recording's own scatter (a trace's scatter is correlated over
+    its times, the likelihood's rows are not). An experiment whose departure
+    has no resolved component is one the effect does not change.
     """
 
     #: kinds whose values are positive and span decades: kriged as logarithms
@@ -434,6 +439,7 @@ class Emulator:
             self.h_resid_var = np.zeros(1)
         self.models = []
         self.quality = []
+        self.resolved = []
         for j in range(scores.shape[1]):
             # a departure's prior mean is zero (its plain mean would be that of
             # r / s, dominated by the runs at small s)
@@ -443,18 +449,23 @@ class Emulator:
                   noise_variances=noise[:, j] if noise.ndim == 2 else noise)  # fmt: skip
             self.models.append(m)
             q = m.quality
+            self.resolved.append(bool(q.q2 >= Q2_ATTRIBUTION))
             self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
                                  "loo_z_rms": float(np.sqrt(np.mean(
                                      q.standardized_residuals**2))),
-                                 "nested": True, "ok": q.ok,
-                                 "warnings": list(q.warnings)})  # fmt: skip
+                                 "nested": True, "used": self.resolved[-1],
+                                 "ok": q.ok, "warnings": list(q.warnings)})  # fmt: skip
 
     def _predict_nested(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean, var = self.base._predict_raw(X[:, :-1])
         s = self.phi_scale(X[:, -1])
+        if not any(self.resolved):
+            return mean, var
         if self.series:
-            h, h_var = _kriged_series(self.models, self.h_basis, X[:1], self.h_mu,
-                                      self.h_resid_var, scatter=False)  # fmt: skip
+            used = [j for j, ok in enumerate(self.resolved) if ok]
+            h, h_var = _kriged_series([self.models[j] for j in used], self.h_basis[used],
+                                      X[:1], self.h_mu, self.h_resid_var,
+                                      scatter=False)  # fmt: skip
             return mean + s[0] * h, var + s[0] ** 2 * h_var
         mh, sh = self.models[0].predict(X)
         return mean + s * mh, var + s**2 * sh**2
@@ -937,17 +948,15 @@ def _discriminating(
 
 
 #: a surrogate that explains less than this share of its runs' variance
-#: (leave-one-out Q²) cannot carry an attribution ...
+#: (leave-one-out Q²) cannot carry an attribution; a component of an effect's
+#: departure below it is left out of the model (see :class:`Emulator`)
 Q2_ATTRIBUTION = 0.5
-#: ... unless it is an effect's departure from the baseline (nested) and its
-#: leave-one-out errors stay within this many of its own standard deviations
-#: (root mean square): a departure that is mostly seed scatter then predicts
-#: "little change, uncertain", which no test mistakes for an effect
-Z_HONEST = 1.5
 
 
 def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
-    """Effects whose surrogate, in some experiment, fails leave-one-out validation."""
+    """Effects whose surrogate, in some experiment, fails leave-one-out
+    validation. A nested departure never does: its unvalidated components are
+    already left out of the model."""
     out: dict[str, str] = {}
     for exp, variants in quality.items():
         for name, q in variants.items():
@@ -955,16 +964,11 @@ def unreliable_effects(quality: Mapping[str, Any]) -> dict[str, str]:
                 continue
             for c in q["components"]:
                 q2 = c.get("q2")
-                if q2 is None or q2 >= Q2_ATTRIBUTION:
-                    continue
-                z = c.get("loo_z_rms")
-                if c.get("nested") and z is not None and z <= Z_HONEST:
+                if c.get("nested") or q2 is None or q2 >= Q2_ATTRIBUTION:
                     continue
                 out[name] = (
                     f"its surrogate of {exp!r} is not good enough (leave-one-out Q² = "
-                    f"{q2:.2f} < {Q2_ATTRIBUTION}"
-                    + (f", errors {z:.2f} of its σ" if z is not None else "")
-                    + "); add DEM runs (effect_runs_per_dim)"
+                    f"{q2:.2f} < {Q2_ATTRIBUTION}); add DEM runs (effect_runs_per_dim)"
                 )
                 break
     return out

@@ -67,9 +67,9 @@ class KrigingModel:
 
     With ``centre=False`` the outputs are scaled but not centred: the prior
     mean is zero, and an offset is learnt only as far as the data support it
-    (through the kernel's constant term). That suits outputs expected to be
-    near zero, such as a departure from another model, whose plain mean
-    would be dominated by its noisiest points.
+    (through the kernel's constant term); Q² is then taken against zero. That
+    suits outputs expected to be near zero, such as a departure from another
+    model, whose plain mean would be dominated by its noisiest points.
     """
 
     def __init__(
@@ -195,7 +195,8 @@ class KrigingModel:
         diag = np.diag(Kinv)
         err = alpha / diag * self._y_scale
         sd = np.sqrt(1.0 / diag) * self._y_scale
-        ss = float(np.sum((self.y - self.y.mean()) ** 2))
+        # Q² against the prior mean: the data's mean, or zero without centring
+        ss = float(np.sum((self.y - (self.y.mean() if self.centre else 0.0)) ** 2))
         q2 = 1.0 - float(np.sum(err**2)) / ss if ss > 0 else float("nan")
         z = err / sd
         notes = []

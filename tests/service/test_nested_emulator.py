@@ -134,3 +134,17 @@ def test_scatter_correlated_over_a_trace_is_not_learnt_as_a_departure():
         z = (m1 - m0) / np.sqrt(np.maximum(v1 - v0, 1e-300))
         assert np.sqrt(np.mean(z**2)) < 2.5
         assert np.sqrt(np.mean((m1 - m0) ** 2)) < 0.5 * 0.5  # half the scatter
+
+
+def test_an_unresolved_departure_is_left_out():
+    """Effect runs that differ from the baseline by scatter alone: the departure
+    fails validation and the effect's emulator is the baseline's everywhere."""
+    base = Emulator(_plan(), None)
+    xb = RNG.random((24, 2))
+    base.fit(xb, _baseline(xb) + 0.3 * RNG.standard_normal(24), seed=1)
+    eff = Emulator(_plan(), LIBRARY["cohesion"], base)
+    xe = RNG.random((16, 3))
+    eff.fit(xe, _baseline(xe) + 0.3 * RNG.standard_normal(16), seed=1)
+    assert eff.quality[0]["used"] is False
+    x = np.hstack([RNG.random((5, 2)), np.ones((5, 1))])
+    assert np.array_equal(eff.predict(x)[0], base.predict(x[:, :2])[0])

@@ -1,10 +1,9 @@
 """Which effect surrogates may carry an attribution: one whose every kriged
-component explains its runs (leave-one-out Q² ≥ 0.5), or, for an effect's
-departure from the baseline (nested in it, so zero at φ = 0), one whose
-leave-one-out errors stay within its own standard deviations: a departure that
-is mostly seed scatter then predicts "little change, uncertain"."""
+component explains its runs (leave-one-out Q² ≥ 0.5). An effect's departure
+from the baseline (nested in it, zero at φ = 0) keeps only its validated
+components, so it never flags its effect."""
 
-from service.diagnosis import Z_HONEST, unreliable_effects
+from service.diagnosis import unreliable_effects
 
 
 def _component(q2, z=1.0, nested=False):
@@ -27,15 +26,13 @@ def test_only_effect_surrogates_that_fail_leave_one_out_are_flagged():
     assert "0.20" in out["air_drag"]
 
 
-def test_a_nested_departure_passes_when_it_is_honest_about_its_errors():
+def test_a_nested_departure_never_flags_its_effect():
+    """Its unvalidated components are left out of the model instead."""
     quality = {
         "drum": {
             "baseline": {"components": [_component(0.9)]},
             "air_drag": {"components": [_component(-0.1, 1.1, nested=True)]},
-            "cohesion": {"components": [_component(-0.1, Z_HONEST + 0.5, nested=True)]},
-            "size_distribution": {"components": [_component(0.7, 3.0, nested=True)]},
+            "cohesion": {"components": [_component(0.2, nested=False)]},
         }
     }
-    out = unreliable_effects(quality)
-    assert set(out) == {"cohesion"}
-    assert "2.00 of its σ" in out["cohesion"]
+    assert set(unreliable_effects(quality)) == {"cohesion"}
