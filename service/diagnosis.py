@@ -418,14 +418,12 @@ class Emulator:
             # with its uncertainty (a plain mean of the runs' r / s would be
             # taken as known)
             w = s**2 / np.sum(s**2)
-            self.h_mu = np.zeros(T.shape[1])
-            C = T
-            _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * C, full_matrices=False)
+            _, sv, vt = np.linalg.svd(np.sqrt(w)[:, None] * T, full_matrices=False)
             frac = np.cumsum(sv**2) / max(np.sum(sv**2), 1e-300)
             k = int(min(np.searchsorted(frac, 0.995) + 1, 4, len(sv)))
             self.h_basis = vt[:k]
-            scores = C @ self.h_basis.T
-            self.h_resid_var = w @ ((C - scores @ self.h_basis) ** 2)
+            scores = T @ self.h_basis.T
+            self.h_resid_var = w @ ((T - scores @ self.h_basis) ** 2)
             # a trace's seed scatter is correlated over time: the baseline's
             # uncertainty of each run's departure, projected on each component
             noise = np.column_stack([
@@ -433,7 +431,6 @@ class Emulator:
                 for u in self.h_basis
             ]) / (s**2)[:, None]  # fmt: skip
         else:
-            self.h_mu = np.zeros(1)
             self.h_basis = np.ones((1, 1))
             scores = T
             self.h_resid_var = np.zeros(1)
@@ -464,8 +461,8 @@ class Emulator:
         if self.series:
             used = [j for j, ok in enumerate(self.resolved) if ok]
             h, h_var = _kriged_series([self.models[j] for j in used], self.h_basis[used],
-                                      X[:1], self.h_mu, self.h_resid_var,
-                                      scatter=False)  # fmt: skip
+                                      X[:1], np.zeros_like(self.h_resid_var),
+                                      self.h_resid_var, scatter=False)  # fmt: skip
             return mean + s[0] * h, var + s[0] ** 2 * h_var
         mh, sh = self.models[0].predict(X)
         return mean + s * mh, var + s**2 * sh**2
