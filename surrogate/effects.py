@@ -111,15 +111,17 @@ class Effect:
 
 # --- scenario field helpers -------------------------------------------------
 
-#: the powder–wall interaction field of each scenario (in a mill, only with a powder)
+#: the powder–wall interaction fields of each scenario (in a mill, only with a
+#: powder; a drum's end walls only where their interaction is declared apart,
+#: else they share the drum's)
 WALL_INTERACTIONS = {
-    "drum_aor": ("particle_drum",),
+    "drum_aor": ("particle_drum", "particle_end_wall"),
     "bulk_density": ("particle_wall",),
     "planetary_mill": ("powder.powder_wall",),
 }
 #: every interaction of the powder (cohesion acts powder–powder and powder–wall)
 POWDER_INTERACTIONS = {
-    "drum_aor": ("particle_particle", "particle_drum"),
+    "drum_aor": ("particle_particle", "particle_drum", "particle_end_wall"),
     "bulk_density": ("particle_particle", "particle_wall"),
     "planetary_mill": (
         "powder.powder_powder",
@@ -168,7 +170,8 @@ def _apply_cohesion(config: dict[str, Any], kind: str, phi: Sequence[float]) -> 
         return config
     out = dict(config)
     for path in POWDER_INTERACTIONS[full["scenario"]]:
-        out = _set(out, f"{path}.cohesion_energy_density", float(phi[0]))
+        if get_path(full, path) is not None:
+            out = _set(out, f"{path}.cohesion_energy_density", float(phi[0]))
     return out
 
 
@@ -178,8 +181,12 @@ def _apply_wall_friction(config: dict[str, Any], kind: str, phi: Sequence[float]
         return config
     out = dict(config)
     for path in WALL_INTERACTIONS[full["scenario"]]:
-        declared = float(get_path(full, f"{path}.sliding_friction"))
-        out = _set(out, f"{path}.sliding_friction", max(0.0, declared + float(phi[0])))
+        declared = get_path(full, f"{path}.sliding_friction")
+        if declared is None:  # not declared apart: it follows another wall's
+            continue
+        out = _set(
+            out, f"{path}.sliding_friction", max(0.0, float(declared) + float(phi[0]))
+        )
     return out
 
 
@@ -283,11 +290,13 @@ LIBRARY: dict[str, Effect] = {
             sort="constitutive",
             kinds=("drum_aor", "bulk_density", "mill_power", "mill_power_series"),
             parameters=(EffectParameter("wall_friction_shift", "-", -0.3, 0.3, 0.15),),
-            description="the powder–wall sliding friction differs from the declared "
-            "value by φ (clipped at 0); the friction of mill balls on the bowl is a "
+            description="every powder–wall sliding friction (a drum's shell and its "
+            "end walls, a cup's wall, a mill's bowl) differs from the declared value "
+            "by φ (clipped at 0); the friction of mill balls on the bowl is a "
             "baseline parameter, not this effect",
-            separating_experiments="the same test with a second wall material, or "
-            "drums of two depths",
+            separating_experiments="a drum closed by smooth end walls (glass "
+            "windows, declared apart): the powder slides on them, and the angle "
+            "follows their friction; or drums of two depths",
             apply=_apply_wall_friction,
         ),
         Effect(
