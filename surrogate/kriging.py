@@ -19,19 +19,69 @@ residuals exceed 2.5 in magnitude.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.spatial.distance import cdist
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import (
     ConstantKernel,
     DotProduct,
+    Kernel,
     Matern,
+    Product,
+    Sum,
     WhiteKernel,
 )
+
+
+def _compile(kernel: Kernel):
+    """``(cross, diag)``: functions computing ``kernel(X, Y)`` and
+    ``kernel.diag(X)`` for the kernels these models are built from, with the
+    fitted hyperparameters taken out once, and without scikit-learn's per-call
+    input checks (a calibration predicts hundreds of thousands of times). Any
+    other kernel is called as it is."""
+    if isinstance(kernel, Sum | Product):
+        c1, d1 = _compile(kernel.k1)
+        c2, d2 = _compile(kernel.k2)
+        if isinstance(kernel, Sum):
+            return (lambda X, Y: c1(X, Y) + c2(X, Y)), (lambda X: d1(X) + d2(X))
+        return (lambda X, Y: c1(X, Y) * c2(X, Y)), (lambda X: d1(X) * d2(X))
+    if isinstance(kernel, ConstantKernel):
+        c = float(kernel.constant_value)
+        return (lambda X, Y: np.full((X.shape[0], Y.shape[0]), c)), (
+            lambda X: np.full(X.shape[0], c)
+        )
+    if isinstance(kernel, WhiteKernel):
+        w = float(kernel.noise_level)
+        return (lambda X, Y: np.zeros((X.shape[0], Y.shape[0]))), (
+            lambda X: np.full(X.shape[0], w)
+        )
+    if isinstance(kernel, DotProduct):
+        s2 = float(kernel.sigma_0) ** 2
+        return (lambda X, Y: np.inner(X, Y) + s2), (
+            lambda X: np.einsum("ij,ij->i", X, X) + s2
+        )
+    if isinstance(kernel, Matern) and kernel.nu in (0.5, 1.5, 2.5):
+        ls = np.asarray(kernel.length_scale, dtype=float)
+        nu = kernel.nu
+
+        def matern(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+            d = cdist(X / ls, Y / ls, metric="euclidean")
+            if nu == 0.5:
+                return np.exp(-d)
+            if nu == 1.5:
+                k = d * math.sqrt(3)
+                return (1.0 + k) * np.exp(-k)
+            k = d * math.sqrt(5)
+            return (1.0 + k + k**2 / 3.0) * np.exp(-k)
+
+        return matern, (lambda X: np.ones(X.shape[0]))
+    return kernel.__call__, kernel.diag
 
 
 @dataclass(frozen=True)
@@ -149,6 +199,14 @@ class KrigingModel:
             warnings.simplefilter("ignore", ConvergenceWarning)
             self.gp.fit(X, y if self.centre else y / self._scale)
         self.X, self.y = X, y
+        gp = self.gp
+        # the posterior in closed form, for predict() (GPML Alg. 2.1)
+        self._cross, self._diag = _compile(gp.kernel_)
+        self._train = gp.X_train_
+        self._alpha = gp.alpha_
+        self._L_inv = solve_triangular(gp.L_, np.eye(len(gp.L_)), lower=True)
+        self._y_mean = float(np.ravel(gp._y_train_mean)[0]) if self.centre else 0.0
+        self._y_std = float(np.ravel(gp._y_train_std)[0]) if self.centre else 1.0
         self.quality = self._loo()
         return self
 
@@ -176,11 +234,14 @@ class KrigingModel:
         if self.gp is None:
             raise RuntimeError(f"`{self.name}` is not fitted")
         X = np.atleast_2d(np.asarray(unit, dtype=float))
-        mean, std = self.gp.predict(X, return_std=True)
+        k = self._cross(X, self._train)
+        mean = (k @ self._alpha) * self._y_std + self._y_mean
+        v = k @ self._L_inv.T
+        var = np.maximum(self._diag(X) - np.einsum("ij,ij->i", v, v), 0.0)
+        var = var * self._y_std**2
         if not self.centre:
             mean = mean * self._scale
-            std = std * self._scale
-        var = std**2
+            var = var * self._scale**2
         if not include_noise:
             var = np.maximum(var - self.noise_variance(), 1e-12 * self._y_scale**2)
         return mean, np.sqrt(var)
