@@ -106,6 +106,32 @@ def test_kriging_separates_noise_from_signal():
     assert sd_run[0] > sd_mean[0]
 
 
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"centre": False},
+        {"trend": False, "nu": 1.5},
+        {"noise": False},
+        {"nu": 0.5, "centre": False, "trend": False},
+    ],
+)
+def test_kriging_predicts_as_the_gaussian_process_it_fitted(options):
+    """The closed-form posterior of ``predict`` is scikit-learn's own."""
+    rng = np.random.default_rng(11)
+    u = latin_hypercube(3, 25, seed=11).unit
+    y = np.sin(3.0 * u).sum(axis=1) + 0.05 * rng.standard_normal(25)
+    m = KrigingModel(seed=0, **options).fit(u, y, noise_variances=np.full(25, 1e-3))
+    x = rng.random((40, 3))
+    mean, sd = m.predict(x, include_noise=True)
+    ref_mean, ref_sd = m.gp.predict(x, return_std=True)
+    scale = 1.0 if m.centre else m._scale
+    np.testing.assert_allclose(
+        mean, ref_mean * scale, rtol=1e-12, atol=1e-12 * np.std(y)
+    )
+    np.testing.assert_allclose(sd, ref_sd * scale, rtol=1e-9, atol=1e-12 * np.std(y))
+
+
 def fitted(fn, space, n=30, seed=0, name="y"):
     d = latin_hypercube(space.dim, n, seed=seed)
     return KrigingModel(seed=seed, name=name).fit(d.unit, fn(d.unit))
