@@ -57,7 +57,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from surrogate.adaptive import AdaptiveCampaign, RunKind  # noqa: E402
-from surrogate.calibrate import Target  # noqa: E402
+from surrogate.calibrate import Requirement, Target  # noqa: E402
 from surrogate.space import Parameter, ParameterSpace  # noqa: E402
 
 DRUM = {"scenario": "drum_aor", "drum_diameter": 0.04, "drum_depth": 0.006, "fill_fraction": 0.35,
@@ -122,8 +122,15 @@ PROBLEMS = {
 }  # fmt: skip
 
 
-def dem(test: Test, params: dict[str, float], seed: int) -> float:
-    """One DEM run of ``test`` at ``params``; its observable."""
+#: a drum's charge must ride with the shell (the median speed of the powder touching
+#: it at least this fraction of the shell's): a slipping charge does not show the
+#: powder's angle of repose
+MIN_SHELL_SPEED_RATIO = 0.4
+
+
+def dem(test: Test, params: dict[str, float], seed: int) -> dict[str, float]:
+    """One DEM run of ``test`` at ``params``: its observable, and for a drum how
+    fast the charge rides with the shell (``shell_speed_ratio``)."""
     from dem_core.scenarios import load_config, run_scenario
 
     sets = []
@@ -134,7 +141,10 @@ def dem(test: Test, params: dict[str, float], seed: int) -> float:
             sets.append(f"{FIELDS[k]}={v!r}")
     sets += [f"{k}={v!r}" for k, v in test.conditions.items()] + [f"seed={seed}"]
     r = run_scenario(load_config(test.base, sets))
-    return float(r.angle_of_repose_deg if test.observable == "aor" else r.bulk_density)
+    if test.observable == "aor":
+        return {"aor": float(r.angle_of_repose_deg),
+                "shell_speed_ratio": float(r.shell_speed_ratio)}  # fmt: skip
+    return {"bulk": float(r.bulk_density)}
 
 
 class Counter:
@@ -150,7 +160,7 @@ class Counter:
         self.n_initial: int | None = None
         self.method_seed = 1
 
-    def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[float]:
+    def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[dict]:
         """Run (test, params) jobs; every one counts as a DEM run."""
         seeded = []
         for test, p in jobs:
@@ -165,7 +175,7 @@ class Counter:
         out = self.run_tests([(t, p) for p in sets for t in tests])
         n = len(tests)
         return [
-            {t.name: out[n * k + j] for j, t in enumerate(tests)}
+            {t.name: out[n * k + j][t.observable] for j, t in enumerate(tests)}
             for k in range(len(sets))
         ]
 
@@ -199,18 +209,25 @@ def to_params(space: ParameterSpace, u: np.ndarray) -> dict[str, float]:
 
 def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
     tests = {t.name: t for t in counter.problem.tests}
-    kinds = [RunKind(t.name, (t.observable,), t.conditions) for t in tests.values()]
+
+    def observables(t: Test) -> tuple[str, ...]:
+        return (
+            (t.observable, "shell_speed_ratio")
+            if t.observable == "aor"
+            else (t.observable,)
+        )
+
+    kinds = [RunKind(t.name, observables(t), t.conditions) for t in tests.values()]
+    riding = [Requirement("shell_speed_ratio", MIN_SHELL_SPEED_RATIO, math.inf, dict(t.conditions))
+              for t in tests.values() if t.observable == "aor"]  # fmt: skip
 
     def evaluate(runs):
-        values = counter.run_tests([(tests[r.kind], r.params) for r in runs])
-        return [
-            {tests[r.kind].observable: v} for r, v in zip(runs, values, strict=True)
-        ]
+        return counter.run_tests([(tests[r.kind], r.params) for r in runs])
 
     t0 = time.perf_counter()
     camp = AdaptiveCampaign(
         counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=counter.method_seed,
-        batch=2, n_initial=counter.n_initial,
+        batch=2, n_initial=counter.n_initial, requirements=riding,
     )  # fmt: skip
     res = camp.run(evaluate)
     if counter.save:

@@ -250,3 +250,31 @@ def radial_packing_profile(
     vol = np.bincount(shell, weights=v, minlength=n_shells)
     shell_vol = np.pi * (edges[1:] ** 2 - edges[:-1] ** 2) * (z1 - z0)
     return 0.5 * (edges[1:] + edges[:-1]), vol / shell_vol
+
+
+def shell_speed_ratio(
+    x: np.ndarray,
+    z: np.ndarray,
+    vx: np.ndarray,
+    vz: np.ndarray,
+    radius: np.ndarray,
+    drum_radius: float,
+    omega: float,
+) -> float:
+    """How fast the powder touching a drum's shell moves with it: the median, over
+    the particles in contact with the shell, of their speed along the shell's
+    motion over the shell's speed ``omega * drum_radius`` [-].
+
+    Coordinates [m] and velocities [m/s] are across the axis (``x``) and upwards
+    (``z``), the drum's centre at the origin, ``omega`` [rad/s] its angular
+    speed about the third axis (positive carrying a point at +x downwards). A
+    charge that rides with the shell gives about 1; a charge slipping on it, much
+    less. NaN when no particle touches the shell.
+    """
+    r = np.hypot(x, z)
+    touching = r > drum_radius - 1.05 * radius
+    if not np.any(touching) or omega == 0.0:
+        return math.nan
+    # the shell's direction of motion at (x, z) for a rotation about +y: (z, -x)/r
+    along = (vx[touching] * z[touching] - vz[touching] * x[touching]) / r[touching]
+    return float(np.median(along) / (omega * drum_radius))

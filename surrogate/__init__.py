@@ -5,7 +5,14 @@ tested on analytic functions as well as on DEM results.
 """
 
 from .adaptive import AdaptiveCampaign, CampaignResult, Run, RunKind
-from .calibrate import Calibration, SurrogateSet, Target, calibrate, log_likelihood
+from .calibrate import (
+    Calibration,
+    Requirement,
+    SurrogateSet,
+    Target,
+    calibrate,
+    log_likelihood,
+)
 from .design import Design, augment_latin_hypercube, latin_hypercube, select_infill
 from .kriging import FitQuality, KrigingModel
 from .sensitivity import sobol_indices
@@ -20,6 +27,7 @@ __all__ = [
     "KrigingModel",
     "Parameter",
     "ParameterSpace",
+    "Requirement",
     "Run",
     "RunKind",
     "SpaceError",

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .calibrate import Calibration, SurrogateSet, Target, calibrate
+from .calibrate import Calibration, Requirement, SurrogateSet, Target, calibrate
 from .design import latin_hypercube, select_infill, space_filling
 from .kriging import KrigingModel
 from .sensitivity import sobol_indices
@@ -148,10 +148,12 @@ class AdaptiveCampaign:
         move_tol: float = 0.02,
         sure_ratio: float = 0.3,
         verify_probability: float = 0.5,
+        requirements: Sequence[Requirement] = (),
     ) -> None:
         self.space = space
         self.kinds = list(kinds)
         self.targets = list(targets)
+        self.requirements = list(requirements)
         names = {k.name for k in self.kinds}
         if len(names) != len(self.kinds):
             raise SpaceError("run kind names must be unique")
@@ -160,6 +162,11 @@ class AdaptiveCampaign:
             if t.observable not in obs:
                 raise SpaceError(
                     f"target observable {t.observable!r} is produced by no run kind"
+                )
+        for rq in self.requirements:
+            if rq.observable not in obs:
+                raise SpaceError(
+                    f"requirement observable {rq.observable!r} is produced by no run kind"
                 )
         self.spaces = observable_spaces(space, self.kinds)
         K = len(self.kinds)
@@ -251,17 +258,32 @@ class AdaptiveCampaign:
         return out
 
     @staticmethod
-    def _matches(kind: RunKind, tg: Target) -> bool:
+    def _matches(kind: RunKind, tg: Target | Requirement) -> bool:
         """Whether ``tg`` is measured at ``kind``'s conditions."""
         return all(
             abs(float(kind.conditions.get(c, math.nan)) - float(v)) <= 1e-12
             for c, v in tg.conditions.items()
         )
 
+    def outside(self, run: Run) -> list[Requirement]:
+        """The requirements that ``run`` breaks (those on its kind's observables at
+        its kind's conditions)."""
+        k = self._kind[run.kind]
+        return [
+            rq
+            for rq in self.requirements
+            if rq.observable in k.observables
+            and self._matches(k, rq)
+            and not rq.holds((run.outputs or {}).get(rq.observable))
+        ]
+
     def fit(self) -> SurrogateSet:
-        """Kriging models of every observable from the finished runs."""
+        """Kriging models of every observable from the finished runs; a run outside
+        a requirement's range gives only the required observable (the rest of it
+        was measured in another regime than the targets)."""
         kinds = self._kind
         models = {}
+        broken = {id(r): {q.observable for q in self.outside(r)} for r in self.runs}
         for obs, sp in self.spaces.items():
             X, y = [], []
             for r in self.runs:
@@ -270,6 +292,7 @@ class AdaptiveCampaign:
                     obs not in k.observables
                     or r.outputs is None
                     or obs not in r.outputs
+                    or (broken[id(r)] and obs not in broken[id(r)])
                 ):
                     continue
                 v = r.outputs[obs]
@@ -312,6 +335,7 @@ class AdaptiveCampaign:
                 n_particles=self.n_particles,
                 seed=self.seed + iteration,
                 tolerance=self.tolerance,
+                requirements=self.requirements,
             )
             mean_u = np.mean(cal.samples_unit, axis=0)
             moved = (

@@ -74,6 +74,42 @@ class Target:
             )
 
 
+@dataclass(frozen=True)
+class Requirement:
+    """A range that ``observable`` must lie in at ``conditions``: not a
+    measurement but the regime the targets were measured in (for example a
+    drum whose charge rides with the shell, not one slipping on it).
+
+    A calibration weighs every set by the surrogate's probability that the
+    observable lies in [``lower``, ``upper``] there; a campaign leaves the
+    other observables of a run outside the range out of its surrogates.
+    """
+
+    observable: str
+    lower: float = -math.inf
+    upper: float = math.inf
+    conditions: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("lower", "upper"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or math.isnan(v):
+                raise SpaceError(
+                    f"requirement `{self.observable}.{name}` must be a number; got {v!r}"
+                )
+        if not self.lower < self.upper or not (
+            math.isfinite(self.lower) or math.isfinite(self.upper)
+        ):
+            raise SpaceError(
+                f"requirement `{self.observable}`: `lower` must be below `upper` and one "
+                f"of them finite; got [{self.lower!r}, {self.upper!r}]"
+            )
+
+    def holds(self, value: float | None) -> bool:
+        """Whether a run's ``value`` lies in the range (an unmeasured one does not)."""
+        return value is not None and self.lower <= value <= self.upper
+
+
 @dataclass
 class SurrogateSet:
     """Kriging models by observable, each with its own input space.
@@ -104,15 +140,33 @@ class SurrogateSet:
         return self.models[target.observable].predict(x, include_noise=include_noise)
 
 
+def requirement_log_probability(
+    surrogates: SurrogateSet,
+    requirements: Sequence[Requirement],
+    theta_unit: np.ndarray,
+) -> np.ndarray:
+    """log P(every requirement holds) at each row of ``theta_unit``, from the
+    surrogates' distribution of the mean response."""
+    t = np.atleast_2d(theta_unit)
+    lp = np.zeros(t.shape[0])
+    for rq in requirements:
+        mu, s = surrogates.predict(rq, t)
+        s = np.maximum(s, 1e-12 * (1.0 + np.abs(mu)))
+        lp += _log_normal_interval((rq.lower - mu) / s, (rq.upper - mu) / s)
+    return lp
+
+
 def log_likelihood(
     surrogates: SurrogateSet,
     targets: Sequence[Target],
     theta_unit: np.ndarray,
     include_scatter: bool = True,
+    requirements: Sequence[Requirement] = (),
 ) -> np.ndarray:
-    """log L at each row of ``theta_unit`` (n, n_free) in the unit cube."""
+    """log L at each row of ``theta_unit`` (n, n_free) in the unit cube, times
+    the probability that every requirement holds."""
     t = np.atleast_2d(theta_unit)
-    ll = np.zeros(t.shape[0])
+    ll = requirement_log_probability(surrogates, requirements, t)
     for tg in targets:
         mu, s = surrogates.predict(tg, t)
         var = tg.sigma**2 + s**2
@@ -139,12 +193,14 @@ def reproduce_log_probability(
     theta_unit: np.ndarray,
     tolerance: float = 1.0,
     include_scatter: bool = True,
+    requirements: Sequence[Requirement] = (),
 ) -> np.ndarray:
     """log P(one DEM run at each row of ``theta_unit`` lands within ``tolerance`` × σ
-    of every target), from the surrogates' predictive distribution of one run (their
-    standard deviation and, with ``include_scatter``, the seed scatter)."""
+    of every target, in the regime every requirement asks for), from the
+    surrogates' predictive distribution of one run (their standard deviation and,
+    with ``include_scatter``, the seed scatter)."""
     t = np.atleast_2d(theta_unit)
-    lp = np.zeros(t.shape[0])
+    lp = requirement_log_probability(surrogates, requirements, t)
     for tg in targets:
         mu, s = surrogates.predict(tg, t, include_noise=include_scatter)
         s = np.maximum(s, 1e-9 * tg.sigma)
@@ -320,9 +376,11 @@ def calibrate(
     identifiable_shrinkage: float = 0.5,
     solution_samples: int = 20000,
     tolerance: float = 1.0,
+    requirements: Sequence[Requirement] = (),
 ) -> Calibration:
-    """Posterior of the free parameters of ``space`` given ``targets``; the best set
-    is the one most likely to reproduce every target within ``tolerance`` × σ."""
+    """Posterior of the free parameters of ``space`` given ``targets`` (and the
+    ``requirements`` on the regime); the best set is the one most likely to
+    reproduce every target within ``tolerance`` × σ."""
     if not targets:
         raise SpaceError("`targets` must list at least one measured value")
     p = space.n_free
@@ -330,7 +388,7 @@ def calibrate(
     params = space.parameters
 
     def ll_fn(u):
-        return log_likelihood(surrogates, targets, u, include_scatter)
+        return log_likelihood(surrogates, targets, u, include_scatter, requirements)
 
     smc = smc_sample(ll_fn, p, n_particles=n_particles, seed=seed)
     u = smc.samples
@@ -341,7 +399,7 @@ def calibrate(
 
     def lp_fn(v):
         return reproduce_log_probability(
-            surrogates, targets, v, tolerance, include_scatter
+            surrogates, targets, v, tolerance, include_scatter, requirements
         )
 
     # the search stays among the better half of the posterior by likelihood: where
@@ -372,6 +430,9 @@ def calibrate(
     for tg in targets:
         mu, s = surrogates.predict(tg, pool)
         within &= np.abs(mu - tg.value) <= np.sqrt(tg.sigma**2 + s**2)
+    for rq in requirements:
+        mu, _ = surrogates.predict(rq, pool)
+        within &= (mu >= rq.lower) & (mu <= rq.upper)
     sol = pool[within]
     solution = {
         "fraction_of_prior": float(within.mean()),

@@ -50,6 +50,7 @@ from ..observables import (
     flow_regime,
     froude_number,
     linear_trend,
+    shell_speed_ratio,
 )
 from ..simulation import ContactModel, Particles, Periodic, Simulation
 from ..walls import Cylinder, Motion, Plane
@@ -174,6 +175,9 @@ class DrumAoRResult:
     bed_radius: list[float]  # particle radii [m]
     froude_number: float
     flow_regime: str
+    #: median speed of the powder touching the shell over the shell's (1: riding
+    #: with it; much less: slipping), over the sampled frames
+    shell_speed_ratio: float
     steady: bool
     settle_s: float
     steady_after_s: float
@@ -322,11 +326,14 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
     n_frames = max(2, round(c.sample_revolutions * c.frames_per_revolution))
     gap = c.sample_revolutions * T / n_frames
     clock.t_end = sim.time + n_frames * gap
-    f_times, f_angles, profiles = [], [], []
+    f_times, f_angles, profiles, riding = [], [], [], []
     surf_x = None
+    R = 0.5 * c.drum_diameter
     for _ in range(n_frames):
         sim.run(gap, progress=clock)
         surface, fit = _frame_angle(sim, c, d_mean)
+        riding.append(shell_speed_ratio(sim.pos[:, 0], sim.pos[:, 2], sim.vel[:, 0],
+                                        sim.vel[:, 2], sim.radius, R, info["omega"]))  # fmt: skip
         f_times.append(sim.time)
         f_angles.append(fit.angle_deg)
         profiles.append(surface.z)
@@ -341,6 +348,7 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # columns without a surface
         mean_profile = np.nanmean(np.array(profiles), axis=0)
+    ride = float(np.nanmedian(riding)) if np.any(np.isfinite(riding)) else math.nan
     n = sim.n
     solid = float(np.sum(4.0 / 3.0 * np.pi * sim.radius**3))
     fill = solid / phi_b / info["drum_volume"] if phi_b > 0 else math.nan
@@ -361,6 +369,7 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
         bed_radius=[round(float(v), 7) for v in sim.radius],
         froude_number=fr,
         flow_regime=flow_regime(fr),
+        shell_speed_ratio=ride,
         steady=steady,
         settle_s=settle_s,
         steady_after_s=steady_after,

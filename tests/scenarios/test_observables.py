@@ -87,3 +87,18 @@ def test_radial_profile_of_a_uniform_column():
     expected = n * 4 / 3 * math.pi * 1e-15 / (math.pi * 1e-4 * 2.0)
     assert np.allclose(phi, expected, rtol=0.05)
     assert shells.tolist() == pytest.approx([0.00125, 0.00375, 0.00625, 0.00875])
+
+
+def test_shell_speed_ratio_of_a_rigidly_turning_charge_is_one():
+    from dem_core.observables import shell_speed_ratio
+
+    rng = np.random.default_rng(4)
+    R, omega, r = 0.02, 3.0, 0.001
+    theta = rng.uniform(0.0, 2.0 * np.pi, 200)
+    rho = np.where(rng.random(200) < 0.5, R - r, rng.uniform(0.0, R - 3 * r, 200))
+    x, z = rho * np.cos(theta), rho * np.sin(theta)
+    # rigid rotation about +y: v = ω ŷ × (x, 0, z) = ω (z, 0, -x)
+    ratio = shell_speed_ratio(x, z, omega * z, -omega * x, np.full(200, r), R, omega)
+    assert ratio == pytest.approx((R - r) / R)
+    at_rest = shell_speed_ratio(x, z, 0 * x, 0 * z, np.full(200, r), R, omega)
+    assert at_rest == 0.0

@@ -136,3 +136,15 @@ def test_mill_in_a_dense_gas_books_the_drag_and_its_energy_balance_closes():
     assert balance["dissipation_J"]["drag"] > 0.05 * balance["dissipated_J"]
     assert balance["relative_residual"] < 0.01
     assert result.power_w > 0.0
+
+
+def test_a_charge_rides_with_a_rough_shell_and_slips_on_a_smooth_one():
+    ride = {}
+    for mu_w in (0.7, 0.15):
+        cfg = load_config(SMALL_DRUM, ["particle_particle.sliding_friction=0.5",
+                                       f"particle_drum.sliding_friction={mu_w}"])  # fmt: skip
+        ride[mu_w] = run_scenario(cfg)
+    assert ride[0.7].shell_speed_ratio > 0.6
+    assert ride[0.15].shell_speed_ratio < 0.3
+    # a slipping charge is not lifted to the powder's angle
+    assert ride[0.15].angle_of_repose_deg < ride[0.7].angle_of_repose_deg - 5.0

@@ -201,3 +201,83 @@ def test_log_normal_interval_is_exact_in_the_middle_and_finite_in_the_tails():
     # far tails, mirrored: the same value on both sides
     assert got[3] == pytest.approx(got[4], rel=1e-9)
     assert got[4] == pytest.approx(norm.logsf(40.0), rel=1e-3)
+
+
+# --- requirements on the regime -------------------------------------------------
+
+
+def _riding(mu_w: float) -> float:
+    """Stand-in for a drum's shell speed ratio: a charge rides with the shell
+    above a wall friction of 0.45 and slips below it."""
+    return 0.1 + 0.8 / (1.0 + np.exp(-(mu_w - 0.45) / 0.02))
+
+
+def _slip_evaluate():
+    def evaluate(runs):
+        out = []
+        for r in runs:
+            mu_s, mu_w = r.params["mu_s"], r.params["mu_w"]
+            ride = _riding(mu_w)
+            # a slipping charge shows a low angle whatever the powder's friction
+            angle = 25.0 + 20.0 * mu_s if ride > 0.5 else 31.0 + 2.0 * mu_s
+            out.append({"aor": angle, "ride": float(ride)})
+        return out
+
+    return evaluate
+
+
+SLIP_SPACE = ParameterSpace((Parameter("mu_s", 0.2, 0.9), Parameter("mu_w", 0.2, 0.9)))
+
+
+def test_a_run_outside_a_requirement_gives_only_the_required_observable():
+    from surrogate.calibrate import Requirement
+
+    camp = AdaptiveCampaign(
+        SLIP_SPACE, [RunKind("drum", ("aor", "ride"))], [Target("aor", 35.0, 1.0)],
+        budget=12, requirements=[Requirement("ride", 0.5)],
+    )  # fmt: skip
+    evaluate = _slip_evaluate()
+    u = np.array(
+        [[0.2, 0.05], [0.5, 0.1], [0.8, 0.6], [0.3, 0.9], [0.6, 0.4], [0.9, 0.8]]
+    )
+    camp._execute(camp._requests(u, "design"), evaluate, {})
+    slipping = [r for r in camp.runs if r.outputs["ride"] < 0.5]
+    assert len(slipping) == 2
+    assert all(camp.outside(r) for r in slipping)
+    sur = camp.fit()
+    assert len(sur.models["ride"].y) == 6
+    assert len(sur.models["aor"].y) == 4  # the slipping runs' angles are left out
+
+
+def test_a_requirement_keeps_the_posterior_in_its_regime():
+    """The slipping corner reproduces the angle too (31 + 2 μ_s can be 32.6); the
+    requirement that the charge ride with the shell rules it out."""
+    from surrogate.calibrate import Requirement, calibrate
+
+    evaluate = _slip_evaluate()
+    camp = AdaptiveCampaign(
+        SLIP_SPACE, [RunKind("drum", ("aor", "ride"))], [Target("aor", 32.6, 0.3)],
+        budget=60, requirements=[Requirement("ride", 0.5)],
+    )  # fmt: skip
+    g = np.linspace(0.0, 1.0, 6)
+    u = np.array([[a, b] for a in g for b in g])
+    camp._execute(camp._requests(u, "design"), evaluate, {})
+    sur = camp.fit()
+    kept = calibrate(SLIP_SPACE, sur, camp.targets, seed=1,
+                     requirements=camp.requirements)  # fmt: skip
+    mu_w = kept.samples[:, 1]
+    assert np.mean(mu_w > 0.45) > 0.9  # without the requirement: 0.55
+    # the angle fixes the powder's friction in the riding regime: (32.6 - 25) / 20
+    assert kept.best["mu_s"] == pytest.approx(0.38, abs=0.03)
+
+
+def test_a_requirement_needs_a_range_and_an_observable():
+    from surrogate.calibrate import Requirement
+
+    with pytest.raises(SpaceError, match="lower"):
+        Requirement("ride", 0.5, 0.5)
+    with pytest.raises(SpaceError, match="lower"):
+        Requirement("ride")
+    with pytest.raises(SpaceError, match="requirement observable"):
+        AdaptiveCampaign(SLIP_SPACE, [RunKind("drum", ("aor",))], [Target("aor", 35.0, 1.0)],
+                         budget=12, requirements=[Requirement("ride", 0.5)])  # fmt: skip

@@ -110,7 +110,8 @@ function drumResult(r) {
     frames); the line, the
     angle of repose (mean of the per-frame fits) through the centre of the central ${fmt(100 * ((r.config || {}).central_fraction || 0.6))} % of the chord.</figcaption></figure>
     <div>${facts([["angle of repose", `<span id="result-angle" data-value="${r.angle_of_repose_deg}">${fmt(r.angle_of_repose_deg)}</span>° ± ${fmt(r.angle_std_deg, 3)}°`],
-      ["flow regime", `${esc(r.flow_regime)} (Froude ${fmt(r.froude_number, 3)})`], ["steady", `${fmt(r.steady)} (trend ${fmt(r.trend_deg_per_revolution, 3)}° per revolution)`],
+      ["flow regime", `${esc(r.flow_regime)} (Froude ${fmt(r.froude_number, 3)})`],
+      ["charge on the shell", `moves at ${fmt(r.shell_speed_ratio, 2)} of the shell's speed${r.shell_speed_ratio < 0.4 ? " (slipping)" : ""}`], ["steady", `${fmt(r.steady)} (trend ${fmt(r.trend_deg_per_revolution, 3)}° per revolution)`],
       ["particles", `${r.n_particles}, fill ${fmt(r.fill_fraction, 3)}, bulk solid fraction ${fmt(r.bulk_solid_fraction, 3)}`],
       ["simulated / wall time", `${fmt(r.simulated_s, 3)} s / ${fmt(r.wall_s, 3)} s`]])}
     ${frames ? `<figure>${frames}</figure>` : ""}</div></div>`;
