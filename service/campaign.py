@@ -24,7 +24,7 @@ from typing import Any
 
 from dem_core import ConfigError
 from surrogate.adaptive import AdaptiveCampaign, Run, RunKind
-from surrogate.calibrate import Target
+from surrogate.calibrate import Requirement, Target
 from surrogate.space import Parameter, ParameterSpace, SpaceError
 
 SCHEMA = "millcal.campaign/1"
@@ -213,6 +213,32 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
     )  # fmt: skip
 
 
+#: a drum's charge must ride with its shell: the median speed of the powder touching
+#: the shell at least this fraction of the shell's (a charge slipping on the shell,
+#: under about 0.2, does not show the powder's angle of repose)
+MIN_SHELL_SPEED_RATIO = 0.4
+
+
+def regime_observables(test: Test) -> dict[str, str]:
+    """Result fields a test reports besides its declared observables, for the
+    requirements on its regime (a drum: how fast its charge rides with the shell)."""
+    if test.scenario.get("scenario") == "drum_aor":
+        return {o: f for o, f in {"shell_speed_ratio": "shell_speed_ratio"}.items()
+                if o not in test.observables}  # fmt: skip
+    return {}
+
+
+def requirements(c: Campaign, kinds: list[RunKind]) -> list[Requirement]:
+    """Every drum kind's charge rides with the shell."""
+    out = []
+    for k in kinds:
+        test = c.tests[k.name.split("@")[0]]
+        if "shell_speed_ratio" in regime_observables(test):
+            out.append(Requirement(f"{test.name}:shell_speed_ratio",
+                                   MIN_SHELL_SPEED_RATIO, math.inf, dict(k.conditions)))  # fmt: skip
+    return out
+
+
 def run_kinds(c: Campaign) -> list[RunKind]:
     """One run kind per test and distinct set of target conditions."""
     kinds = []
@@ -221,7 +247,9 @@ def run_kinds(c: Campaign) -> list[RunKind]:
         for tn, tg in c.targets:
             if tn == name and dict(tg.conditions) not in conds:
                 conds.append(dict(tg.conditions))
-        obs = tuple(f"{name}:{o}" for o in test.observables)
+        obs = tuple(
+            f"{name}:{o}" for o in {**test.observables, **regime_observables(test)}
+        )
         for cond in conds or [{}]:
             label = name + "".join(f"@{k}={v:g}" for k, v in sorted(cond.items()))
             kinds.append(RunKind(label, obs, cond))
@@ -315,8 +343,10 @@ def run_campaign(
     """
     kinds = run_kinds(c)
     workers = c.workers or os.cpu_count() or 1
+    regime = requirements(c, kinds)
     camp = AdaptiveCampaign(c.space, kinds, [t for _, t in c.targets], c.budget, seed=c.seed,
-                            tolerance=c.tolerance, batch=max(1, workers))  # fmt: skip
+                            tolerance=c.tolerance, batch=max(1, workers),
+                            requirements=regime)  # fmt: skip
     by_name = {k.name: k for k in kinds}
     cache: dict[tuple, dict] = {}
     stored: dict[str, dict] = {}
@@ -339,7 +369,8 @@ def run_campaign(
         jobs = []
         for r in runs:
             test = c.tests[r.kind.split("@")[0]]
-            obs = {f"{test.name}:{o}": f for o, f in test.observables.items()}
+            declared = {**test.observables, **regime_observables(test)}
+            obs = {f"{test.name}:{o}": f for o, f in declared.items()}
             jobs.append((_key_str(r), scenario_for(c, by_name[r.kind], r.params), obs))
         if progress:
             progress(
@@ -386,6 +417,14 @@ def run_campaign(
             for p in c.space.names
         },
         "fixed": c.fixed,
+        "requirements": [
+            {
+                "observable": r.observable,
+                "lower": r.lower,
+                "conditions": dict(r.conditions),
+            }
+            for r in regime
+        ],
         "calibration": cal.as_dict(),
         "verification": res.verification,
         "sensitivity": res.sensitivity,
