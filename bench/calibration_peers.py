@@ -14,7 +14,7 @@ problems are defined (``--problem``):
   0.6).
 
 Targets are the mean of three seeded runs at the hidden values, with σ = 1° for
-an angle and 1.5 % for the bulk density (lab repeatability).
+an angle and 1 % for the bulk density (lab repeatability; ``--bulk-sigma``).
 
 A parameter set "reproduces the targets" when every one of its DEM results is
 within σ of its target. For each method the script counts the DEM runs (one
@@ -159,6 +159,7 @@ class Counter:
         self.budget = 40
         self.n_initial: int | None = None
         self.method_seed = 1
+        self.bulk_sigma = 0.01  # of the value
 
     def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[dict]:
         """Run (test, params) jobs; every one counts as a DEM run."""
@@ -187,7 +188,7 @@ def targets(counter: Counter) -> dict[str, Target]:
     out = {}
     for t in counter.problem.tests:
         v = float(np.mean([o[t.name] for o in obs]))
-        sigma = 1.0 if t.observable == "aor" else 0.015 * v
+        sigma = 1.0 if t.observable == "aor" else counter.bulk_sigma * v
         out[t.name] = Target(t.observable, v, sigma, dict(t.conditions))
     return out
 
@@ -351,6 +352,12 @@ def main() -> None:
         help="millcal's initial design, in parameter sets (default: the campaign's)",
     )
     ap.add_argument(
+        "--bulk-sigma",
+        type=float,
+        default=0.01,
+        help="σ of the bulk density target, as a fraction of it (default 0.01)",
+    )
+    ap.add_argument(
         "--save", help="write millcal's whole campaign result (runs included) here"
     )
     args = ap.parse_args()
@@ -364,6 +371,9 @@ def main() -> None:
     counter.budget = args.budget
     counter.n_initial = args.n_initial
     counter.method_seed = args.seed
+    if not 0.0 < args.bulk_sigma < 1.0:
+        ap.error(f"--bulk-sigma must be in (0, 1); got {args.bulk_sigma}")
+    counter.bulk_sigma = args.bulk_sigma
     counter.seed = 1000 * args.seed
     tg = targets(counter)
     print(json.dumps({"problem": args.problem, "hidden": problem.hidden,
