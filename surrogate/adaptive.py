@@ -379,11 +379,13 @@ class AdaptiveCampaign:
                 verification = self._verify(reqs, cal)
                 passed = all(v["within"] for v in verification)
                 stopped = "verified" if passed else "budget"
-                if passed or self.budget - len(self.runs) < 2 * K:
+                if passed or self.budget - len(self.runs) < K:
                     if not passed:
                         stopped = "budget (verification failed)"
                     break
-                continue  # the failed verification runs are now data
+                # the failed verification runs are now data; with room for one
+                # more verification, the refitted best set gets it
+                continue
             n_sets = max(1, min(self.batch, (left - K) // K))
             done = np.array(
                 [
