@@ -56,6 +56,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from service.campaign import MIN_SHELL_SPEED_RATIO  # noqa: E402
 from surrogate.adaptive import AdaptiveCampaign, RunKind  # noqa: E402
 from surrogate.calibrate import Requirement, Target  # noqa: E402
 from surrogate.space import Parameter, ParameterSpace  # noqa: E402
@@ -120,12 +121,6 @@ PROBLEMS = {
         360,
     ),
 }  # fmt: skip
-
-
-#: a drum's charge must ride with the shell (the median speed of the powder touching
-#: it at least this fraction of the shell's): a slipping charge does not show the
-#: powder's angle of repose
-MIN_SHELL_SPEED_RATIO = 0.4
 
 
 def dem(test: Test, params: dict[str, float], seed: int) -> dict[str, float]:

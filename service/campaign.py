@@ -223,8 +223,7 @@ def regime_observables(test: Test) -> dict[str, str]:
     """Result fields a test reports besides its declared observables, for the
     requirements on its regime (a drum: how fast its charge rides with the shell)."""
     if test.scenario.get("scenario") == "drum_aor":
-        return {o: f for o, f in {"shell_speed_ratio": "shell_speed_ratio"}.items()
-                if o not in test.observables}  # fmt: skip
+        return {"shell_speed_ratio": "shell_speed_ratio"}
     return {}
 
 

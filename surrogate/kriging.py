@@ -210,6 +210,15 @@ class KrigingModel:
         self.quality = self._loo()
         return self
 
+    def __getstate__(self) -> dict:
+        # the compiled kernel is closures: rebuilt from the fitted kernel on load
+        return {k: v for k, v in self.__dict__.items() if k not in ("_cross", "_diag")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.gp is not None and hasattr(self.gp, "kernel_"):
+            self._cross, self._diag = _compile(self.gp.kernel_)
+
     def _scale_of(self, y: np.ndarray) -> float:
         """The output scale: the standard deviation, or without centring the rms."""
         s = float(np.std(y)) if self.centre else float(np.sqrt(np.mean(y**2)))

@@ -1,6 +1,7 @@
 """The surrogate layer on analytic functions whose answers are known."""
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -130,6 +131,9 @@ def test_kriging_predicts_as_the_gaussian_process_it_fitted(options):
         mean, ref_mean * scale, rtol=1e-12, atol=1e-12 * np.std(y)
     )
     np.testing.assert_allclose(sd, ref_sd * scale, rtol=1e-9, atol=1e-12 * np.std(y))
+    # a model sent to another process predicts the same
+    again = pickle.loads(pickle.dumps(m))
+    np.testing.assert_array_equal(again.predict(x, include_noise=True)[0], mean)
 
 
 def fitted(fn, space, n=30, seed=0, name="y"):
