@@ -41,6 +41,7 @@ from surrogate import discrepancy as dsc
 from surrogate.design import latin_hypercube
 from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
 from surrogate.kriging import KrigingModel
+from surrogate.scatter import fit_scatter
 from surrogate.space import Parameter
 
 from .campaign import Executor, local_executor, versions
@@ -243,29 +244,16 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
 # --- emulators ----------------------------------------------------------------
 
 
-def replicate_variance(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Pooled variance of runs with identical inputs (other seeds), per column of
-    ``Y``; zero when the design has no replicates."""
-    groups: dict[bytes, list[int]] = {}
-    for i, row in enumerate(np.round(np.asarray(X, float), 12)):
-        groups.setdefault(row.tobytes(), []).append(i)
-    Y = np.asarray(Y, float).reshape(len(X), -1)
-    ss = np.zeros(Y.shape[1])
-    dof = 0
-    for idx in groups.values():
-        if len(idx) > 1:
-            block = Y[idx]
-            ss += np.sum((block - block.mean(axis=0)) ** 2, axis=0)
-            dof += len(idx) - 1
-    return ss / dof if dof else ss
-
-
 class Emulator:
     """Kriging of one experiment's observable over [θ_e, conditions, (φ)].
 
     A series is reduced to its principal components (over the recorded times)
     and each component's score is kriged; a design whose outputs do not vary
     (an empty bowl) is a constant with the replicates' scatter.
+
+    The seed scatter is measured by replicate runs at every measured condition,
+    and may grow or shrink with the condition (:func:`surrogate.scatter.fit_scatter`):
+    seven balls scatter more at a fast disk than at a slow one.
 
     An effect's emulator is *nested* in the baseline's (``base``): it predicts
     ``m0(x) + s(φ) h(x, φ)``, where ``m0`` is the baseline emulator, ``s`` is φ
@@ -366,17 +354,24 @@ class Emulator:
             self.basis = np.ones((1, 1))
             scores = C
             self.resid_var = np.zeros(1)
-        rep_var = replicate_variance(X, scores)
-        self.replicate_sd = [float(math.sqrt(v)) for v in rep_var]
+        cond_cols = list(range(len(self.plan.theta_idx), self.plan.dim))
+        profiles = [
+            fit_scatter(X, scores[:, j], cond_cols) for j in range(scores.shape[1])
+        ]
+        self.replicate_sd = [float(math.sqrt(p.variance)) for p in profiles]
         self.models = []
         for j in range(scores.shape[1]):
             m = KrigingModel(name=f"{self.plan.exp.id}[{j}]", seed=seed + j, restarts=3,
-                             min_noise_variance=float(rep_var[j]))  # fmt: skip
+                             min_noise_variance=profiles[j].variance,
+                             scatter=profiles[j])  # fmt: skip
             m.fit(X, scores[:, j])
             self.models.append(m)
             q = m.quality
             self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
                                  "replicate_sd": self.replicate_sd[j],
+                                 "scatter_slopes": {
+                                     c: float(profiles[j].slopes[len(self.plan.theta_idx) + i])
+                                     for i, c in enumerate(self.plan.cond_names)},
                                  "loo_z_rms": float(np.sqrt(np.mean(
                                      q.standardized_residuals**2))),
                                  "ok": q.ok, "warnings": list(q.warnings)})  # fmt: skip
@@ -487,7 +482,9 @@ class Emulator:
         var = float(np.sum(self.resid_var * u**2))
         for j, m in enumerate(self.models):
             _, sj = m.predict(x[:1])
-            var += (sj[0] ** 2 + m.noise_variance()) * float(self.basis[j] @ u) ** 2
+            var += (sj[0] ** 2 + float(m.noise_variance(x[:1])[0])) * float(
+                self.basis[j] @ u
+            ) ** 2
         return var
 
     def _predict_raw(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -504,7 +501,7 @@ class Emulator:
                                   self.resid_var, scatter=True)  # fmt: skip
         m = self.models[0]
         mean, sd = m.predict(X)
-        return mean + self.mu[0], sd**2 + m.noise_variance()
+        return mean + self.mu[0], sd**2 + m.noise_variance(X)
 
     def noise_variance(self) -> float:
         """The fitted seed scatter (variance, in kriged units)."""
@@ -527,7 +524,8 @@ def _kriged_series(
     for j, m in enumerate(models):
         mj, sj = m.predict(x)
         mean += mj[0] * basis[j]
-        var += (sj[0] ** 2 + (m.noise_variance() if scatter else 0.0)) * basis[j] ** 2
+        noise = float(m.noise_variance(x)[0]) if scatter else 0.0
+        var += (sj[0] ** 2 + noise) * basis[j] ** 2
     return mean, var
 
 
@@ -617,6 +615,19 @@ def _changes(plan: Plan, effect: Effect) -> bool:
     return effect.apply(dict(plan.scenario), plan.kind, [ref]) != plan.scenario
 
 
+def replicate_rows(conds: Sequence[Mapping[str, float]], n_min: int) -> list[int]:
+    """Design rows to repeat with another seed: at least two at every measured
+    condition (so that the seed scatter is measured where it is recorded, not
+    pooled across conditions), ``n_min`` in all, at most one per row."""
+    by_cond: dict[str, list[int]] = {}
+    for i, c in enumerate(conds):
+        by_cond.setdefault(_cond_label(c), []).append(i)
+    per = max(2, -(-n_min // len(by_cond)))
+    picked = [i for rows in by_cond.values() for i in rows[:per]]
+    rest = [i for i in range(len(conds)) if i not in picked]
+    return sorted(picked + rest[: max(0, n_min - len(picked))])
+
+
 def build_model(
     rec: Recording, opts: DiagnosisOptions, effects: Sequence[str],
     execute: Executor, cache: RunCache,
@@ -673,8 +684,9 @@ def build_model(
                 rows.append((theta, cond, phi, cfg))
             if eff is None and d:
                 # replicates (same inputs, other seeds) measure the seed scatter
-                for r in range(max(3, n // 4)):
-                    theta, cond, phi, _ = rows[r]
+                for r, i in enumerate(replicate_rows([c for _, c, _, _ in rows],
+                                                     max(3, n // 4))):  # fmt: skip
+                    theta, cond, phi, _ = rows[i]
                     cfg = _config(
                         plan, free, theta, cond, None, 0.0, opts.seed + 1 + r, fields
                     )

@@ -38,6 +38,47 @@ from sklearn.gaussian_process.kernels import (
     WhiteKernel,
 )
 
+from .scatter import ScatterProfile
+
+
+class ProfiledWhiteKernel(WhiteKernel):
+    """White noise whose variance varies over the inputs as
+    ``noise_level · exp(slopes · (x − centre))``: a seed scatter that grows with a
+    test condition (:class:`surrogate.scatter.ScatterProfile`). Only
+    ``noise_level`` is a hyperparameter; the profile's shape is fixed."""
+
+    def __init__(self, noise_level=1.0, noise_level_bounds=(1e-5, 1e5),
+                 slopes=(), centre=()):  # fmt: skip
+        super().__init__(noise_level, noise_level_bounds)
+        self.slopes = slopes
+        self.centre = centre
+
+    def factor(self, X: np.ndarray) -> np.ndarray:
+        """The variance at each row of ``X`` over ``noise_level``."""
+        X = np.atleast_2d(np.asarray(X, float))
+        return np.exp(
+            (X - np.asarray(self.centre, float)) @ np.asarray(self.slopes, float)
+        )
+
+    def __call__(self, X, Y=None, eval_gradient=False):
+        if Y is not None:
+            if eval_gradient:
+                raise ValueError("Gradient can only be evaluated when Y is None.")
+            return np.zeros((np.asarray(X).shape[0], np.asarray(Y).shape[0]))
+        r = self.factor(X)
+        K = np.diag(self.noise_level * r)
+        if not eval_gradient:
+            return K
+        if self.hyperparameter_noise_level.fixed:
+            return K, np.empty((len(r), len(r), 0))
+        return K, K[:, :, np.newaxis]
+
+    def diag(self, X):
+        return self.noise_level * self.factor(X)
+
+    def __repr__(self) -> str:
+        return f"{self.__class__.__name__}(noise_level={self.noise_level:.3g}, slopes={self.slopes})"
+
 
 def _compile(kernel: Kernel):
     """``(cross, diag)``: functions computing ``kernel(X, Y)`` and
@@ -55,6 +96,11 @@ def _compile(kernel: Kernel):
         c = float(kernel.constant_value)
         return (lambda X, Y: np.full((X.shape[0], Y.shape[0]), c)), (
             lambda X: np.full(X.shape[0], c)
+        )
+    if isinstance(kernel, ProfiledWhiteKernel):
+        w = float(kernel.noise_level)
+        return (lambda X, Y: np.zeros((X.shape[0], Y.shape[0]))), (
+            lambda X: w * kernel.factor(X)
         )
     if isinstance(kernel, WhiteKernel):
         w = float(kernel.noise_level)
@@ -113,7 +159,10 @@ class KrigingModel:
 
     ``min_noise_variance`` (output units²) is a lower bound of the white-noise
     term, e.g. the seed scatter measured by replicate runs; the fitted bound
-    is half of it, to leave room for the estimate's own uncertainty.
+    is half of it, to leave room for the estimate's own uncertainty. With a
+    ``scatter`` profile (:func:`surrogate.scatter.fit_scatter`) the white noise
+    varies over the inputs in the profile's shape, its level fitted as before
+    (``min_noise_variance`` is then the level at the profile's centre).
 
     With ``centre=False`` the outputs are scaled but not centred: the prior
     mean is zero, and an offset is learnt only as far as the data support it
@@ -133,8 +182,10 @@ class KrigingModel:
         trend: bool = True,
         min_noise_variance: float = 0.0,
         centre: bool = True,
+        scatter: ScatterProfile | None = None,
     ) -> None:
         self.noise = noise
+        self.scatter = scatter
         self.centre = centre
         self.min_noise_variance = min_noise_variance
         self.trend = trend
@@ -189,7 +240,19 @@ class KrigingModel:
             # (in normalised units), so the model cannot explain scatter as signal
             sd = self._scale_of(y)
             lo = min(max(1e-8, 0.5 * self.min_noise_variance / sd**2), 0.5)
-            kernel = kernel + WhiteKernel(max(1e-2, 2 * lo), (lo, 1.0))
+            if self.scatter is not None and not self.scatter.flat:
+                if len(self.scatter.slopes) != d:
+                    raise ValueError(
+                        f"`{self.name}`: the scatter profile has {len(self.scatter.slopes)} "
+                        f"slopes for {d} inputs"
+                    )
+                kernel = kernel + ProfiledWhiteKernel(
+                    max(1e-2, 2 * lo), (lo, 1.0),
+                    slopes=tuple(map(float, self.scatter.slopes)),
+                    centre=tuple(map(float, self.scatter.centre)),
+                )  # fmt: skip
+            else:
+                kernel = kernel + WhiteKernel(max(1e-2, 2 * lo), (lo, 1.0))
         self._scale = self._scale_of(y)
         self.gp = GaussianProcessRegressor(
             kernel=kernel, normalize_y=self.centre, n_restarts_optimizer=self.restarts,
@@ -228,12 +291,20 @@ class KrigingModel:
     def _y_scale(self) -> float:
         return self._scale
 
-    def noise_variance(self) -> float:
-        """Variance of the white-noise term in output units² (the seed scatter)."""
+    def noise_variance(self, unit: np.ndarray | None = None) -> float | np.ndarray:
+        """Variance of the white-noise term in output units² (the seed scatter):
+        at each row of ``unit`` (m, d), or without inputs at the centre of the
+        scatter profile (everywhere, when it is flat)."""
         if not self.noise:
-            return 0.0
+            return 0.0 if unit is None else np.zeros(np.atleast_2d(unit).shape[0])
         white = self.gp.kernel_.k2
-        return float(white.noise_level) * self._y_scale**2
+        level = float(white.noise_level) * self._y_scale**2
+        if unit is None:
+            return level
+        X = np.atleast_2d(np.asarray(unit, dtype=float))
+        if isinstance(white, ProfiledWhiteKernel):
+            return level * white.factor(X)
+        return np.full(X.shape[0], level)
 
     def predict(
         self, unit: np.ndarray, include_noise: bool = False
@@ -252,7 +323,7 @@ class KrigingModel:
             mean = mean * self._scale
             var = var * self._scale**2
         if not include_noise:
-            var = np.maximum(var - self.noise_variance(), 1e-12 * self._y_scale**2)
+            var = np.maximum(var - self.noise_variance(X), 1e-12 * self._y_scale**2)
         return mean, np.sqrt(var)
 
     def _loo(self) -> FitQuality:

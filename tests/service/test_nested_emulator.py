@@ -18,7 +18,8 @@ RNG = np.random.default_rng(7)
 
 
 def _plan(kind: str = "drum_aor", times: np.ndarray | None = None) -> SimpleNamespace:
-    return SimpleNamespace(kind=kind, dim=2, times=times, exp=SimpleNamespace(id="e"))
+    return SimpleNamespace(kind=kind, dim=2, times=times, exp=SimpleNamespace(id="e"),
+                           theta_idx=[0, 1], cond_names=[])  # fmt: skip
 
 
 def _baseline(x: np.ndarray) -> np.ndarray:
