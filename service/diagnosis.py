@@ -616,16 +616,15 @@ def _changes(plan: Plan, effect: Effect) -> bool:
 
 
 def replicate_rows(conds: Sequence[Mapping[str, float]], n_min: int) -> list[int]:
-    """Design rows to repeat with another seed: at least two at every measured
+    """Design rows to repeat with another seed: at least three at every measured
     condition (so that the seed scatter is measured where it is recorded, not
-    pooled across conditions), ``n_min`` in all, at most one per row."""
+    pooled across conditions), ``n_min`` in all. A condition with fewer design
+    rows has one of them repeated more than once."""
     by_cond: dict[str, list[int]] = {}
     for i, c in enumerate(conds):
         by_cond.setdefault(_cond_label(c), []).append(i)
-    per = max(2, -(-n_min // len(by_cond)))
-    picked = [i for rows in by_cond.values() for i in rows[:per]]
-    rest = [i for i in range(len(conds)) if i not in picked]
-    return sorted(picked + rest[: max(0, n_min - len(picked))])
+    per = max(3, -(-n_min // len(by_cond)))
+    return sorted(rows[j % len(rows)] for rows in by_cond.values() for j in range(per))
 
 
 def build_model(
