@@ -46,7 +46,9 @@ def test_replicates_at_one_condition_leave_the_profile_flat_at_the_pooled_varian
 
 def test_no_replicates_no_scatter():
     prof = fit_scatter(np.random.default_rng(5).random((6, 2)), np.arange(6.0), [1])
-    assert prof.variance == 0.0 and prof.dof == 0 and prof.flat
+    assert prof.variance == 0.0
+    assert prof.dof == 0
+    assert prof.flat
 
 
 @settings(max_examples=25, deadline=None)
