@@ -15,6 +15,10 @@ problems are defined (``--problem``):
 
 Targets are the mean of three seeded runs at the hidden values, with σ = 1° for
 an angle and 1 % for the bulk density (lab repeatability; ``--bulk-sigma``).
+The drum's angle is the mean over 1.5 revolutions (24 frames), so that one run
+repeats about as well as a lab measurement: at the hidden values of ``p5`` the
+seed scatter is 0.6° at 40 rpm and 0.7° at 20 rpm (1.3° at 20 rpm over half a
+revolution), and 0.7 % for the cup's bulk density.
 
 A parameter set "reproduces the targets" when every one of its DEM results is
 within σ of its target. For each method the script counts the DEM runs (one
@@ -63,7 +67,7 @@ from surrogate.space import Parameter, ParameterSpace  # noqa: E402
 
 DRUM = {"scenario": "drum_aor", "drum_diameter": 0.04, "drum_depth": 0.006, "fill_fraction": 0.35,
         "rpm": 40.0, "steady_window_revolutions": 0.5, "steady_tolerance_deg": 2.0,
-        "max_revolutions": 1.5, "sample_revolutions": 0.5, "frames_per_revolution": 16}  # fmt: skip
+        "max_revolutions": 1.5, "sample_revolutions": 1.5, "frames_per_revolution": 16}  # fmt: skip
 CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
        "pour_height": 0.0}  # fmt: skip
 FIELDS = {
