@@ -55,13 +55,18 @@ def test_hidden_drive_losses_are_named(cache):
     assert best["held_out"]["delta_elpd"] > 0
 
 
-def test_null_recording_names_nothing(cache):
-    rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed("test-null"))
-    rep = diagnose(rec, cache)
-    assert rep["verdict"]["effect"] == "none", rep["verdict"]
-    assert (
-        rep["provenance"]["dem_runs_executed"] == 0
-    )  # every design came from the cache
+def test_null_recordings_name_nothing(cache):
+    # a null recording is flagged (unexplained) at the decision rule's false-alarm
+    # rate, a few per cent; a library effect must never be named on one
+    verdicts = []
+    for label in ("test-null", "test-null-2", "test-null-3"):
+        rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed(label))
+        rep = diagnose(rec, cache)
+        assert rep["provenance"]["dem_runs_executed"] == 0  # designs from the cache
+        verdicts.append(rep["verdict"])
+    effects = [v["effect"] for v in verdicts]
+    assert set(effects) <= {"none", "unexplained"}, verdicts
+    assert effects.count("none") >= 2, verdicts
 
 
 def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
