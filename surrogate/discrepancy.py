@@ -566,8 +566,10 @@ def decide(
       surrogates failed validation, ``unreliable``, are not counted);
     * an effect: its likelihood-ratio test clears ALPHA_NAME / n_tried, its
       90 % interval excludes "absent", the augmented fit is adequate
-      (p ≥ ALPHA_ADEQUATE) and it predicts held-out conditions better than the
-      baseline (ΔELPD > 0);
+      (p ≥ ALPHA_ADEQUATE), it predicts held-out conditions better than the
+      baseline (ΔELPD > 0), and no trusted candidate fits the recordings
+      better by TIE_AIC or more (when the one the data prefer fails a test, a
+      candidate they disfavour is not named in its place);
     * ``indistinguishable``: more than one candidate passes and their AIC lie
       within TIE_AIC of the best;
     * ``unexplained``: a mismatch is detected but no candidate passes.
@@ -593,6 +595,13 @@ def decide(
             c.reasons.append("no better on held-out conditions")
         if c.effect in (unreliable or {}):
             c.reasons.append(unreliable[c.effect])
+    preferred = min(trusted, key=lambda c: c.fit.aic, default=None)
+    for c in cands:
+        if preferred is not None and c.fit.aic - preferred.fit.aic >= TIE_AIC:
+            c.reasons.append(
+                f"fits worse than {preferred.effect} "
+                f"(AIC {c.fit.aic - preferred.fit.aic:.1f} higher)"
+            )
     passing = [c for c in cands if not c.reasons]
     base_line = {"chi2": base.chi2, "dof": base.dof, "p_value": base.p_value}
     if not detected:

@@ -181,6 +181,31 @@ def test_a_candidate_with_a_failed_surrogate_raises_no_alarm():
     assert dsc.decide(base, [cand()], 6, {})["effect"] == "air_drag"
 
 
+def test_a_candidate_the_data_disfavour_is_not_named_in_place_of_a_failing_one():
+    """Wall friction explains the recordings far better than a size spread but
+    fails the held-out test; the size spread passes every test of its own. The
+    data prefer wall friction by 37 AIC, so the size spread is not named: the
+    verdict is `unexplained`, closest wall friction. With the better candidate
+    predicting held-out conditions too, it is named."""
+    base = _fit(74.5)
+
+    def cands(elpd_wall: float) -> list[dsc.Candidate]:
+        wall = dsc.Candidate("wall_friction", {}, _fit(24.6, phi=(-0.17,)), 49.9, 1e-12,
+                             interval90=[(-0.24, -0.13)], delta_elpd=elpd_wall,
+                             excludes_zero=True)  # fmt: skip
+        size = dsc.Candidate("size_distribution", {}, _fit(62.3, phi=(0.28,)), 12.2,
+                             5e-4, interval90=[(0.16, 0.3)], delta_elpd=4.1,
+                             excludes_zero=True)  # fmt: skip
+        return [wall, size]
+
+    failing = cands(-6.6)
+    verdict = dsc.decide(base, failing, 6, {})
+    assert verdict["effect"] == "unexplained"
+    assert verdict["closest"] == "wall_friction"
+    assert any("fits worse than wall_friction" in r for r in failing[1].reasons)
+    assert dsc.decide(base, cands(6.0), 6, {})["effect"] == "wall_friction"
+
+
 class UnsureModel(ToyModel):
     """Cohesion changes nothing but the model's own variance, which grows with it."""
 
