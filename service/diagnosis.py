@@ -618,7 +618,7 @@ def _changes(plan: Plan, effect: Effect) -> bool:
 def replicate_rows(conds: Sequence[Mapping[str, float]], n_min: int) -> list[int]:
     """Design rows to repeat with another seed: at least three at every measured
     condition (so that the seed scatter is measured where it is recorded, not
-    pooled across conditions), ``n_min`` in all. A condition with fewer design
+    pooled across conditions), at least ``n_min`` in all. A condition with fewer design
     rows has one of them repeated more than once."""
     by_cond: dict[str, list[int]] = {}
     for i, c in enumerate(conds):
