@@ -229,6 +229,31 @@ def absorbed_table(report: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
+def surrogates_table(report: Mapping[str, Any]) -> str:
+    """Each experiment's baseline surrogate: runs, leave-one-out Q², the fitted seed
+    scatter and how it changes over the conditions (ln variance per unit range)."""
+    out = ["<table aria-label='surrogates'><tr><th>experiment</th><th>runs</th>"
+           "<th>component</th><th>Q² (LOO)</th><th>seed scatter (fitted)</th>"
+           "<th>replicates' scatter</th><th>slope of ln scatter variance over each condition's range</th>"
+           "<th>usable?</th></tr>"]  # fmt: skip
+    for exp, variants in (report.get("surrogates") or {}).items():
+        base = variants.get("baseline") or {}
+        for c in base.get("components", []):
+            slopes = ", ".join(f"{k}: {_num(v, 2)}" for k, v in
+                               (c.get("scatter_slopes") or {}).items()) or "–"  # fmt: skip
+            ok = "yes" if c.get("ok") else "no: " + "; ".join(c.get("warnings", []))
+            unit = " (log)" if base.get("log") else ""
+            out.append(
+                f"<tr><td>{_e(exp)}</td><td>{base.get('runs', '')}</td>"
+                f"<td>{c.get('component', 0)}</td><td>{_num(c.get('q2'))}</td>"
+                f"<td>{_num(c.get('noise_std'))}{unit}</td>"
+                f"<td>{_num(c.get('replicate_sd'))}</td><td>{_e(slopes)}</td>"
+                f"<td>{_e(ok)}</td></tr>"
+            )
+    out.append("</table>")
+    return "".join(out)
+
+
 def render_html(report: Mapping[str, Any]) -> str:
     """The whole report page."""
     v = report["verdict"]
@@ -260,6 +285,7 @@ caption{{text-align:left;font-weight:600}}</style></head><body>
 <h2>Candidates</h2>{candidates_table(report)}
 <h2>What the baseline had absorbed</h2>{absorbed_table(report)}
 <h2>Fit of every experiment</h2>{fit_plots(report)}
+<h2>Surrogates and the DEM's seed scatter</h2>{surrogates_table(report)}
 <h2>Held-out conditions (leave one out)</h2>
 <table aria-label="held-out"><tr><th>model</th><th>ELPD</th><th>rms z</th></tr>{held_rows}</table>
 <h2>Thresholds (declared before the analysis)</h2><pre>{_e(report["thresholds"])}</pre>

@@ -82,6 +82,8 @@ def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
     text = page.read_text()
     assert "Verdict" in text
     assert "<svg" in text
+    assert "aria-label='surrogates'" in text
+    assert "disk_rpm: " in text  # the mill's seed scatter per disk speed
 
 
 def test_bad_recordings_name_the_field(tmp_path):
