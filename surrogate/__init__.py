@@ -15,6 +15,7 @@ from .calibrate import (
 )
 from .design import Design, augment_latin_hypercube, latin_hypercube, select_infill
 from .kriging import FitQuality, KrigingModel
+from .scatter import ScatterProfile, fit_scatter, replicate_variance
 from .sensitivity import sobol_indices
 from .space import Parameter, ParameterSpace, SpaceError
 
@@ -30,13 +31,16 @@ __all__ = [
     "Requirement",
     "Run",
     "RunKind",
+    "ScatterProfile",
     "SpaceError",
     "SurrogateSet",
     "Target",
     "augment_latin_hypercube",
     "calibrate",
+    "fit_scatter",
     "latin_hypercube",
     "log_likelihood",
+    "replicate_variance",
     "select_infill",
     "sobol_indices",
 ]
