@@ -26,7 +26,9 @@ per test per parameter set) until it has a set that does, and reports the
 final errors and the wall time:
 
 - millcal: ``surrogate.AdaptiveCampaign`` with a budget of 40 runs (``--budget``); its
-  answer is its verified best set (the verification runs count);
+  answer is its verified best set (the verification runs count, and so do the
+  ``--replicates`` runs of its central design set; ``--verify-runs`` runs per
+  test at the best set, whose mean is compared with the target);
 - CMA-ES (PyPI ``cma``, the optimiser behind ACCES): defaults (population
   4 + 3 ln d, σ0 = 0.3 of the unit box, bounds [0, 1]) on Σ z², stopped at the
   first set that reproduces the targets or after 240 runs (360 for ``p5``);
@@ -157,6 +159,8 @@ class Counter:
         self.save: str | None = None
         self.budget = 40
         self.n_initial: int | None = None
+        self.replicates = 1
+        self.verify_runs = 1
         self.method_seed = 1
         self.bulk_sigma = 0.01  # of the value
 
@@ -228,6 +232,7 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
     camp = AdaptiveCampaign(
         counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=counter.method_seed,
         batch=2, n_initial=counter.n_initial, requirements=riding,
+        replicates=counter.replicates, verify_runs=counter.verify_runs,
     )  # fmt: skip
     res = camp.run(evaluate)
     if counter.save:
@@ -357,6 +362,18 @@ def main() -> None:
         help="σ of the bulk density target, as a fraction of it (default 0.01)",
     )
     ap.add_argument(
+        "--replicates",
+        type=int,
+        default=1,
+        help="millcal's replicates of its most central design set (default 1)",
+    )
+    ap.add_argument(
+        "--verify-runs",
+        type=int,
+        default=1,
+        help="millcal's runs per test whose mean verifies its best set (default 1)",
+    )
+    ap.add_argument(
         "--save", help="write millcal's whole campaign result (runs included) here"
     )
     args = ap.parse_args()
@@ -369,6 +386,8 @@ def main() -> None:
     counter.save = args.save
     counter.budget = args.budget
     counter.n_initial = args.n_initial
+    counter.replicates = args.replicates
+    counter.verify_runs = args.verify_runs
     counter.method_seed = args.seed
     if not 0.0 < args.bulk_sigma < 1.0:
         ap.error(f"--bulk-sigma must be in (0, 1); got {args.bulk_sigma}")

@@ -52,6 +52,8 @@ class Campaign:
     workers: int
     tolerance: float
     raw: dict[str, Any]
+    replicates: int = 1  # extra runs of the most central design set, per test kind
+    verify_runs: int = 1  # runs per test kind whose mean verifies the best set
 
 
 def _err(msg: str) -> ConfigError:
@@ -75,7 +77,8 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
     if data.get("schema") != SCHEMA:
         raise _err(f"`schema` must be {SCHEMA!r}; got {data.get('schema')!r}")
     allowed = {"schema", "name", "description", "parameters", "fixed", "tests", "targets",
-               "budget", "seed", "workers", "tolerance"}  # fmt: skip
+               "budget", "seed", "workers", "tolerance", "replicates",
+               "verify_runs"}  # fmt: skip
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise _err(f"unknown campaign fields {unknown}; allowed: {sorted(allowed)}")
@@ -210,6 +213,8 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         space=space, fields=fields, fixed=dict(fixed), tests=tests, targets=targets,
         budget=integer("budget", 40, 2, 100_000), seed=integer("seed", 1, 0, 2**31 - 1),
         workers=integer("workers", 0, 0, 1024), tolerance=float(tol), raw=dict(data),
+        replicates=integer("replicates", 1, 0, 10),
+        verify_runs=integer("verify_runs", 1, 1, 10),
     )  # fmt: skip
 
 
@@ -256,9 +261,10 @@ def run_kinds(c: Campaign) -> list[RunKind]:
 
 
 def scenario_for(
-    c: Campaign, kind: RunKind, params: Mapping[str, float]
+    c: Campaign, kind: RunKind, params: Mapping[str, float], replicate: int = 0
 ) -> dict[str, Any]:
-    """The scenario config of one run: fixed fields, parameters, conditions and a run seed."""
+    """The scenario config of one run: fixed fields, parameters, conditions and a run
+    seed (another for each replicate)."""
     from dem_core.scenarios.config import set_path
 
     test = c.tests[kind.name.split("@")[0]]
@@ -272,7 +278,10 @@ def scenario_for(
                 data = set_path(data, f, v)
     for f, v in kind.conditions.items():
         data = set_path(data, f, v)
-    key = json.dumps([kind.name, sorted(params.items())], sort_keys=True)
+    key = json.dumps(
+        [kind.name, sorted(params.items())] + ([replicate] if replicate else []),
+        sort_keys=True,
+    )
     data["seed"] = (c.seed * 7919 + zlib.crc32(key.encode())) % (2**31 - 1)
     return data
 
@@ -298,7 +307,8 @@ def _simulate_one(
 
 
 def _key_str(run: Run) -> str:
-    return json.dumps([run.kind, sorted(run.params.items())])
+    key = [run.kind, sorted(run.params.items())]
+    return json.dumps([*key, run.replicate] if run.replicate else key)
 
 
 #: runs a batch of DEM jobs ``(run key, scenario config, observables)`` and calls
@@ -345,15 +355,17 @@ def run_campaign(
     regime = requirements(c, kinds)
     camp = AdaptiveCampaign(c.space, kinds, [t for _, t in c.targets], c.budget, seed=c.seed,
                             tolerance=c.tolerance, batch=max(1, workers),
-                            requirements=regime)  # fmt: skip
+                            requirements=regime, replicates=c.replicates,
+                            verify_runs=c.verify_runs)  # fmt: skip
     by_name = {k.name: k for k in kinds}
     cache: dict[tuple, dict] = {}
     stored: dict[str, dict] = {}
     if state_path is not None and state_path.exists():
         stored = json.loads(state_path.read_text()).get("runs", {})
         for ks, out in stored.items():
-            kind, params = json.loads(ks)
-            cache[Run(kind, dict(params), "").key()] = out
+            kind, params, *rep = json.loads(ks)
+            run = Run(kind, dict(params), "", replicate=rep[0] if rep else 0)
+            cache[run.key()] = out
     execute = execute or local_executor(workers)
 
     def save(run: Run, out: dict[str, float]) -> None:
@@ -370,7 +382,8 @@ def run_campaign(
             test = c.tests[r.kind.split("@")[0]]
             declared = {**test.observables, **regime_observables(test)}
             obs = {f"{test.name}:{o}": f for o, f in declared.items()}
-            jobs.append((_key_str(r), scenario_for(c, by_name[r.kind], r.params), obs))
+            config = scenario_for(c, by_name[r.kind], r.params, r.replicate)
+            jobs.append((_key_str(r), config, obs))
         if progress:
             progress(
                 {"event": "runs", "count": len(runs), "kinds": [r.kind for r in runs]}

@@ -52,7 +52,13 @@ def _campaign(doc: Mapping[str, Any]):
     try:
         c = load_campaign(prov.get("campaign"))
         runs = [
-            Run(r["kind"], dict(r["params"]), r.get("role", ""), r.get("outputs"))
+            Run(
+                r["kind"],
+                dict(r["params"]),
+                r.get("role", ""),
+                r.get("outputs"),
+                int(r.get("replicate", 0)),
+            )
             for r in prov["runs"]
         ]
     except (ConfigError, KeyError, TypeError, ValueError, AttributeError) as exc:
@@ -67,7 +73,8 @@ def _loop(c, runs):
     from .campaign import run_kinds
 
     loop = AdaptiveCampaign(c.space, run_kinds(c), [t for _, t in c.targets], c.budget,
-                            seed=c.seed, tolerance=c.tolerance)  # fmt: skip
+                            seed=c.seed, tolerance=c.tolerance,
+                            replicates=c.replicates, verify_runs=c.verify_runs)  # fmt: skip
     loop.runs = list(runs)
     return loop
 

@@ -11,7 +11,11 @@ Budget accounting (every DEM run counts):
 
 - an initial Latin hypercube of parameter sets, run in every kind (by
   default p + 2 sets for p free parameters: the smallest design that fits a
-  trend in every parameter with some room to spare);
+  trend in every parameter with some room to spare), and ``replicates`` more
+  runs (other seeds) of its most central set in every kind: they measure the
+  seed scatter, which then bounds each surrogate's white noise from below (a
+  model fitted to a dozen sets without replicates can explain the scatter as
+  signal and claim a precision no run can have);
 - infill batches of parameter sets where the posterior has mass and the
   surrogate is least sure relative to the measurement σ
   (``max_t s_t(θ) / σ_t`` over posterior samples). Each set is run only in the
@@ -22,11 +26,14 @@ Budget accounting (every DEM run counts):
   - the posterior has stopped moving and the surrogate is sure at the best set;
   - the best set is more likely than ``verify_probability`` to reproduce every
     target (see :func:`surrogate.calibrate.reproduce_log_probability`);
-- verification runs at the best set, in every kind.
+- verification runs at the best set: ``verify_runs`` in every kind (other
+  seeds).
 
-The best set passes when every verification run lies within ``tolerance`` × σ
-of its target. A failed verification adds its runs to the data, and the loop
-goes on while the budget lasts.
+The best set passes when the mean of each kind's verification runs lies within
+``tolerance`` × σ of its target (the lab's value is a mean of repeated
+measurements too; one run of a test whose seed scatter is close to σ misses
+often even at the true parameters). A failed verification adds its runs to the
+data, and the loop goes on while the budget lasts.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ import numpy as np
 from .calibrate import Calibration, Requirement, SurrogateSet, Target, calibrate
 from .design import latin_hypercube, select_infill, space_filling
 from .kriging import KrigingModel
+from .scatter import replicate_variance
 from .sensitivity import sobol_indices
 from .space import Parameter, ParameterSpace, SpaceError
 
@@ -61,20 +69,27 @@ class Run:
     params: dict[str, float]
     role: str  # "design", "infill" or "verification"
     outputs: dict[str, float] | None = None
+    #: 0 for the first run of a kind at a parameter set, 1, 2, ... for its
+    #: replicates (the same inputs, other seeds)
+    replicate: int = 0
 
     def key(self) -> tuple:
-        return (
+        key = (
             self.kind,
             tuple(sorted((k, round(v, 12)) for k, v in self.params.items())),
         )
+        return (*key, self.replicate) if self.replicate else key
 
     def as_dict(self) -> dict:
-        return {
+        out = {
             "kind": self.kind,
             "params": self.params,
             "role": self.role,
             "outputs": self.outputs,
         }
+        if self.replicate:
+            out["replicate"] = self.replicate
+        return out
 
 
 Evaluate = Callable[[list[Run]], list[dict[str, float]]]
@@ -149,6 +164,8 @@ class AdaptiveCampaign:
         sure_ratio: float = 0.3,
         verify_probability: float = 0.5,
         requirements: Sequence[Requirement] = (),
+        replicates: int = 1,
+        verify_runs: int = 1,
     ) -> None:
         self.space = space
         self.kinds = list(kinds)
@@ -171,10 +188,27 @@ class AdaptiveCampaign:
         self.spaces = observable_spaces(space, self.kinds)
         K = len(self.kinds)
         p = space.n_free
-        if not isinstance(budget, int) or budget < K * (p + 2) + K:
+        for name, v, lo in (
+            ("replicates", replicates, 0),
+            ("verify_runs", verify_runs, 1),
+        ):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | np.integer)
+                or not lo <= v <= 10
+            ):
+                raise SpaceError(
+                    f"`{name}` must be an integer in [{lo}, 10]; got {v!r}"
+                )
+        self.replicates = int(replicates)
+        self.verify_runs = int(verify_runs)
+        fixed_runs = K * (self.replicates + self.verify_runs)
+        if not isinstance(budget, int) or budget < K * (p + 2) + fixed_runs:
             raise SpaceError(
-                f"`budget` must be at least {K * (p + 2) + K} runs for {p} parameters and "
-                f"{K} run kinds (an initial design of {p + 2} sets plus verification); got {budget!r}"
+                f"`budget` must be at least {K * (p + 2) + fixed_runs} runs for {p} "
+                f"parameters and {K} run kinds (an initial design of {p + 2} sets, "
+                f"{self.replicates} replicate(s) and {self.verify_runs} verification "
+                f"run(s) per kind); got {budget!r}"
             )
         self.budget = budget
         if n_initial is not None and (
@@ -191,7 +225,7 @@ class AdaptiveCampaign:
         # calibration peers' 3-parameter problem, 5 first sets needed 16-28 runs
         # in all against 28-38 with 9)
         self.n_initial = int(n_initial) if n_initial is not None else p + 2
-        if self.n_initial * K + K > budget:
+        if self.n_initial * K + fixed_runs > budget:
             raise SpaceError(
                 f"`n_initial` = {self.n_initial} leaves no room for verification in `budget`"
             )
@@ -216,9 +250,11 @@ class AdaptiveCampaign:
             r.outputs = dict(cache.get(r.key(), fresh.get(r.key())))
             self.runs.append(r)
 
-    def _requests(self, unit_sets: np.ndarray, role: str, split: bool = False) -> list:
+    def _requests(
+        self, unit_sets: np.ndarray, role: str, split: bool = False, replicate: int = 0
+    ) -> list:
         """One run of every kind at each row of ``unit_sets`` (a list per row when
-        ``split``)."""
+        ``split``), as replicate number ``replicate`` of that set."""
         phys = np.column_stack(
             [q.from_unit(unit_sets[:, j]) for j, q in enumerate(self.space.parameters)]
         )
@@ -228,7 +264,8 @@ class AdaptiveCampaign:
                 q.name: float(v)
                 for q, v in zip(self.space.parameters, row, strict=True)
             }
-            runs = [Run(k.name, params, role) for k in self.kinds]
+            runs = [Run(k.name, dict(params), role, replicate=replicate)
+                    for k in self.kinds]  # fmt: skip
             if split:
                 out.append(runs)
             else:
@@ -280,7 +317,9 @@ class AdaptiveCampaign:
     def fit(self) -> SurrogateSet:
         """Kriging models of every observable from the finished runs; a run outside
         a requirement's range gives only the required observable (the rest of it
-        was measured in another regime than the targets)."""
+        was measured in another regime than the targets). Replicate runs give the
+        pooled seed scatter of each observable, a lower bound of its model's
+        white noise."""
         kinds = self._kind
         models = {}
         broken = {id(r): {q.observable for q in self.outside(r)} for r in self.runs}
@@ -302,9 +341,11 @@ class AdaptiveCampaign:
                 cond = [k.conditions[c.name] for c in sp.conditions]
                 X.append(theta + cond)
                 y.append(v)
-            models[obs] = KrigingModel(seed=self.seed, name=obs).fit(
-                sp.to_unit(np.array(X)), np.array(y)
-            )
+            X, y = sp.to_unit(np.array(X)), np.array(y)
+            scatter = float(replicate_variance(X, y)[0])
+            models[obs] = KrigingModel(
+                seed=self.seed, name=obs, min_noise_variance=scatter
+            ).fit(X, y)
         return SurrogateSet(models, self.spaces)
 
     # ------------------------------------------------------------------ loop
@@ -317,7 +358,13 @@ class AdaptiveCampaign:
         cache = dict(cache or {})
         K = len(self.kinds)
         design = latin_hypercube(self.space.n_free, self.n_initial, seed=self.seed)
-        self._execute(self._requests(design.unit, "design"), evaluate, cache)
+        reqs = self._requests(design.unit, "design")
+        central = design.unit[
+            [int(np.argmin(np.sum((design.unit - 0.5) ** 2, axis=1)))]
+        ]
+        for k in range(1, self.replicates + 1):
+            reqs += self._requests(central, "design", replicate=k)
+        self._execute(reqs, evaluate, cache)
         history: list[dict] = []
         prev_mean = None
         iteration = 0
@@ -336,6 +383,7 @@ class AdaptiveCampaign:
                 seed=self.seed + iteration,
                 tolerance=self.tolerance,
                 requirements=self.requirements,
+                verify_runs=self.verify_runs,
             )
             mean_u = np.mean(cal.samples_unit, axis=0)
             moved = (
@@ -369,24 +417,29 @@ class AdaptiveCampaign:
             )
             # verify once another infill batch would leave no room for a second
             # verification after a miss
-            if settled or left < 2 * K + self.batch * K:
+            V = K * self.verify_runs  # the runs of one verification
+            if settled or left < 2 * V + self.batch * K:
                 # verify at the best set
-                if left < K:
+                if left < V:
                     stopped = "budget"
                     break
-                reqs = self._requests(cal.best_unit[None, :], "verification")
+                reqs = []
+                for k in range(self.verify_runs):
+                    reqs += self._requests(
+                        cal.best_unit[None, :], "verification", replicate=k
+                    )
                 self._execute(reqs, evaluate, cache)
                 verification = self._verify(reqs, cal)
                 passed = all(v["within"] for v in verification)
                 stopped = "verified" if passed else "budget"
-                if passed or self.budget - len(self.runs) < K:
+                if passed or self.budget - len(self.runs) < V:
                     if not passed:
                         stopped = "budget (verification failed)"
                     break
                 # the failed verification runs are now data; with room for one
                 # more verification, the refitted best set gets it
                 continue
-            n_sets = max(1, min(self.batch, (left - K) // K))
+            n_sets = max(1, min(self.batch, (left - V) // K))
             done = np.array(
                 [
                     [q.to_unit(r.params[q.name]) for q in self.space.parameters]
@@ -410,6 +463,7 @@ class AdaptiveCampaign:
             calibration=cal, runs=self.runs, verification=verification, passed=passed,
             iterations=iteration, surrogate_quality=quality,
             design={"n_initial": self.n_initial, "unit": design.unit.tolist(),
+                    "replicates": self.replicates, "replicated_set": central[0].tolist(),
                     "centered_discrepancy": disc, "min_distance": dmin},
             history=history, stopped_because=stopped, sensitivity=sensitivity,
         )  # fmt: skip
@@ -439,19 +493,20 @@ class AdaptiveCampaign:
         return out
 
     def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:
+        """Per target: the mean of its kind's verification runs against it."""
         kinds = self._kind
         out = []
         for tg in self.targets:
-            for r in reqs:
-                k = kinds[r.kind]
-                if tg.observable not in k.observables:
+            for name in dict.fromkeys(r.kind for r in reqs):
+                k = kinds[name]
+                if tg.observable not in k.observables or not self._matches(k, tg):
                     continue
-                if not self._matches(k, tg):
-                    continue
-                y = r.outputs.get(tg.observable)
+                ys = [r.outputs.get(tg.observable) for r in reqs if r.kind == name]
+                ok = [float(y) for y in ys if y is not None and math.isfinite(y)]
+                y = float(np.mean(ok)) if len(ok) == len(ys) else None
                 err = (y - tg.value) if y is not None else math.nan
-                out.append({"observable": tg.observable, "conditions": dict(tg.conditions), "kind": r.kind,
+                out.append({"observable": tg.observable, "conditions": dict(tg.conditions), "kind": name,
                             "target": tg.value, "sigma": tg.sigma, "simulated": y,
-                            "error": err, "z": err / tg.sigma,
+                            "runs": ys, "error": err, "z": err / tg.sigma,
                             "within": bool(abs(err) <= self.tolerance * tg.sigma)})  # fmt: skip
         return out

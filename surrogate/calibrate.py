@@ -194,15 +194,20 @@ def reproduce_log_probability(
     tolerance: float = 1.0,
     include_scatter: bool = True,
     requirements: Sequence[Requirement] = (),
+    runs: int = 1,
 ) -> np.ndarray:
-    """log P(one DEM run at each row of ``theta_unit`` lands within ``tolerance`` × σ
-    of every target, in the regime every requirement asks for), from the
-    surrogates' predictive distribution of one run (their standard deviation and,
-    with ``include_scatter``, the seed scatter)."""
+    """log P(the mean of ``runs`` DEM runs (other seeds) at each row of
+    ``theta_unit`` lands within ``tolerance`` × σ of every target, in the regime
+    every requirement asks for), from the surrogates' predictive distribution of
+    that mean (their standard deviation and, with ``include_scatter``, the seed
+    scatter over ``runs``)."""
     t = np.atleast_2d(theta_unit)
     lp = requirement_log_probability(surrogates, requirements, t)
     for tg in targets:
         mu, s = surrogates.predict(tg, t, include_noise=include_scatter)
+        if include_scatter and runs > 1:
+            _, s_mean = surrogates.predict(tg, t)
+            s = np.sqrt(s_mean**2 + (s**2 - s_mean**2) / runs)
         s = np.maximum(s, 1e-9 * tg.sigma)
         half = tolerance * tg.sigma
         lp += _log_normal_interval(
@@ -377,10 +382,12 @@ def calibrate(
     solution_samples: int = 20000,
     tolerance: float = 1.0,
     requirements: Sequence[Requirement] = (),
+    verify_runs: int = 1,
 ) -> Calibration:
     """Posterior of the free parameters of ``space`` given ``targets`` (and the
     ``requirements`` on the regime); the best set is the one most likely to
-    reproduce every target within ``tolerance`` × σ."""
+    reproduce every target within ``tolerance`` × σ with the mean of
+    ``verify_runs`` DEM runs."""
     if not targets:
         raise SpaceError("`targets` must list at least one measured value")
     p = space.n_free
@@ -399,7 +406,13 @@ def calibrate(
 
     def lp_fn(v):
         return reproduce_log_probability(
-            surrogates, targets, v, tolerance, include_scatter, requirements
+            surrogates,
+            targets,
+            v,
+            tolerance,
+            include_scatter,
+            requirements,
+            verify_runs,
         )
 
     # the search stays among the better half of the posterior by likelihood: where

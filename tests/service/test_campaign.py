@@ -130,6 +130,8 @@ def test_run_kinds_follow_the_target_conditions():
             },
             "`targets[0].test` must be one of",
         ),
+        ({"replicates": 11}, "`replicates` must be an integer in [0, 10]"),
+        ({"verify_runs": 0}, "`verify_runs` must be an integer in [1, 10]"),
     ],
 )
 def test_invalid_campaigns_name_the_field(patch, message):

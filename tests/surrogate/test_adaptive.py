@@ -103,7 +103,7 @@ def test_an_interrupted_campaign_resumes_from_its_runs():
 
 
 def test_too_small_a_budget_is_refused():
-    with pytest.raises(SpaceError, match="`budget` must be at least 18"):
+    with pytest.raises(SpaceError, match="`budget` must be at least 21"):
         AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=10)
 
 
@@ -152,7 +152,8 @@ def test_infill_runs_only_the_kinds_whose_surrogate_is_unsure():
     for r in res.runs:
         by_role.setdefault(r.role, []).append(r.kind)
     n0 = res.design["n_initial"]
-    assert sorted(by_role["design"]) == sorted(["drum", "fill"] * n0)
+    reps = res.design["replicates"]
+    assert sorted(by_role["design"]) == sorted(["drum", "fill"] * (n0 + reps))
     infill = by_role.get("infill", [])
     assert infill.count("drum") >= 1, res.history
     # without the selection every infill set would be run in both kinds
@@ -281,3 +282,67 @@ def test_a_requirement_needs_a_range_and_an_observable():
     with pytest.raises(SpaceError, match="requirement observable"):
         AdaptiveCampaign(SLIP_SPACE, [RunKind("drum", ("aor",))], [Target("aor", 35.0, 1.0)],
                          budget=12, requirements=[Requirement("ride", 0.5)])  # fmt: skip
+
+
+def test_replicates_measure_the_seed_scatter_and_bound_the_noise():
+    # a response the kriging model could interpolate through its scatter: the
+    # replicate of the central set keeps the white noise near the true scatter
+    evaluate, _ = make_evaluate(noise=0.8, seed=11)
+    camp = AdaptiveCampaign(
+        SPACE, KINDS, TARGETS, budget=40, seed=11, n_particles=800, replicates=2
+    )
+    res = camp.run(evaluate)
+    reps = [r for r in res.runs if r.role == "design" and r.replicate]
+    assert sorted(r.replicate for r in reps) == [1, 1, 1, 2, 2, 2]
+    central = res.design["replicated_set"]
+    assert central in res.design["unit"]
+    firsts = [
+        r for r in res.runs if r.role == "design" and r.key()[:2] == reps[0].key()[:2]
+    ]
+    assert len(firsts) == 3  # the set itself and its two replicates
+    assert len({r.key() for r in res.runs}) == len(res.runs)
+    sur = camp.fit()
+    at_central = [r for r in res.runs if r.key()[1] == reps[0].key()[1]]
+    aor = np.array(
+        [[r.outputs["aor"] for r in at_central if r.kind == k] for k in ("drum@20", "drum@40")]
+    )  # fmt: skip
+    pooled = float(np.mean(np.var(aor, axis=1, ddof=1)))
+    assert sur.models["aor"].noise_variance() >= 0.5 * pooled * (1 - 1e-9)
+
+
+def test_verification_takes_the_mean_of_its_runs():
+    evaluate, _ = make_evaluate(noise=0.2, seed=1)
+    camp = AdaptiveCampaign(
+        SPACE, KINDS, TARGETS, budget=40, seed=3, n_particles=800, verify_runs=2
+    )
+    res = camp.run(evaluate)
+    assert len(res.runs) <= 40
+    for v in res.verification:
+        assert len(v["runs"]) == 2
+        assert v["simulated"] == pytest.approx(np.mean(v["runs"]))
+        assert v["within"] == (abs(v["simulated"] - v["target"]) <= v["sigma"])
+    ver = [r for r in res.runs if r.role == "verification"]
+    assert len(ver) % 6 == 0
+    assert {r.replicate for r in ver} == {0, 1}
+
+
+def test_the_mean_of_more_runs_is_likelier_to_reproduce_when_scatter_dominates():
+    from surrogate.calibrate import reproduce_log_probability
+
+    evaluate, _ = make_evaluate(noise=0.8, seed=2)
+    camp = AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, seed=2, n_particles=800)
+    camp.run(evaluate)
+    sur = camp.fit()
+    u = np.array([[SPACE.parameters[j].to_unit(HIDDEN[n]) for j, n in
+                   enumerate(SPACE.names)]])  # fmt: skip
+    one = reproduce_log_probability(sur, TARGETS, u)[0]
+    four = reproduce_log_probability(sur, TARGETS, u, runs=4)[0]
+    assert four > one
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("replicates", -1), ("replicates", 1.5), ("verify_runs", 0)]
+)
+def test_bad_replicate_counts_are_refused(field, value):
+    with pytest.raises(SpaceError, match=f"`{field}` must be an integer in"):
+        AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, **{field: value})
