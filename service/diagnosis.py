@@ -34,7 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import norm
+from scipy.optimize import brentq
+from scipy.stats import chi2, ncx2
 
 from dem_core import ConfigError
 from surrogate import discrepancy as dsc
@@ -1052,10 +1053,18 @@ def run_diagnosis(
     return report(model, diag, rec, build, opts, baseline_set)
 
 
-#: non-centrality that a 1-degree-of-freedom likelihood-ratio test at the
-#: naming level (ALPHA_NAME over the six candidates of the library) detects with
-#: 80 % power: (z_{1-α/2} + z_{0.8})²
-LAMBDA_80 = float((norm.isf(dsc.ALPHA_NAME / len(LIBRARY) / 2) + norm.isf(0.2)) ** 2)
+def lambda_80(dof: int) -> float:
+    """Non-centrality that a likelihood-ratio test of ``dof`` effect parameters at
+    the naming level (ALPHA_NAME over the six candidates of the library) detects
+    with 80 % power: P(χ'²(dof, λ) > χ²_{1-α}(dof)) = 0.8. An effect with two
+    parameters (drive losses, sensor lag) needs 18.4 where one with one needs
+    15.9, since its test spends a degree of freedom more."""
+    crit = float(chi2.isf(dsc.ALPHA_NAME / len(LIBRARY), dof))
+    return float(brentq(lambda lam: ncx2.sf(crit, dof, lam) - 0.8, 1e-6, 1e4))
+
+
+#: the 1-parameter threshold, ≈ (z_{1-α/2} + z_{0.8})² = 15.9
+LAMBDA_80 = lambda_80(1)
 
 
 def detectability(
@@ -1075,10 +1084,13 @@ def detectability(
       baseline χ² the effect causes (its non-centrality); the change is
       whitened with the effect model's variance at φ, so an effect whose
       change the DEM runs leave uncertain counts for less;
+    * ``lambda_80``: the non-centrality that the effect's test (one degree of
+      freedom per parameter) detects with 80 % power at the naming level
+      (:func:`lambda_80`);
     * ``mde_factor``: the multiple ``f`` of ``φ`` at which the non-centrality
-      reaches LAMBDA_80 (80 % power at the naming level), found by fixed-point
-      steps ``f ← f sqrt(LAMBDA_80 / lambda(f φ))`` (effects are not linear in
-      φ), within the library's bounds (``inf`` if even the bound falls short);
+      reaches ``lambda_80``, found by fixed-point steps
+      ``f ← f sqrt(lambda_80 / lambda(f φ))`` (effects are not linear in φ),
+      within the library's bounds (``inf`` if even the bound falls short);
     * ``lambda_alone``: per experiment, the non-centrality left when θ is
       fitted to that experiment alone (a family that fits alone has a small one).
     """
@@ -1115,6 +1127,7 @@ def detectability(
         with np.errstate(divide="ignore", invalid="ignore"):
             limits = np.where(phi > 0, hi / phi, np.where(phi < 0, lo / phi, np.inf))
         f_max = float(np.min(limits))
+        threshold = lambda_80(eff.n_params)
         sig = visible(name, phi)
         lam = _visible_power(base.jac, sig)
         f = 1.0
@@ -1123,7 +1136,7 @@ def detectability(
             if lam_f <= 0.0:
                 f = math.inf
                 break
-            f_new = f * math.sqrt(LAMBDA_80 / lam_f)
+            f_new = f * math.sqrt(threshold / lam_f)
             if f_new > f_max:
                 f_new = f_max
             if abs(f_new - f) <= 0.01 * f:
@@ -1133,7 +1146,7 @@ def detectability(
             lam_f = _visible_power(base.jac, visible(name, f * phi))
         if (
             f >= f_max
-            and _visible_power(base.jac, visible(name, f_max * phi)) < LAMBDA_80
+            and _visible_power(base.jac, visible(name, f_max * phi)) < threshold
         ):
             f = math.inf
         alone = {}
@@ -1142,7 +1155,8 @@ def detectability(
             alone[exp] = _visible_power(
                 _rows_jacobian(model, clean, base, rows), sig[rows]
             )
-        out[name] = {"lambda": lam, "mde_factor": f, "lambda_alone": alone}
+        out[name] = {"lambda": lam, "lambda_80": threshold, "mde_factor": f,
+                     "lambda_alone": alone}  # fmt: skip
     return out
 
 

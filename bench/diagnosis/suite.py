@@ -264,7 +264,7 @@ def analyse(out: Path, fast: bool, workers: int) -> None:
 
 def score(out: Path) -> dict:
     answers = json.loads((out / "answers" / "answers.json").read_text())
-    from service.diagnosis import LAMBDA_80
+    from service.diagnosis import lambda_80
     from surrogate.effects import LIBRARY
 
     power_path = out / "answers" / "power.json"
@@ -340,7 +340,9 @@ def score(out: Path) -> dict:
         )
         if detectable
         else None,
-        "power_threshold_lambda": LAMBDA_80 if power else None,
+        "power_threshold_lambda": {n: lambda_80(e.n_params) for n, e in LIBRARY.items()}
+        if power
+        else None,
         "outside_unexplained": [r["said"] for r in outside],
         "interval_coverage": (sum(cover) / len(cover)) if cover else None,
         "median_chi2_improvement": float(np.median(improve)) if improve else None,

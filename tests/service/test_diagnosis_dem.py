@@ -109,7 +109,13 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     trace of cohesion, which the powder parameters can absorb, is below the
     80 %-power threshold; and each family's own share is reported."""
     from service.campaign import local_executor
-    from service.diagnosis import LAMBDA_80, RunCache, build_model, detectability
+    from service.diagnosis import (
+        LAMBDA_80,
+        RunCache,
+        build_model,
+        detectability,
+        lambda_80,
+    )
 
     opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
                             cache_dir=cache, workers=2)  # fmt: skip
@@ -118,8 +124,12 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     power = detectability(model, THETA, {"drive_losses": [0.004, 1e-4],
                                          "cohesion": [1e3]})  # fmt: skip
     losses = power["drive_losses"]
-    assert losses["lambda"] > LAMBDA_80
-    assert losses["mde_factor"] == pytest.approx((LAMBDA_80 / losses["lambda"]) ** 0.5)
+    # two parameters: the test spends two degrees of freedom
+    assert losses["lambda_80"] == pytest.approx(lambda_80(2)) > LAMBDA_80
+    assert losses["lambda"] > losses["lambda_80"]
+    assert losses["mde_factor"] == pytest.approx(
+        (losses["lambda_80"] / losses["lambda"]) ** 0.5
+    )
     alone = losses["lambda_alone"]
     assert max(alone, key=alone.get) == "mill-empty"
     assert alone["pour"] == pytest.approx(0.0, abs=1e-9)  # the pour draws no power
