@@ -125,7 +125,8 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
                                          "cohesion": [1e3]})  # fmt: skip
     losses = power["drive_losses"]
     # two parameters: the test spends two degrees of freedom
-    assert losses["lambda_80"] == pytest.approx(lambda_80(2)) > LAMBDA_80
+    assert losses["lambda_80"] == pytest.approx(lambda_80(2))
+    assert losses["lambda_80"] > LAMBDA_80
     assert losses["lambda"] > losses["lambda_80"]
     assert losses["mde_factor"] == pytest.approx(
         (losses["lambda_80"] / losses["lambda"]) ** 0.5

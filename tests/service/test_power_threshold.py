@@ -21,4 +21,5 @@ def test_the_power_threshold_is_that_of_the_effects_own_test():
         shift[0] = np.sqrt(lam)
         draws = np.sum((rng.standard_normal((40000, dof)) + shift) ** 2, axis=1)
         assert np.mean(draws > chi2.isf(level, dof)) == pytest.approx(0.8, abs=0.01)
-    assert lambda_80(2) > LAMBDA_80 == pytest.approx(lambda_80(1))
+    assert lambda_80(2) > LAMBDA_80
+    assert pytest.approx(lambda_80(1)) == LAMBDA_80
