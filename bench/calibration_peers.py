@@ -238,8 +238,11 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
     if counter.save:
         Path(counter.save).write_text(json.dumps(res.as_dict(), default=float))
     ver = {v["kind"]: v["simulated"] for v in res.verification}
+    checks = [r for r in res.runs if r.role == "posterior check"]
     return {
-        "method": "millcal", "dem_runs": len(res.runs), "passed": res.passed,
+        "method": "millcal", "dem_runs": len(res.runs) - len(checks), "passed": res.passed,
+        "posterior_checks": {"runs": len(checks),
+                             "within": [c["within"] for c in res.posterior_checks]},
         "best": res.calibration.best, "z": z_scores(ver, tg) if len(ver) == len(tg) else None,
         "stopped_because": res.stopped_because, "wall_s": time.perf_counter() - t0,
     }  # fmt: skip

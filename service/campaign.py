@@ -52,8 +52,11 @@ class Campaign:
     workers: int
     tolerance: float
     raw: dict[str, Any]
-    replicates: int = 1  # extra runs of the most central design set, per test kind
+    #: extra runs of the most central design set per test kind (None: one, where
+    #: the budget holds it)
+    replicates: int | None = None
     verify_runs: int = 1  # runs per test kind whose mean verifies the best set
+    posterior_checks: int = 2  # posterior samples verified too, budget allowing
 
 
 def _err(msg: str) -> ConfigError:
@@ -78,7 +81,7 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         raise _err(f"`schema` must be {SCHEMA!r}; got {data.get('schema')!r}")
     allowed = {"schema", "name", "description", "parameters", "fixed", "tests", "targets",
                "budget", "seed", "workers", "tolerance", "replicates",
-               "verify_runs"}  # fmt: skip
+               "verify_runs", "posterior_checks"}  # fmt: skip
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise _err(f"unknown campaign fields {unknown}; allowed: {sorted(allowed)}")
@@ -213,8 +216,10 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         space=space, fields=fields, fixed=dict(fixed), tests=tests, targets=targets,
         budget=integer("budget", 40, 2, 100_000), seed=integer("seed", 1, 0, 2**31 - 1),
         workers=integer("workers", 0, 0, 1024), tolerance=float(tol), raw=dict(data),
-        replicates=integer("replicates", 1, 0, 10),
+        replicates=None if data.get("replicates") is None
+        else integer("replicates", 1, 0, 10),
         verify_runs=integer("verify_runs", 1, 1, 10),
+        posterior_checks=integer("posterior_checks", 2, 0, 10),
     )  # fmt: skip
 
 
@@ -356,7 +361,8 @@ def run_campaign(
     camp = AdaptiveCampaign(c.space, kinds, [t for _, t in c.targets], c.budget, seed=c.seed,
                             tolerance=c.tolerance, batch=max(1, workers),
                             requirements=regime, replicates=c.replicates,
-                            verify_runs=c.verify_runs)  # fmt: skip
+                            verify_runs=c.verify_runs,
+                            posterior_checks=c.posterior_checks)  # fmt: skip
     by_name = {k.name: k for k in kinds}
     cache: dict[tuple, dict] = {}
     stored: dict[str, dict] = {}
@@ -439,6 +445,7 @@ def run_campaign(
         ],
         "calibration": cal.as_dict(),
         "verification": res.verification,
+        "posterior_checks": res.posterior_checks,
         "sensitivity": res.sensitivity,
         "n_runs": len(res.runs),
         "budget": c.budget,

@@ -12,7 +12,8 @@ Budget accounting (every DEM run counts):
 - an initial Latin hypercube of parameter sets, run in every kind (by
   default p + 2 sets for p free parameters: the smallest design that fits a
   trend in every parameter with some room to spare), and ``replicates`` more
-  runs (other seeds) of its most central set in every kind: they measure the
+  runs (other seeds; by default one, where the budget holds it) of its most
+  central set in every kind: they measure the
   seed scatter, which then bounds each surrogate's white noise from below (a
   model fitted to a dozen sets without replicates can explain the scatter as
   signal and claim a precision no run can have);
@@ -34,6 +35,12 @@ The best set passes when the mean of each kind's verification runs lies within
 measurements too; one run of a test whose seed scatter is close to σ misses
 often even at the true parameters). A failed verification adds its runs to the
 data, and the loop goes on while the budget lasts.
+
+Once the best set has passed, up to ``posterior_checks`` posterior samples
+(drawn at random) are run the same way while the budget lasts: they show
+whether the rest of the posterior reproduces the targets too, or only its best
+point (a posterior far wider than the solutions is not honest). They do not
+change the verdict on the best set.
 """
 
 from __future__ import annotations
@@ -107,6 +114,7 @@ class CampaignResult:
     history: list[dict]
     stopped_because: str
     sensitivity: dict[str, dict] = field(default_factory=dict)
+    posterior_checks: list[dict] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {
@@ -121,6 +129,7 @@ class CampaignResult:
             "history": self.history,
             "stopped_because": self.stopped_because,
             "sensitivity": self.sensitivity,
+            "posterior_checks": self.posterior_checks,
         }
 
 
@@ -164,8 +173,9 @@ class AdaptiveCampaign:
         sure_ratio: float = 0.3,
         verify_probability: float = 0.5,
         requirements: Sequence[Requirement] = (),
-        replicates: int = 1,
+        replicates: int | None = None,
         verify_runs: int = 1,
+        posterior_checks: int = 2,
     ) -> None:
         self.space = space
         self.kinds = list(kinds)
@@ -189,8 +199,9 @@ class AdaptiveCampaign:
         K = len(self.kinds)
         p = space.n_free
         for name, v, lo in (
-            ("replicates", replicates, 0),
+            ("replicates", 0 if replicates is None else replicates, 0),
             ("verify_runs", verify_runs, 1),
+            ("posterior_checks", posterior_checks, 0),
         ):
             if (
                 isinstance(v, bool)
@@ -200,8 +211,13 @@ class AdaptiveCampaign:
                 raise SpaceError(
                     f"`{name}` must be an integer in [{lo}, 10]; got {v!r}"
                 )
-        self.replicates = int(replicates)
         self.verify_runs = int(verify_runs)
+        if replicates is None:  # one, where the budget holds it
+            n0 = n_initial if isinstance(n_initial, int) else p + 2
+            need = K * (max(n0, p + 2) + 1 + self.verify_runs)
+            replicates = 1 if isinstance(budget, int) and budget >= need else 0
+        self.replicates = int(replicates)
+        self.posterior_checks = int(posterior_checks)
         fixed_runs = K * (self.replicates + self.verify_runs)
         if not isinstance(budget, int) or budget < K * (p + 2) + fixed_runs:
             raise SpaceError(
@@ -455,6 +471,7 @@ class AdaptiveCampaign:
             self._execute(
                 self._infill_requests(sur, cal.samples_unit[idx]), evaluate, cache
             )
+        checks = self._check_posterior(cal, evaluate, cache) if passed else []
         sur = self.fit()
         quality = {o: m.quality.as_dict() for o, m in sur.models.items()}
         sensitivity = self.sensitivity(sur)
@@ -466,6 +483,7 @@ class AdaptiveCampaign:
                     "replicates": self.replicates, "replicated_set": central[0].tolist(),
                     "centered_discrepancy": disc, "min_distance": dmin},
             history=history, stopped_because=stopped, sensitivity=sensitivity,
+            posterior_checks=checks,
         )  # fmt: skip
 
     def sensitivity(self, sur: SurrogateSet, n: int = 4096) -> dict[str, dict]:
@@ -490,6 +508,28 @@ class AdaptiveCampaign:
                         zip(names, res["total"].round(4).tolist(), strict=True)
                     ),
                 }
+        return out
+
+    def _check_posterior(
+        self, cal: Calibration, evaluate: Evaluate, cache: Mapping[tuple, dict]
+    ) -> list[dict]:
+        """Verification runs at up to ``posterior_checks`` random posterior samples,
+        as far as the budget allows; one entry per sample."""
+        V = len(self.kinds) * self.verify_runs
+        n = min(self.posterior_checks, (self.budget - len(self.runs)) // V)
+        if n <= 0:
+            return []
+        rng = np.random.default_rng(self.seed + 7919)
+        picks = rng.choice(len(cal.samples_unit), size=n, replace=False)
+        out = []
+        for u in cal.samples_unit[picks]:
+            reqs = []
+            for k in range(self.verify_runs):
+                reqs += self._requests(u[None, :], "posterior check", replicate=k)
+            self._execute(reqs, evaluate, cache)
+            ver = self._verify(reqs, cal)
+            out.append({"params": dict(reqs[0].params), "verification": ver,
+                        "within": all(v["within"] for v in ver)})  # fmt: skip
         return out
 
     def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:

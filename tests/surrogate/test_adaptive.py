@@ -103,7 +103,7 @@ def test_an_interrupted_campaign_resumes_from_its_runs():
 
 
 def test_too_small_a_budget_is_refused():
-    with pytest.raises(SpaceError, match="`budget` must be at least 21"):
+    with pytest.raises(SpaceError, match="`budget` must be at least 18"):
         AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=10)
 
 
@@ -346,3 +346,24 @@ def test_the_mean_of_more_runs_is_likelier_to_reproduce_when_scatter_dominates()
 def test_bad_replicate_counts_are_refused(field, value):
     with pytest.raises(SpaceError, match=f"`{field}` must be an integer in"):
         AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, **{field: value})
+
+
+def test_posterior_samples_are_checked_once_the_best_set_passes():
+    evaluate, _ = make_evaluate(noise=0.2, seed=1)
+    camp = AdaptiveCampaign(
+        SPACE, KINDS, TARGETS, budget=60, seed=3, n_particles=800, posterior_checks=2
+    )
+    res = camp.run(evaluate)
+    assert res.passed
+    checks = [r for r in res.runs if r.role == "posterior check"]
+    assert len(res.posterior_checks) == 2
+    assert len(checks) == 2 * len(KINDS)
+    assert len(res.runs) <= 60
+    for c in res.posterior_checks:
+        assert c["within"] == all(v["within"] for v in c["verification"])
+        assert {v["kind"] for v in c["verification"]} == {k.name for k in KINDS}
+        u = [q.to_unit(c["params"][q.name]) for q in SPACE.parameters]
+        assert np.all((np.array(u) >= 0) & (np.array(u) <= 1))
+    # the checks come last and leave the verdict on the best set alone
+    assert all(r.role == "posterior check" for r in res.runs[-len(checks) :])
+    assert res.as_dict()["posterior_checks"] == res.posterior_checks

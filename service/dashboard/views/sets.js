@@ -58,8 +58,12 @@ export async function detail(ctx, [id]) {
   const preds = (cal.predictions || []).map((p) => `<tr><td>${esc(p.observable)}</td><td>${conditions(p.conditions)}</td>
     <td>${num(p.target)} ± ${num(p.sigma)}</td><td>${num(p.predicted)} ± ${num(p.surrogate_std)}</td><td>${num(p.z, 3)}</td></tr>`);
   const ver = (doc.verification || []).map((v) => `<tr><td>${esc(v.observable)}</td><td>${conditions(v.conditions)}</td>
-    <td>${num(v.target)} ± ${num(v.sigma)}</td><td>${num(v.simulated)}</td><td>${num(v.z, 3)}</td>
+    <td>${num(v.target)} ± ${num(v.sigma)}</td><td>${num(v.simulated)}${(v.runs || []).length > 1 ? ` (mean of ${v.runs.length} runs)` : ""}</td><td>${num(v.z, 3)}</td>
     <td>${v.within ? `<span class="state succeeded">within</span>` : `<span class="state failed">outside</span>`}</td></tr>`);
+  const checks = (doc.posterior_checks || []).map((c, i) => `<tr><td>${i + 1}</td>
+    <td>${Object.entries(c.params || {}).map(([k, v]) => `${esc(k)} ${num(v, 4)}`).join(", ")}</td>
+    <td>${(c.verification || []).map((v) => `${esc(v.observable)} ${conditions(v.conditions)} z ${num(v.z, 2)}`).join("; ")}</td>
+    <td>${c.within ? `<span class="state succeeded">within</span>` : `<span class="state failed">outside</span>`}</td></tr>`);
   const hist = (prov.history || []).map((h) => `<tr><td>${h.iteration}</td><td>${h.runs}</td><td>${num(h.chi2, 3)}</td>
     <td>${num(h.moved, 3)}</td><td>${num(h.posterior_doubt, 3)}</td><td>${num(h.max_std_over_sigma, 3)}</td></tr>`);
   const versions = Object.entries(prov.versions || {}).map(([k, v]) => `${esc(k)} ${esc(v)}`).join(" · ");
@@ -82,6 +86,7 @@ export async function detail(ctx, [id]) {
     ${table(["observable", "conditions", "target ± σ", "predicted ± surrogate σ", "z"], preds, { id: "set-predictions" })}
     <h3>Verification (DEM runs at the best set)</h3>
     ${table(["observable", "conditions", "target ± σ", "simulated", "z", ""], ver, { id: "set-verification", empty: "no verification run" })}
+    ${checks.length ? `<h3>Posterior samples run like the best set</h3>${table(["sample", "parameters", "z per target", ""], checks, { id: "set-posterior-checks" })}` : ""}
     <h3>Provenance</h3>
     <dl class="facts">
       <dt>design</dt><dd>${design.n_initial ?? "–"} initial sets, centred discrepancy ${num(design.centered_discrepancy, 3)}, smallest distance ${num(design.min_distance, 3)}</dd>
