@@ -74,7 +74,8 @@ def _loop(c, runs):
 
     loop = AdaptiveCampaign(c.space, run_kinds(c), [t for _, t in c.targets], c.budget,
                             seed=c.seed, tolerance=c.tolerance,
-                            replicates=c.replicates, verify_runs=c.verify_runs)  # fmt: skip
+                            replicates=c.replicates, verify_runs=c.verify_runs,
+                            posterior_checks=c.posterior_checks)  # fmt: skip
     loop.runs = list(runs)
     return loop
 

@@ -74,7 +74,7 @@ class Run:
 
     kind: str
     params: dict[str, float]
-    role: str  # "design", "infill" or "verification"
+    role: str  # "design", "infill", "verification" or "posterior check"
     outputs: dict[str, float] | None = None
     #: 0 for the first run of a kind at a parameter set, 1, 2, ... for its
     #: replicates (the same inputs, other seeds)
