@@ -426,6 +426,19 @@ def profile_interval(
     return edge(-1), edge(+1)
 
 
+def excludes_absent(lr_stat: float, n_params: int) -> bool:
+    """Whether φ = 0 ("absent") lies outside the effect's joint 90 %
+    profile-likelihood region: the deviance of the fit with φ fixed at 0 (the
+    baseline's) exceeds the candidate's by more than χ²_{0.90}(n_params).
+
+    For one parameter this is its 90 % profile interval excluding 0. For
+    several it is the question the interval stands for: each parameter's own
+    interval may hold 0 while the effect is plainly present, when the
+    parameters trade off against each other (the linear and quadratic drive
+    losses over three speeds)."""
+    return lr_stat > float(stats.chi2.ppf(0.90, n_params))
+
+
 def held_out(
     model: Model, data: Data, fits: dict[str | None, Fit]
 ) -> dict[str | None, dict[str, Any]]:
@@ -524,7 +537,7 @@ def diagnose(
     for c in lead:
         c.interval90 = [profile_interval(model, data, c.fit, j)
                         for j in range(LIBRARY[c.effect].n_params)]  # fmt: skip
-        c.excludes_zero = any(not (a <= 0.0 <= b) for a, b in c.interval90)
+        c.excludes_zero = excludes_absent(c.delta_chi2, LIBRARY[c.effect].n_params)
     held = held_out(model, data, {None: base, **{c.effect: c.fit for c in lead}})
     for c in lead:
         d = np.array(held[c.effect]["lpd"]) - np.array(held[None]["lpd"])
@@ -565,7 +578,7 @@ def decide(
       likelihood-ratio test clears ALPHA_NAME / n_tried (candidates whose
       surrogates failed validation, ``unreliable``, are not counted);
     * an effect: its likelihood-ratio test clears ALPHA_NAME / n_tried, its
-      90 % interval excludes "absent", the augmented fit is adequate
+      joint 90 % region excludes "absent" (:func:`excludes_absent`), the augmented fit is adequate
       (p ≥ ALPHA_ADEQUATE), it predicts held-out conditions better than the
       baseline (ΔELPD > 0), and no trusted candidate fits the recordings
       better by TIE_AIC or more (when the one the data prefer fails a test, a
@@ -584,7 +597,7 @@ def decide(
         if c.lr_p_value >= level:
             c.reasons.append(f"likelihood-ratio p = {c.lr_p_value:.3g} ≥ {level:.3g}")
         if c.interval90 and not c.excludes_zero:
-            c.reasons.append("the 90 % interval includes 'absent'")
+            c.reasons.append("the 90 % region of φ includes 'absent'")
         if not c.interval90:
             c.reasons.append("not among the leading candidates")
         if c.fit.p_value < ALPHA_ADEQUATE:

@@ -235,3 +235,23 @@ def test_a_model_gains_nothing_by_being_unsure():
         d_dev.append(base.deviance - f.deviance)
     assert max(d_chi2) > level  # the loophole exists in this model
     assert max(d_dev) < level
+
+
+def test_absent_is_judged_by_the_joint_region_of_all_parameters():
+    """Two parameters with the same marginal profile intervals, both holding 0:
+    correlated, φ = 0 lies inside their joint 90 % region; anti-correlated (the
+    parameters trade off), far outside it."""
+    from scipy import stats
+
+    from surrogate.discrepancy import excludes_absent
+
+    phi = np.array([1.0, 1.0])  # the minimum, in units of each one's sd
+    # each one's profile interval is 1 ± sqrt(2.71): it holds 0 in both cases
+    assert 1.0 - np.sqrt(stats.chi2.ppf(0.9, 1)) < 0.0
+    for rho, absent_excluded in ((0.99, False), (-0.99, True)):
+        cov = np.array([[1.0, rho], [rho, 1.0]])
+        lr = float(phi @ np.linalg.inv(cov) @ phi)  # deviance at φ = 0 over the minimum
+        assert excludes_absent(lr, 2) is absent_excluded
+    # one parameter: the profile interval's own test
+    assert excludes_absent(stats.chi2.ppf(0.9, 1) + 1e-9, 1)
+    assert not excludes_absent(stats.chi2.ppf(0.9, 1) - 1e-9, 1)
