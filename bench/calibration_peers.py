@@ -43,6 +43,11 @@ seed scatter helps them); millcal's is for a set it names and then verifies.
 
 Prints one JSON line per method.
 Usage: python bench/calibration_peers.py [--problem p3|p5] [--workers 2] [--only METHOD]
+       [--posterior-checks K] [--save FILE] [--replay FILE]
+
+With ``--replay`` a campaign saved by ``--save`` is taken up again: runs with the same
+test, parameters and seed take the saved results, so a change after a campaign's
+verification (the posterior checks, say) costs only the runs it adds.
 """
 
 from __future__ import annotations
@@ -148,6 +153,15 @@ def dem(test: Test, params: dict[str, float], seed: int) -> dict[str, float]:
     return {"bulk": float(r.bulk_density)}
 
 
+def run_key(test: str, params: dict[str, float], seed: int) -> tuple:
+    """The identity of a DEM run: test name, parameters, seed."""
+    return (
+        test,
+        tuple(sorted((k, round(float(v), 12)) for k, v in params.items())),
+        int(seed),
+    )
+
+
 class Counter:
     """Runs DEM jobs in parallel and counts them."""
 
@@ -163,15 +177,24 @@ class Counter:
         self.verify_runs = 1
         self.method_seed = 1
         self.bulk_sigma = 0.01  # of the value
+        self.posterior_checks = 2
+        #: (test name, params, seed) -> result of a run done before (``--replay``)
+        self.done: dict[tuple, dict] = {}
 
     def run_tests(self, jobs: list[tuple[Test, dict[str, float]]]) -> list[dict]:
-        """Run (test, params) jobs; every one counts as a DEM run."""
+        """Run (test, params) jobs; every one counts as a DEM run. A job whose
+        test, parameters and seed match a run in ``done`` takes its result from
+        there (the DEM is deterministic given them)."""
         seeded = []
         for test, p in jobs:
             self.seed += 1
             seeded.append((test, p, self.seed))
         self.runs += len(seeded)
-        return list(self.pool.map(dem, *zip(*seeded, strict=True)))
+        todo = [j for j in seeded if run_key(j[0].name, *j[1:]) not in self.done]
+        fresh = list(self.pool.map(dem, *zip(*todo, strict=True))) if todo else []
+        for j, out in zip(todo, fresh, strict=True):
+            self.done[run_key(j[0].name, *j[1:])] = out
+        return [dict(self.done[run_key(j[0].name, *j[1:])]) for j in seeded]
 
     def evaluate(self, sets: list[dict[str, float]]) -> list[dict[str, float]]:
         """Every test at every parameter set: per set, test name -> result."""
@@ -233,10 +256,16 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
         counter.problem.space, kinds, list(tg.values()), budget=counter.budget, seed=counter.method_seed,
         batch=2, n_initial=counter.n_initial, requirements=riding,
         replicates=counter.replicates, verify_runs=counter.verify_runs,
+        posterior_checks=counter.posterior_checks,
     )  # fmt: skip
     res = camp.run(evaluate)
     if counter.save:
-        Path(counter.save).write_text(json.dumps(res.as_dict(), default=float))
+        doc = res.as_dict()
+        doc["dem_runs"] = [
+            {"test": k[0], "params": dict(k[1]), "seed": k[2], "outputs": v}
+            for k, v in counter.done.items()
+        ]
+        Path(counter.save).write_text(json.dumps(doc, default=float))
     ver = {v["kind"]: v["simulated"] for v in res.verification}
     checks = [r for r in res.runs if r.role == "posterior check"]
     return {
@@ -377,7 +406,18 @@ def main() -> None:
         help="millcal's runs per test whose mean verifies its best set (default 1)",
     )
     ap.add_argument(
+        "--posterior-checks",
+        type=int,
+        default=2,
+        help="millcal's posterior samples run like its best set (default 2)",
+    )
+    ap.add_argument(
         "--save", help="write millcal's whole campaign result (runs included) here"
+    )
+    ap.add_argument(
+        "--replay",
+        help="a file written by --save: runs with the same test, parameters and "
+        "seed take their results from it instead of running again",
     )
     args = ap.parse_args()
     if args.seed < 0:
@@ -391,6 +431,10 @@ def main() -> None:
     counter.n_initial = args.n_initial
     counter.replicates = args.replicates
     counter.verify_runs = args.verify_runs
+    counter.posterior_checks = args.posterior_checks
+    if args.replay:
+        for r in json.loads(Path(args.replay).read_text()).get("dem_runs", []):
+            counter.done[run_key(r["test"], r["params"], r["seed"])] = r["outputs"]
     counter.method_seed = args.seed
     if not 0.0 < args.bulk_sigma < 1.0:
         ap.error(f"--bulk-sigma must be in (0, 1); got {args.bulk_sigma}")

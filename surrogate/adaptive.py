@@ -39,8 +39,12 @@ data, and the loop goes on while the budget lasts.
 Once the best set has passed, up to ``posterior_checks`` posterior samples
 (drawn at random) are run the same way while the budget lasts: they show
 whether the rest of the posterior reproduces the targets too, or only its best
-point (a posterior far wider than the solutions is not honest). They do not
-change the verdict on the best set.
+point (a posterior far wider than the solutions is not honest). Each records
+the probability the surrogates gave it to pass before it ran, so the passes can
+be held against the prediction. A sample that misses is data where the
+surrogates were wrong: they are refitted before the next sample is drawn, and
+the calibration returned is refitted on every run. The checks do not change
+the verdict on the best set, which stays the verified one.
 """
 
 from __future__ import annotations
@@ -51,7 +55,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .calibrate import Calibration, Requirement, SurrogateSet, Target, calibrate
+from .calibrate import (
+    Calibration,
+    Requirement,
+    SurrogateSet,
+    Target,
+    calibrate,
+    reproduce_log_probability,
+)
 from .design import latin_hypercube, select_infill, space_filling
 from .kriging import KrigingModel
 from .scatter import replicate_variance
@@ -391,16 +402,7 @@ class AdaptiveCampaign:
         while True:
             iteration += 1
             sur = self.fit()
-            cal = calibrate(
-                self.space,
-                sur,
-                self.targets,
-                n_particles=self.n_particles,
-                seed=self.seed + iteration,
-                tolerance=self.tolerance,
-                requirements=self.requirements,
-                verify_runs=self.verify_runs,
-            )
+            cal = self._calibrate(sur, iteration)
             mean_u = np.mean(cal.samples_unit, axis=0)
             moved = (
                 float(np.max(np.abs(mean_u - prev_mean)))
@@ -471,7 +473,9 @@ class AdaptiveCampaign:
             self._execute(
                 self._infill_requests(sur, cal.samples_unit[idx]), evaluate, cache
             )
-        checks = self._check_posterior(cal, evaluate, cache) if passed else []
+        checks: list[dict] = []
+        if passed:
+            checks, cal = self._check_posterior(cal, sur, iteration, evaluate, cache)
         sur = self.fit()
         quality = {o: m.quality.as_dict() for o, m in sur.models.items()}
         sensitivity = self.sensitivity(sur)
@@ -510,27 +514,85 @@ class AdaptiveCampaign:
                 }
         return out
 
+    def _calibrate(
+        self, sur: SurrogateSet, iteration: int, best_unit: np.ndarray | None = None
+    ) -> Calibration:
+        return calibrate(
+            self.space,
+            sur,
+            self.targets,
+            n_particles=self.n_particles,
+            seed=self.seed + iteration,
+            tolerance=self.tolerance,
+            requirements=self.requirements,
+            verify_runs=self.verify_runs,
+            best_unit=best_unit,
+        )
+
     def _check_posterior(
-        self, cal: Calibration, evaluate: Evaluate, cache: Mapping[tuple, dict]
-    ) -> list[dict]:
+        self,
+        cal: Calibration,
+        sur: SurrogateSet,
+        iteration: int,
+        evaluate: Evaluate,
+        cache: Mapping[tuple, dict],
+    ) -> tuple[list[dict], Calibration]:
         """Verification runs at up to ``posterior_checks`` random posterior samples,
-        as far as the budget allows; one entry per sample."""
+        as far as the budget allows; one entry per sample, and the calibration
+        refitted on every run (the verified best set kept).
+
+        Each entry carries the probability that the surrogates gave the sample
+        to pass before it ran (``predicted_probability``), and each target the
+        surrogates' prediction of the mean of its runs (``predicted``,
+        ``predicted_std``): an honest posterior passes about as often as it
+        predicts. A sample that misses is data where the posterior was wrong,
+        so the surrogates are refitted and the next sample is drawn from the
+        refitted posterior."""
         V = len(self.kinds) * self.verify_runs
-        n = min(self.posterior_checks, (self.budget - len(self.runs)) // V)
-        if n <= 0:
-            return []
         rng = np.random.default_rng(self.seed + 7919)
-        picks = rng.choice(len(cal.samples_unit), size=n, replace=False)
-        out = []
-        for u in cal.samples_unit[picks]:
+        best_u = cal.best_unit
+        out: list[dict] = []
+        while len(out) < self.posterior_checks and self.budget - len(self.runs) >= V:
+            u = cal.samples_unit[int(rng.integers(len(cal.samples_unit)))]
+            prob = math.exp(
+                float(
+                    reproduce_log_probability(
+                        sur, self.targets, u[None, :], self.tolerance,
+                        requirements=self.requirements, runs=self.verify_runs,
+                    )[0]
+                )
+            )  # fmt: skip
             reqs = []
             for k in range(self.verify_runs):
                 reqs += self._requests(u[None, :], "posterior check", replicate=k)
             self._execute(reqs, evaluate, cache)
             ver = self._verify(reqs, cal)
+            for v in ver:
+                tg = next(t for t in self.targets
+                          if t.observable == v["observable"] and t.conditions == v["conditions"])  # fmt: skip
+                mu, s = self._mean_prediction(sur, tg, u)
+                v["predicted"] = mu
+                v["predicted_std"] = s
+            within = all(v["within"] for v in ver)
             out.append({"params": dict(reqs[0].params), "verification": ver,
-                        "within": all(v["within"] for v in ver)})  # fmt: skip
-        return out
+                        "within": within, "predicted_probability": prob})  # fmt: skip
+            if not within:
+                sur = self.fit()
+                iteration += 1
+                cal = self._calibrate(sur, iteration, best_unit=best_u)
+        if out and out[-1]["within"]:  # the last runs are data too
+            cal = self._calibrate(self.fit(), iteration + 1, best_unit=best_u)
+        return out, cal
+
+    def _mean_prediction(
+        self, sur: SurrogateSet, tg: Target, u: np.ndarray
+    ) -> tuple[float, float]:
+        """The surrogates' mean and standard deviation of the mean of
+        ``verify_runs`` runs of ``tg``'s test at unit set ``u``."""
+        mu, s_run = sur.predict(tg, u[None, :], include_noise=True)
+        _, s_mean = sur.predict(tg, u[None, :])
+        var = s_mean[0] ** 2 + (s_run[0] ** 2 - s_mean[0] ** 2) / self.verify_runs
+        return float(mu[0]), float(math.sqrt(max(var, 0.0)))
 
     def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:
         """Per target: the mean of its kind's verification runs against it."""

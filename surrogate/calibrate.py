@@ -383,11 +383,14 @@ def calibrate(
     tolerance: float = 1.0,
     requirements: Sequence[Requirement] = (),
     verify_runs: int = 1,
+    best_unit: np.ndarray | None = None,
 ) -> Calibration:
     """Posterior of the free parameters of ``space`` given ``targets`` (and the
     ``requirements`` on the regime); the best set is the one most likely to
     reproduce every target within ``tolerance`` × σ with the mean of
-    ``verify_runs`` DEM runs."""
+    ``verify_runs`` DEM runs, or ``best_unit`` (unit coordinates) where given:
+    a set already verified by DEM runs stays the best set when more runs
+    refine the posterior around it."""
     if not targets:
         raise SpaceError("`targets` must list at least one measured value")
     p = space.n_free
@@ -421,9 +424,15 @@ def calibrate(
     # with its tails)
     candidates = np.vstack([ml_u[None, :], u])
     ll_c = np.concatenate([ll_fn(ml_u[None, :]), smc.log_like])
-    lp = np.where(ll_c >= np.quantile(ll_c, 0.5), lp_fn(candidates), -np.inf)
-    best_u = candidates[int(np.argmax(lp))]
-    log_p_best = float(np.max(lp))
+    if best_unit is None:
+        lp = np.where(ll_c >= np.quantile(ll_c, 0.5), lp_fn(candidates), -np.inf)
+        best_u = candidates[int(np.argmax(lp))]
+        log_p_best = float(np.max(lp))
+    else:
+        best_u = np.asarray(best_unit, dtype=float).reshape(p)
+        if not np.all((best_u >= 0.0) & (best_u <= 1.0)):
+            raise SpaceError("`best_unit` must lie in the unit cube [0, 1]^p")
+        log_p_best = float(lp_fn(best_u[None, :])[0])
 
     def phys(unit_row: np.ndarray) -> dict[str, float]:
         return {

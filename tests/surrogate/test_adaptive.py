@@ -367,3 +367,56 @@ def test_posterior_samples_are_checked_once_the_best_set_passes():
     # the checks come last and leave the verdict on the best set alone
     assert all(r.role == "posterior check" for r in res.runs[-len(checks) :])
     assert res.as_dict()["posterior_checks"] == res.posterior_checks
+
+
+def test_posterior_checks_carry_the_surrogates_prediction_and_keep_the_best_set():
+    evaluate, _ = make_evaluate(noise=0.2, seed=1)
+    camp = AdaptiveCampaign(
+        SPACE, KINDS, TARGETS, budget=60, seed=3, n_particles=800, posterior_checks=2
+    )
+    res = camp.run(evaluate)
+    assert res.passed
+    verified = next(r.params for r in res.runs if r.role == "verification")
+    # the refitted calibration keeps the set that the DEM runs verified
+    assert res.calibration.best == pytest.approx(verified, rel=1e-12)
+    for c in res.posterior_checks:
+        assert 0.0 <= c["predicted_probability"] <= 1.0
+        for v in c["verification"]:
+            assert v["predicted_std"] > 0.0
+            assert np.isfinite(v["predicted"])
+
+
+def test_a_missed_posterior_check_is_data_that_moves_the_posterior():
+    """A stand-in whose runs away from the best set read 6° higher than the smooth
+    law (a regime the surrogate never saw): the miss is learnt, and the refitted
+    posterior leaves its neighbourhood."""
+
+    def campaign(checks):
+        smooth, _ = make_evaluate(noise=0.2, seed=1)
+
+        def evaluate(runs):
+            out = smooth(runs)
+            for r, o in zip(runs, out, strict=True):
+                if r.role == "posterior check" and "aor" in o:
+                    o["aor"] += 6.0
+            return out
+
+        return AdaptiveCampaign(
+            SPACE, KINDS, TARGETS, budget=60, seed=3, n_particles=800,
+            posterior_checks=checks,
+        ).run(evaluate)  # fmt: skip
+
+    before = campaign(0)
+    after = campaign(1)
+    assert before.passed
+    assert after.passed
+    (check,) = after.posterior_checks
+    assert not check["within"]
+    miss = np.array([q.to_unit(check["params"][q.name]) for q in SPACE.parameters])
+
+    def mass_near(res):
+        d = np.linalg.norm(res.calibration.samples_unit - miss, axis=1)
+        return float(np.mean(d < 0.1))
+
+    assert mass_near(after) < 0.5 * mass_near(before)
+    assert after.calibration.best == before.calibration.best

@@ -62,7 +62,8 @@ export async function detail(ctx, [id]) {
     <td>${v.within ? `<span class="state succeeded">within</span>` : `<span class="state failed">outside</span>`}</td></tr>`);
   const checks = (doc.posterior_checks || []).map((c, i) => `<tr><td>${i + 1}</td>
     <td>${Object.entries(c.params || {}).map(([k, v]) => `${esc(k)} ${num(v, 4)}`).join(", ")}</td>
-    <td>${(c.verification || []).map((v) => `${esc(v.observable)} ${conditions(v.conditions)} z ${num(v.z, 2)}`).join("; ")}</td>
+    <td>${(c.verification || []).map((v) => `${esc(v.observable)} ${conditions(v.conditions)} z ${num(v.z, 2)}${v.predicted === undefined ? "" : ` (predicted ${num(v.predicted)} ± ${num(v.predicted_std)}, simulated ${num(v.simulated)})`}`).join("; ")}</td>
+    <td>${c.predicted_probability === undefined ? "–" : num(c.predicted_probability, 2)}</td>
     <td>${c.within ? `<span class="state succeeded">within</span>` : `<span class="state failed">outside</span>`}</td></tr>`);
   const hist = (prov.history || []).map((h) => `<tr><td>${h.iteration}</td><td>${h.runs}</td><td>${num(h.chi2, 3)}</td>
     <td>${num(h.moved, 3)}</td><td>${num(h.posterior_doubt, 3)}</td><td>${num(h.max_std_over_sigma, 3)}</td></tr>`);
@@ -86,7 +87,7 @@ export async function detail(ctx, [id]) {
     ${table(["observable", "conditions", "target ± σ", "predicted ± surrogate σ", "z"], preds, { id: "set-predictions" })}
     <h3>Verification (DEM runs at the best set)</h3>
     ${table(["observable", "conditions", "target ± σ", "simulated", "z", ""], ver, { id: "set-verification", empty: "no verification run" })}
-    ${checks.length ? `<h3>Posterior samples run like the best set</h3>${table(["sample", "parameters", "z per target", ""], checks, { id: "set-posterior-checks" })}` : ""}
+    ${checks.length ? `<h3>Posterior samples run like the best set</h3>${table(["sample", "parameters", "z per target", "predicted P(pass)", ""], checks, { id: "set-posterior-checks" })}` : ""}
     <h3>Provenance</h3>
     <dl class="facts">
       <dt>design</dt><dd>${design.n_initial ?? "–"} initial sets, centred discrepancy ${num(design.centered_discrepancy, 3)}, smallest distance ${num(design.min_distance, 3)}</dd>
