@@ -37,9 +37,10 @@ often even at the true parameters). A failed verification adds its runs to the
 data, and the loop goes on while the budget lasts.
 
 Once the best set has passed, up to ``posterior_checks`` posterior samples
-(drawn at random) are run the same way while the budget lasts: they show
-whether the rest of the posterior reproduces the targets too, or only its best
-point (a posterior far wider than the solutions is not honest). Each records
+are run the same way while the budget lasts, drawn with weights equal to their
+probability of reproducing every target (the posterior within the solution
+space: the other combinations that the calibration claims reproduce the
+targets). They show whether those do, or only the best point. Each records
 the probability the surrogates gave it to pass before it ran, so the passes can
 be held against the prediction. A sample that misses is data where the
 surrogates were wrong: they are refitted before the next sample is drawn, and
@@ -537,9 +538,10 @@ class AdaptiveCampaign:
         evaluate: Evaluate,
         cache: Mapping[tuple, dict],
     ) -> tuple[list[dict], Calibration]:
-        """Verification runs at up to ``posterior_checks`` random posterior samples,
-        as far as the budget allows; one entry per sample, and the calibration
-        refitted on every run (the verified best set kept).
+        """Verification runs at up to ``posterior_checks`` posterior samples that
+        the surrogates hold to be solutions (see :meth:`_pick_check`), as far as
+        the budget allows; one entry per sample, and the calibration refitted on
+        every run (the verified best set kept).
 
         Each entry carries the probability that the surrogates gave the sample
         to pass before it ran (``predicted_probability``), and each target the
@@ -553,15 +555,7 @@ class AdaptiveCampaign:
         best_u = cal.best_unit
         out: list[dict] = []
         while len(out) < self.posterior_checks and self.budget - len(self.runs) >= V:
-            u = cal.samples_unit[int(rng.integers(len(cal.samples_unit)))]
-            prob = math.exp(
-                float(
-                    reproduce_log_probability(
-                        sur, self.targets, u[None, :], self.tolerance,
-                        requirements=self.requirements, runs=self.verify_runs,
-                    )[0]
-                )
-            )  # fmt: skip
+            u, prob = self._pick_check(cal, sur, rng)
             reqs = []
             for k in range(self.verify_runs):
                 reqs += self._requests(u[None, :], "posterior check", replicate=k)
@@ -583,6 +577,20 @@ class AdaptiveCampaign:
         if out and out[-1]["within"]:  # the last runs are data too
             cal = self._calibrate(self.fit(), iteration + 1, best_unit=best_u)
         return out, cal
+
+    def _pick_check(
+        self, cal: Calibration, sur: SurrogateSet, rng: np.random.Generator
+    ) -> tuple[np.ndarray, float]:
+        """A posterior sample that the surrogates hold to be a solution: drawn with
+        weights P(it reproduces every target), i.e. from the posterior restricted
+        to the solution space. Returns it (unit coordinates) and its P."""
+        lp = reproduce_log_probability(
+            sur, self.targets, cal.samples_unit, self.tolerance,
+            requirements=self.requirements, runs=self.verify_runs,
+        )  # fmt: skip
+        w = np.exp(lp - np.max(lp)) if np.isfinite(np.max(lp)) else np.ones(len(lp))
+        k = int(rng.choice(len(w), p=w / w.sum()))
+        return cal.samples_unit[k], float(math.exp(lp[k]))
 
     def _mean_prediction(
         self, sur: SurrogateSet, tg: Target, u: np.ndarray

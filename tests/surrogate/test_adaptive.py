@@ -420,3 +420,27 @@ def test_a_missed_posterior_check_is_data_that_moves_the_posterior():
 
     assert mass_near(after) < 0.5 * mass_near(before)
     assert after.calibration.best == before.calibration.best
+
+
+def test_posterior_checks_are_drawn_from_the_solution_space():
+    """Checks are drawn with weights P(reproduce): where the surrogate says a
+    sample misses the target, it is (almost) never picked."""
+    from types import SimpleNamespace
+
+    class Line:  # a surrogate of one observable: μ = 10 u0 ± 0.1
+        def predict(self, tg, t, include_noise=False):
+            t = np.atleast_2d(t)
+            return 10.0 * t[:, 0], np.full(len(t), 0.1)
+
+    tg = Target("aor", 5.0, 0.5)
+    camp = AdaptiveCampaign(SPACE, KINDS[:1], [tg], budget=20, replicates=0)
+    samples = np.random.default_rng(0).random((400, 3))
+    cal = SimpleNamespace(samples_unit=samples)
+    rng = np.random.default_rng(1)
+    picks = [camp._pick_check(cal, Line(), rng) for _ in range(200)]
+    u0 = np.array([u[0] for u, _ in picks])
+    # |μ - 5| < σ + 3 s: a pick beyond has P < 0.0015
+    assert np.all(np.abs(u0 - 0.5) < 0.08)
+    assert np.mean(np.abs(u0 - 0.5) < 0.05) > 0.8
+    # a uniform pick would land within the solution band (|u0 - 0.5| < 0.05) 10 % of the time
+    assert min(p for _, p in picks) > 1e-3
