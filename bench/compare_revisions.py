@@ -5,8 +5,9 @@ minutes, so two benchmarks run one after the other cannot resolve a 5-10 %
 change. This script exports ``dem_core`` of two revisions into a temporary
 folder (as packages ``dem_core_a`` and ``dem_core_b``), builds the same settled
 shaken bed in both, and alternates short timed runs of the two in one process.
-It prints one JSON object with the median particle-steps per CPU-second of each
-and the median of the per-round ratios b/a.
+It prints one JSON object with the median particle-steps per CPU-second of each,
+the median of the per-round ratios b/a, and whether the two beds ended at the
+same positions (bit for bit) after the same steps.
 
 Usage: python bench/compare_revisions.py REV_A REV_B [--n 8000] [--rounds 12]
        [--energy-books]
@@ -114,6 +115,9 @@ def main() -> None:
                 cpu = time.process_time()
                 sim.run(steps=args.steps)
                 rates[tag].append(args.n * args.steps / (time.process_time() - cpu))
+        # both beds took the same steps: how far apart did the two engines take them?
+        pa, pb = (sims[t].in_input_order(sims[t].pos) for t in ("a", "b"))
+        gap = float(np.max(np.abs(pa - pb)))
     ratio = np.array(rates["b"]) / np.array(rates["a"])
     print(
         json.dumps(
@@ -126,6 +130,8 @@ def main() -> None:
                 "b_particle_steps_per_cpu_s": float(np.median(rates["b"])),
                 "ratio_b_over_a": float(np.median(ratio)),
                 "ratio_spread": [float(ratio.min()), float(ratio.max())],
+                "positions_identical": gap == 0.0,
+                "max_position_difference_m": gap,
             }
         )
     )
