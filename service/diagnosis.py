@@ -888,6 +888,20 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             data, d, verdict["candidates"]
         )
     held = {("baseline" if k is None else k): v for k, v in d.held.items()}
+    theta_fit = {p.name: float(p.from_unit(u)) for p, u in zip(model.free, base.theta, strict=True)}  # fmt: skip
+    seen = reach(model, theta_fit, [c.effect for c in d.candidates])
+    verdict["blind_spots"] = [
+        {"effect": n, "lambda_at_bound": r["lambda_at_bound"], "lambda_80": r["lambda_80"],
+         "separating_experiments": LIBRARY[n].separating_experiments}
+        for n, r in seen.items() if not r["visible"]
+    ]  # fmt: skip
+    if verdict["blind_spots"] and verdict["effect"] == "none":
+        blind = ", ".join(b["effect"] for b in verdict["blind_spots"])
+        verdict["summary"] += (
+            f"; these recordings cannot see {blind} even at the library's largest "
+            "magnitude, so they do not rule it out (see `blind_spots` for the "
+            "experiments that would)"
+        )
     return {
         "schema": SCHEMA,
         "recording": rec.name,
@@ -917,6 +931,7 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             "pairs": d.pairs,
         },
         "candidates": cands,
+        "reach": seen,
         "distinguishability": cos,
         "before": {"chi2": base.chi2, "dof": base.dof, "p_value": base.p_value},
         "after": None
@@ -1157,6 +1172,33 @@ def detectability(
             )
         out[name] = {"lambda": lam, "lambda_80": threshold, "mde_factor": f,
                      "lambda_alone": alone}  # fmt: skip
+    return out
+
+
+def reach(
+    model: RecordingModel, theta: Mapping[str, float], names: Sequence[str]
+) -> dict[str, dict[str, Any]]:
+    """What the recorded experiments can see of each effect at all: its
+    non-centrality (see :func:`detectability`) at the library's largest
+    magnitude, every parameter at its bound (the larger of the two bounds'
+    where an effect may take either sign), against the 80 %-power threshold.
+    An effect with ``visible`` false hides in these data whatever its size
+    within the library: a verdict of ``none`` does not rule it out."""
+    out: dict[str, dict[str, Any]] = {}
+    for sign in (1, -1):
+        dirs = {}
+        for n in names:
+            lo, hi = LIBRARY[n].bounds()
+            bound = hi if sign > 0 else lo
+            if np.any(bound != 0.0) and (sign > 0 or np.any(lo < 0.0)):
+                dirs[n] = bound.tolist()
+        if not dirs:
+            continue
+        for n, r in detectability(model, theta, dirs).items():
+            if n not in out or r["lambda"] > out[n]["lambda_at_bound"]:
+                out[n] = {"lambda_at_bound": r["lambda"], "phi_at_bound": dirs[n],
+                          "lambda_80": r["lambda_80"],
+                          "visible": bool(r["lambda"] >= r["lambda_80"])}  # fmt: skip
     return out
 
 

@@ -212,6 +212,29 @@ def candidates_table(report: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
+def reach_table(report: Mapping[str, Any]) -> str:
+    """Per candidate: the rise of the baseline χ² it would cause at the library's
+    largest magnitude, against the 80 %-power threshold of its test."""
+    reach = report.get("reach") or {}
+    if not reach:
+        return "<p>Not computed.</p>"
+    titles = {c["effect"]: c["title"] for c in report["candidates"]}
+    sep = {b["effect"]: b["separating_experiments"]
+           for b in report["verdict"].get("blind_spots", [])}  # fmt: skip
+    out = ["<table aria-label='reach'><tr><th>effect</th><th>largest magnitude</th>"
+           "<th>λ there</th><th>λ for 80 % power</th><th>visible?</th></tr>"]  # fmt: skip
+    for n, r in reach.items():
+        phi = ", ".join(_num(x) for x in r["phi_at_bound"])
+        seen = "yes" if r["visible"] else "no: " + sep.get(n, "")
+        out.append(
+            f"<tr><td>{_e(titles.get(n, n))}</td><td>{_e(phi)}</td>"
+            f"<td>{_num(r['lambda_at_bound'])}</td><td>{_num(r['lambda_80'])}</td>"
+            f"<td>{_e(seen)}</td></tr>"
+        )
+    out.append("</table>")
+    return "".join(out)
+
+
 def absorbed_table(report: Mapping[str, Any]) -> str:
     after = report.get("after")
     if not after:
@@ -283,6 +306,7 @@ caption{{text-align:left;font-weight:600}}</style></head><body>
 <p>Experiments that cannot be fitted with one set of parameters:</p><ul>{inc}</ul>
 <h2>Parameter drift across conditions</h2>{drift_plots(report)}
 <h2>Candidates</h2>{candidates_table(report)}
+<h2>What these recordings can see at all</h2>{reach_table(report)}
 <h2>What the baseline had absorbed</h2>{absorbed_table(report)}
 <h2>Fit of every experiment</h2>{fit_plots(report)}
 <h2>Surrogates and the DEM's seed scatter</h2>{surrogates_table(report)}

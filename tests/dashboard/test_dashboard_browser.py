@@ -268,6 +268,10 @@ def test_a_diagnosis_shows_its_report(page, service):
     expect(page.locator("#candidates tbody tr").first).to_have_attribute(
         "data-effect", lead["effect"]
     )
+    expect(page.locator("#reach tbody tr")).to_have_count(len(rep["reach"]))
+    expect(page.locator("#blind-spots li")).to_have_count(
+        len(rep["verdict"]["blind_spots"])
+    )
     experiments = {r["experiment"] for r in rep["baseline"]["residuals"]}
     expect(page.locator("figure.fit")).to_have_count(len(experiments))
     crosses = page.locator("figure.fit g.pt path")  # the refit's predictions

@@ -53,6 +53,11 @@ def test_hidden_drive_losses_are_named(cache):
     assert min(r["z"] for r in empty) > 2  # located: the empty bowl draws power
     best = next(c for c in rep["candidates"] if c["effect"] == "drive_losses")
     assert best["held_out"]["delta_elpd"] > 0
+    # what these experiments can see at all: drive losses, at the library's bound
+    assert set(rep["reach"]) == {c["effect"] for c in rep["candidates"]}
+    assert rep["reach"]["drive_losses"]["visible"]
+    blind = {b["effect"] for b in rep["verdict"]["blind_spots"]}
+    assert blind == {n for n, r in rep["reach"].items() if not r["visible"]}
 
 
 def test_null_recordings_name_nothing(cache):
@@ -83,6 +88,7 @@ def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
     assert "Verdict" in text
     assert "<svg" in text
     assert "aria-label='surrogates'" in text
+    assert "aria-label='reach'" in text
     assert "disk_rpm: " in text  # the mill's seed scatter per disk speed
 
 
@@ -115,6 +121,7 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
         build_model,
         detectability,
         lambda_80,
+        reach,
     )
 
     opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
@@ -136,6 +143,14 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     assert alone["pour"] == pytest.approx(0.0, abs=1e-9)  # the pour draws no power
     assert power["cohesion"]["lambda"] < LAMBDA_80
     assert power["cohesion"]["mde_factor"] > 1.0
+    # at the library's largest magnitudes, both effects show more than at these
+    seen = reach(model, THETA, EFFECTS)
+    assert seen["drive_losses"]["phi_at_bound"] == [0.5, 0.02]
+    for name in EFFECTS:
+        assert seen[name]["lambda_at_bound"] >= power[name]["lambda"]
+        assert seen[name]["visible"] == (
+            seen[name]["lambda_at_bound"] >= seen[name]["lambda_80"]
+        )
     with pytest.raises(ConfigError, match=r"`theta.sliding_friction`: a value in"):
         detectability(model, {**THETA, "sliding_friction": 2.0}, {"cohesion": [1e3]})
     with pytest.raises(ConfigError, match="`directions`: unknown effects"):
