@@ -1086,6 +1086,7 @@ def detectability(
     model: RecordingModel,
     theta: Mapping[str, float],
     directions: Mapping[str, Sequence[float]],
+    detail: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """Power of the recorded experiments against each effect, linearised in θ.
 
@@ -1108,6 +1109,8 @@ def detectability(
       within the library's bounds (``inf`` if even the bound falls short);
     * ``lambda_alone``: per experiment, the non-centrality left when θ is
       fitted to that experiment alone (a family that fits alone has a small one).
+
+    Without ``detail`` only ``lambda`` and ``lambda_80`` are computed.
     """
     for p in model.free:
         if p.name not in theta or not p.lower <= float(theta[p.name]) <= p.upper:
@@ -1145,6 +1148,9 @@ def detectability(
         threshold = lambda_80(eff.n_params)
         sig = visible(name, phi)
         lam = _visible_power(base.jac, sig)
+        if not detail:
+            out[name] = {"lambda": lam, "lambda_80": threshold}
+            continue
         f = 1.0
         lam_f = lam
         for _ in range(6):
@@ -1183,7 +1189,13 @@ def reach(
     magnitude, every parameter at its bound (the larger of the two bounds'
     where an effect may take either sign), against the 80 %-power threshold.
     An effect with ``visible`` false hides in these data whatever its size
-    within the library: a verdict of ``none`` does not rule it out."""
+    within the library: a verdict of ``none`` does not rule it out.
+
+    ``theta`` is clipped to the parameters' bounds: a fit at a bound may come
+    back a rounding error beyond it."""
+    theta = {
+        p.name: min(max(float(theta[p.name]), p.lower), p.upper) for p in model.free
+    }
     out: dict[str, dict[str, Any]] = {}
     for sign in (1, -1):
         dirs = {}
@@ -1194,7 +1206,7 @@ def reach(
                 dirs[n] = bound.tolist()
         if not dirs:
             continue
-        for n, r in detectability(model, theta, dirs).items():
+        for n, r in detectability(model, theta, dirs, detail=False).items():
             if n not in out or r["lambda"] > out[n]["lambda_at_bound"]:
                 out[n] = {"lambda_at_bound": r["lambda"], "phi_at_bound": dirs[n],
                           "lambda_80": r["lambda_80"],

@@ -17,9 +17,11 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
   ``DIR/recordings``), sharing one DEM cache; writes ``DIR/reports/*.json``;
 * ``score``: compares reports and answers and prints JSON: the confusion
   matrix, the false-positive rate on null cases, top-1 attribution accuracy,
-  the interval coverage of the extra parameter, the fit improvement, and how
+  the interval coverage of the extra parameter, the fit improvement, how
   many cases were concealed (every experiment fitted alone within noise, the
-  joint fit not).
+  joint fit not), and how many hid an effect that the report itself lists
+  among its blind spots (the recordings cannot see it at any magnitude the
+  library allows), with the top-1 accuracy over the others.
 
 ``--fast`` runs the small suite (bulk density and mill power only, a few cases).
 
@@ -305,6 +307,8 @@ def score(out: Path) -> dict:
             "analysis_s": rep["provenance"].get("analysis_s"),
             "power_lambda_at_direction": (power.get(ans["label"]) or {}).get("lambda"),
             "detectable": _detectable(power.get(ans["label"]), ans["phi"]),
+            # the analysis's own word: these recordings cannot see the hidden effect
+            "blind_spot": truth in {b["effect"] for b in v.get("blind_spots", [])},
         })  # fmt: skip
     null = [r for r in rows if r["truth"] == "none"]
     single = [r for r in rows if r["truth"] in LIBRARY]
@@ -339,6 +343,13 @@ def score(out: Path) -> dict:
             sum(r["said"] == r["truth"] for r in detectable) / len(detectable)
         )
         if detectable
+        else None,
+        "single_effect_cases_in_blind_spots": sum(r["blind_spot"] for r in single),
+        "top1_accuracy_outside_blind_spots": (
+            sum(r["said"] == r["truth"] for r in single if not r["blind_spot"])
+            / sum(not r["blind_spot"] for r in single)
+        )
+        if any(not r["blind_spot"] for r in single)
         else None,
         "power_threshold_lambda": {n: lambda_80(e.n_params) for n, e in LIBRARY.items()}
         if power

@@ -144,6 +144,9 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     assert power["cohesion"]["lambda"] < LAMBDA_80
     assert power["cohesion"]["mde_factor"] > 1.0
     # at the library's largest magnitudes, both effects show more than at these
+    # a fit at a bound may come back a rounding error beyond it
+    seen = reach(model, {**THETA, "ball_restitution": 0.95 + 1e-12}, EFFECTS)
+    assert seen == reach(model, {**THETA, "ball_restitution": 0.95}, EFFECTS)
     seen = reach(model, THETA, EFFECTS)
     assert seen["drive_losses"]["phi_at_bound"] == [0.5, 0.02]
     for name in EFFECTS:
