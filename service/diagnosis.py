@@ -1184,33 +1184,45 @@ def detectability(
 def reach(
     model: RecordingModel, theta: Mapping[str, float], names: Sequence[str]
 ) -> dict[str, dict[str, Any]]:
-    """What the recorded experiments can see of each effect at all: its
-    non-centrality (see :func:`detectability`) at the library's largest
-    magnitude, every parameter at its bound (the larger of the two bounds'
-    where an effect may take either sign), against the 80 %-power threshold.
-    An effect with ``visible`` false hides in these data whatever its size
-    within the library: a verdict of ``none`` does not rule it out.
+    """What the recorded experiments can see of each effect at all.
+
+    The recordings are replaced by the model's noise-free predictions at
+    ``theta`` (physical values) with the effect at the library's largest
+    magnitude, every parameter at its bound (the larger of the two signs'
+    results where an effect may take either). The baseline, without the effect,
+    is then fitted to them within its bounds: the χ² it is left with is the
+    non-centrality ``lambda_at_bound`` that the effect would add to the data's
+    χ² (the effect model's own variance counts as noise, so a departure the DEM
+    runs leave uncertain counts for less). Unlike the linearised power tool
+    (:func:`detectability`) this holds where a shift of the baseline that would
+    absorb the effect lies beyond the parameters' bounds. An effect with
+    ``visible`` false (under its test's 80 %-power threshold) hides in these
+    data whatever its size within the library: a verdict of ``none`` does not
+    rule it out.
 
     ``theta`` is clipped to the parameters' bounds: a fit at a bound may come
     back a rounding error beyond it."""
-    theta = {
-        p.name: min(max(float(theta[p.name]), p.lower), p.upper) for p in model.free
-    }
+    unit = np.array([
+        float(np.clip(p.to_unit(min(max(float(theta[p.name]), p.lower), p.upper)), 0.0, 1.0))
+        for p in model.free
+    ])  # fmt: skip
+    data = _data(model)
     out: dict[str, dict[str, Any]] = {}
-    for sign in (1, -1):
-        dirs = {}
-        for n in names:
-            lo, hi = LIBRARY[n].bounds()
-            bound = hi if sign > 0 else lo
-            if np.any(bound != 0.0) and (sign > 0 or np.any(lo < 0.0)):
-                dirs[n] = bound.tolist()
-        if not dirs:
-            continue
-        for n, r in detectability(model, theta, dirs, detail=False).items():
-            if n not in out or r["lambda"] > out[n]["lambda_at_bound"]:
-                out[n] = {"lambda_at_bound": r["lambda"], "phi_at_bound": dirs[n],
-                          "lambda_80": r["lambda_80"],
-                          "visible": bool(r["lambda"] >= r["lambda_80"])}  # fmt: skip
+    for n in names:
+        eff = LIBRARY[n]
+        lo, hi = eff.bounds()
+        bounds = [hi] + ([lo] if np.any(lo < 0.0) else [])
+        threshold = lambda_80(eff.n_params)
+        for phi in bounds:
+            if not np.any(phi != 0.0):
+                continue
+            mean, var = model.predict(unit, n, phi)
+            clean = dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment,
+                             data.group, data.conditions)  # fmt: skip
+            lam = float(dsc.fit(model, clean, starts=[unit], n_random_starts=2).chi2)
+            if n not in out or lam > out[n]["lambda_at_bound"]:
+                out[n] = {"lambda_at_bound": lam, "phi_at_bound": phi.tolist(),
+                          "lambda_80": threshold, "visible": bool(lam >= threshold)}  # fmt: skip
     return out
 
 
