@@ -1086,7 +1086,6 @@ def detectability(
     model: RecordingModel,
     theta: Mapping[str, float],
     directions: Mapping[str, Sequence[float]],
-    detail: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """Power of the recorded experiments against each effect, linearised in θ.
 
@@ -1109,8 +1108,6 @@ def detectability(
       within the library's bounds (``inf`` if even the bound falls short);
     * ``lambda_alone``: per experiment, the non-centrality left when θ is
       fitted to that experiment alone (a family that fits alone has a small one).
-
-    Without ``detail`` only ``lambda`` and ``lambda_80`` are computed.
     """
     for p in model.free:
         if p.name not in theta or not p.lower <= float(theta[p.name]) <= p.upper:
@@ -1148,9 +1145,6 @@ def detectability(
         threshold = lambda_80(eff.n_params)
         sig = visible(name, phi)
         lam = _visible_power(base.jac, sig)
-        if not detail:
-            out[name] = {"lambda": lam, "lambda_80": threshold}
-            continue
         f = 1.0
         lam_f = lam
         for _ in range(6):
