@@ -367,16 +367,7 @@ def test_posterior_samples_are_checked_once_the_best_set_passes():
     # the checks come last and leave the verdict on the best set alone
     assert all(r.role == "posterior check" for r in res.runs[-len(checks) :])
     assert res.as_dict()["posterior_checks"] == res.posterior_checks
-
-
-def test_posterior_checks_carry_the_surrogates_prediction_and_keep_the_best_set():
-    evaluate, _ = make_evaluate(noise=0.2, seed=1)
-    camp = AdaptiveCampaign(
-        SPACE, KINDS, TARGETS, budget=60, seed=3, n_particles=800, posterior_checks=2
-    )
-    res = camp.run(evaluate)
-    assert res.passed
-    verified = next(r.params for r in res.runs if r.role == "verification")
+    verified = [r.params for r in res.runs if r.role == "verification"][-1]
     # the refitted calibration keeps the set that the DEM runs verified
     assert res.calibration.best == pytest.approx(verified, rel=1e-12)
     for c in res.posterior_checks:
@@ -387,7 +378,7 @@ def test_posterior_checks_carry_the_surrogates_prediction_and_keep_the_best_set(
 
 
 def test_a_missed_posterior_check_is_data_that_moves_the_posterior():
-    """A stand-in whose runs away from the best set read 6° higher than the smooth
+    """A stand-in whose runs at posterior samples read 6° higher than the smooth
     law (a regime the surrogate never saw): the miss is learnt, and the refitted
     posterior leaves its neighbourhood."""
 
