@@ -62,6 +62,7 @@ from .calibrate import (
     SurrogateSet,
     Target,
     calibrate,
+    predict_mean_of_runs,
     reproduce_log_probability,
 )
 from .design import latin_hypercube, select_infill, space_filling
@@ -564,9 +565,9 @@ class AdaptiveCampaign:
             for v in ver:
                 tg = next(t for t in self.targets
                           if t.observable == v["observable"] and t.conditions == v["conditions"])  # fmt: skip
-                mu, s = self._mean_prediction(sur, tg, u)
-                v["predicted"] = mu
-                v["predicted_std"] = s
+                mu, s = predict_mean_of_runs(sur, tg, u, self.verify_runs)
+                v["predicted"] = float(mu[0])
+                v["predicted_std"] = float(s[0])
             within = all(v["within"] for v in ver)
             out.append({"params": dict(reqs[0].params), "verification": ver,
                         "within": within, "predicted_probability": prob})  # fmt: skip
@@ -591,16 +592,6 @@ class AdaptiveCampaign:
         w = np.exp(lp - np.max(lp)) if np.isfinite(np.max(lp)) else np.ones(len(lp))
         k = int(rng.choice(len(w), p=w / w.sum()))
         return cal.samples_unit[k], float(math.exp(lp[k]))
-
-    def _mean_prediction(
-        self, sur: SurrogateSet, tg: Target, u: np.ndarray
-    ) -> tuple[float, float]:
-        """The surrogates' mean and standard deviation of the mean of
-        ``verify_runs`` runs of ``tg``'s test at unit set ``u``."""
-        mu, s_run = sur.predict(tg, u[None, :], include_noise=True)
-        _, s_mean = sur.predict(tg, u[None, :])
-        var = s_mean[0] ** 2 + (s_run[0] ** 2 - s_mean[0] ** 2) / self.verify_runs
-        return float(mu[0]), float(math.sqrt(max(var, 0.0)))
 
     def _verify(self, reqs: list[Run], cal: Calibration) -> list[dict]:
         """Per target: the mean of its kind's verification runs against it."""

@@ -187,6 +187,25 @@ def _log_normal_interval(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         return lb + np.log1p(-np.exp(np.minimum(la - lb, 0.0)))
 
 
+def predict_mean_of_runs(
+    surrogates: SurrogateSet,
+    target: Target,
+    theta_unit: np.ndarray,
+    runs: int = 1,
+    include_scatter: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The surrogates' mean and standard deviation of the mean of ``runs`` DEM
+    runs (other seeds) of ``target``'s test at each row of ``theta_unit``: the
+    surrogate variance plus, with ``include_scatter``, the seed scatter over
+    ``runs``."""
+    t = np.atleast_2d(theta_unit)
+    mu, s = surrogates.predict(target, t, include_noise=include_scatter)
+    if include_scatter and runs > 1:
+        _, s_mean = surrogates.predict(target, t)
+        s = np.sqrt(s_mean**2 + np.maximum(s**2 - s_mean**2, 0.0) / runs)
+    return mu, s
+
+
 def reproduce_log_probability(
     surrogates: SurrogateSet,
     targets: Sequence[Target],
@@ -204,10 +223,7 @@ def reproduce_log_probability(
     t = np.atleast_2d(theta_unit)
     lp = requirement_log_probability(surrogates, requirements, t)
     for tg in targets:
-        mu, s = surrogates.predict(tg, t, include_noise=include_scatter)
-        if include_scatter and runs > 1:
-            _, s_mean = surrogates.predict(tg, t)
-            s = np.sqrt(s_mean**2 + (s**2 - s_mean**2) / runs)
+        mu, s = predict_mean_of_runs(surrogates, tg, t, runs, include_scatter)
         s = np.maximum(s, 1e-9 * tg.sigma)
         half = tolerance * tg.sigma
         lp += _log_normal_interval(
