@@ -896,10 +896,11 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
         for n, r in seen.items() if not r["visible"]
     ]  # fmt: skip
     if verdict["blind_spots"] and verdict["effect"] == "none":
-        blind = ", ".join(b["effect"] for b in verdict["blind_spots"])
+        blind = [b["effect"] for b in verdict["blind_spots"]]
         verdict["summary"] += (
-            f"; these recordings cannot see {blind} even at the library's largest "
-            "magnitude, so they do not rule it out (see `blind_spots` for the "
+            f"; these recordings cannot see {' or '.join(blind)} even at the "
+            f"library's largest magnitude, so they do not rule "
+            f"{'it' if len(blind) == 1 else 'them'} out (see `blind_spots` for the "
             "experiments that would)"
         )
     return {
