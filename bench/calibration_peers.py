@@ -431,10 +431,18 @@ def main() -> None:
     counter.n_initial = args.n_initial
     counter.replicates = args.replicates
     counter.verify_runs = args.verify_runs
+    if not 0 <= args.posterior_checks <= 10:
+        ap.error(f"--posterior-checks must be in [0, 10]; got {args.posterior_checks}")
     counter.posterior_checks = args.posterior_checks
     if args.replay:
-        for r in json.loads(Path(args.replay).read_text()).get("dem_runs", []):
-            counter.done[run_key(r["test"], r["params"], r["seed"])] = r["outputs"]
+        try:
+            saved = json.loads(Path(args.replay).read_text())
+            for r in saved["dem_runs"]:
+                counter.done[run_key(r["test"], r["params"], r["seed"])] = r["outputs"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            ap.error(
+                f"--replay {args.replay}: not a campaign saved by --save ({exc!r})"
+            )
     counter.method_seed = args.seed
     if not 0.0 < args.bulk_sigma < 1.0:
         ap.error(f"--bulk-sigma must be in (0, 1); got {args.bulk_sigma}")
