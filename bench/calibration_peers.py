@@ -462,6 +462,7 @@ def main() -> None:
         if args.only in (None, name):
             counter.runs = 0
             print(json.dumps(fn(counter, tg)), flush=True)
+    counter.pool.shutdown()  # before exit: a pool left to the exit hooks may complain
 
 
 if __name__ == "__main__":
