@@ -190,11 +190,13 @@ class Counter:
             self.seed += 1
             seeded.append((test, p, self.seed))
         self.runs += len(seeded)
-        todo = [j for j in seeded if run_key(j[0].name, *j[1:]) not in self.done]
-        fresh = list(self.pool.map(dem, *zip(*todo, strict=True))) if todo else []
-        for j, out in zip(todo, fresh, strict=True):
-            self.done[run_key(j[0].name, *j[1:])] = out
-        return [dict(self.done[run_key(j[0].name, *j[1:])]) for j in seeded]
+        keys = [run_key(t.name, p, seed) for t, p, seed in seeded]
+        todo = [(j, k) for j, k in zip(seeded, keys, strict=True) if k not in self.done]
+        jobs = [j for j, _ in todo]
+        fresh = list(self.pool.map(dem, *zip(*jobs, strict=True))) if jobs else []
+        for (_, k), out in zip(todo, fresh, strict=True):
+            self.done[k] = out
+        return [dict(self.done[k]) for k in keys]
 
     def evaluate(self, sets: list[dict[str, float]]) -> list[dict[str, float]]:
         """Every test at every parameter set: per set, test name -> result."""
