@@ -1318,6 +1318,9 @@ paths:
       tags:
       - recordings
       summary: Upload Recording
+      description: 'Store a recording, once its experiments can be planned and their DEM
+
+        runs would be valid over the parameters'' ranges (else 422 naming the field).'
       operationId: upload_recording_api_v1_recordings_post
       parameters:
       - name: authorization

@@ -627,6 +627,11 @@ def create_app(
     # ------------------------------------------------------------ recordings
     @app.post(f"{API}/recordings", tags=["recordings"], status_code=201, dependencies=W)
     def upload_recording(body: Recording, q: Q) -> Created:
+        """Store a recording, once its experiments can be planned and their DEM
+        runs would be valid over the parameters' ranges (else 422 naming the field)."""
+        from .diagnosis import check_recording
+
+        check_recording(body)
         doc = body.model_dump(by_alias=True)
         with Transaction(q.con):
             cur = q.con.execute(
@@ -672,7 +677,7 @@ def create_app(
 
     def check_diagnosis(q: JobQueue, body: DiagnosisRequest) -> None:
         """Refuse now what the worker would refuse later; the error names the field."""
-        from .diagnosis import load_recording, plan_experiments
+        from .diagnosis import check_recording, load_recording, plan_experiments
         from .worker import diagnosis_options
 
         doc = document(q, "recordings", "recording_id", body.recording_id)
@@ -689,6 +694,7 @@ def create_app(
                     "`parameters`: the recording declares no free baseline parameter"
                 )
             plan_experiments(rec, {})
+            check_recording(rec, body.effects)
         except ConfigError as exc:
             raise ConfigError(
                 f"`recording_id`: recording {body.recording_id} cannot be diagnosed: {exc}"

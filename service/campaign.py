@@ -153,12 +153,26 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         for f in fl:
             if not any(_has_field(t.scenario, f) for t in tests.values()):
                 raise _err(f"`parameters[{k}].fields`: no test has a field {f!r}")
+            owner = next((q for q, fs in fields.items() if f in fs), None)
+            if owner is not None or fl.count(f) > 1:
+                raise _err(
+                    f"`parameters[{k}].fields`: {f!r} is set twice "
+                    f"(by `{owner or par.name}` already); each field has one parameter"
+                )
         params.append(par)
         fields[par.name] = list(fl)
     space = ParameterSpace(tuple(params))
     fixed = data.get("fixed", {})
     if not isinstance(fixed, Mapping):
         raise _err("`fixed` must map scenario fields to values")
+    for f in fixed:
+        if not isinstance(f, str) or not any(
+            _has_field(t.scenario, f) for t in tests.values()
+        ):
+            raise _err(f"`fixed`: no test has a field {f!r}")
+        owner = next((q for q, fs in fields.items() if f in fs), None)
+        if owner is not None:
+            raise _err(f"`fixed`: {f!r} is set by the free parameter `{owner}` too")
 
     targets = []
     for k, t in enumerate(data.get("targets") or []):
@@ -211,7 +225,7 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
     tol = data.get("tolerance", 1.0)
     if not isinstance(tol, int | float) or not 0 < tol <= 5:
         raise _err(f"`tolerance` must be in (0, 5] (multiples of σ); got {tol!r}")
-    return Campaign(
+    campaign = Campaign(
         name=str(data.get("name", "campaign")), description=str(data.get("description", "")),
         space=space, fields=fields, fixed=dict(fixed), tests=tests, targets=targets,
         budget=integer("budget", 40, 2, 100_000), seed=integer("seed", 1, 0, 2**31 - 1),
@@ -221,6 +235,51 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         verify_runs=integer("verify_runs", 1, 1, 10),
         posterior_checks=integer("posterior_checks", 2, 0, 10),
     )  # fmt: skip
+    check_run_configs(campaign)
+    return campaign
+
+
+def check_run_configs(c: Campaign) -> None:
+    """Build the scenario config of every run kind at the corners that matter
+    (every parameter at the middle of its range, each one alone at either bound,
+    and all at their lower and at their upper bounds) and refuse the campaign if
+    one is invalid, before any run starts; the error names the parameter and
+    bound, or the test, and the scenario's own message names the field and
+    its allowed range."""
+    from dem_core.scenarios import load_config
+
+    params = c.space.parameters
+    middle = {p.name: float(p.from_unit(0.5)) for p in params}
+    probes: list[tuple[str, dict[str, float]]] = [
+        ("with every parameter at the middle of its range", middle)
+    ]
+    for k, p in enumerate(params):
+        for side, v in (("lower", p.lower), ("upper", p.upper)):
+            probes.append((f"`parameters[{k}]` (`{p.name}`) at its {side} bound {v:g}",
+                           {**middle, p.name: float(v)}))  # fmt: skip
+    if len(params) > 1:
+        for side in ("lower", "upper"):
+            probes.append((f"every parameter at its {side} bound",
+                           {p.name: float(getattr(p, side)) for p in params}))  # fmt: skip
+    for kind in run_kinds(c):
+        test = kind.name.split("@")[0]
+        at = "".join(f", {f} = {v!r}" for f, v in sorted(kind.conditions.items()))
+        for where, values in probes:
+            try:
+                load_config(scenario_for(c, kind, values))
+            except ConfigError as exc:
+                if values is middle:  # name the parameter whose field it is, if one is
+                    owner = next(
+                        (k for k, p in enumerate(params)
+                         if any(f"`{f}`" in str(exc) for f in c.fields[p.name])), None,
+                    )  # fmt: skip
+                    if owner is not None:
+                        p = params[owner]
+                        where = (f"`parameters[{owner}]` (`{p.name}`, range "
+                                 f"[{p.lower:g}, {p.upper:g}]) at its middle")  # fmt: skip
+                    elif any(f"`{f}`" in str(exc) for f in c.fixed):
+                        where = "from `fixed`"
+                raise _err(f"`tests.{test}`{at}, {where}: {exc}") from None
 
 
 #: a drum's charge must ride with its shell: the median speed of the powder touching

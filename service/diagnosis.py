@@ -609,6 +609,136 @@ def _config(plan: Plan, free: list[Parameter], theta_unit: np.ndarray,
     return sc
 
 
+def check_run_configs(
+    plans: Sequence[Plan], free: Sequence[Parameter], fields: Sequence[list[str]],
+    effects: Sequence[str] = (),
+) -> None:  # fmt: skip
+    """Refuse, before any run, a recording whose DEM runs would be invalid.
+
+    Every experiment's scenario is built at each measured condition with the
+    free parameters at the middle of their ranges, each one alone at either
+    bound, and all at their lower and at their upper bounds, and with each
+    constitutive effect of ``effects`` at its bounds; the error names the
+    experiment, the parameter or effect and bound, and (from the scenario) the
+    field and its allowed range."""
+    from dem_core.scenarios import load_config
+
+    n = len(free)
+    middle = np.full(n, 0.5)
+    probes: list[tuple[str, np.ndarray]] = [
+        ("with every free parameter at the middle of its range", middle)
+    ]
+    for j, p in enumerate(free):
+        for side, u in (("lower", 0.0), ("upper", 1.0)):
+            theta = middle.copy()
+            theta[j] = u
+            probes.append(
+                (f"`{p.name}` at its {side} bound {getattr(p, side):g}", theta)
+            )
+    if n > 1:
+        probes += [("every free parameter at its lower bound", np.zeros(n)),
+                   ("every free parameter at its upper bound", np.ones(n))]  # fmt: skip
+    for k, plan in enumerate(plans):
+        if plan.empty:
+            continue
+        for cond in _distinct_conditions(plan):
+            at = "".join(f", {c} = {v:g}" for c, v in sorted(cond.items()))
+            where_exp = f"`experiments[{k}]` ({plan.exp.id}){at}"
+            for where, theta in probes:
+                try:
+                    load_config(_config(plan, free, theta, cond, None, 0.0, 0, fields))
+                except ConfigError as exc:
+                    if theta is middle:
+                        owner = next((p for p, fl in zip(free, fields, strict=True)
+                                      if any(f"`{f}`" in str(exc) for f in fl)), None)  # fmt: skip
+                        if owner is not None:
+                            where = (f"`{owner.name}` (range [{owner.lower:g}, "
+                                     f"{owner.upper:g}]) at its middle")  # fmt: skip
+                    raise ConfigError(f"{where_exp}, {where}: {exc}") from None
+    for name in effects:
+        reason = effect_config_error(plans, free, fields, name)
+        if reason:
+            raise ConfigError(
+                f"{reason}. Enlarge the set-up, or leave the effect out (`effects`)"
+            )
+
+
+def _distinct_conditions(plan: Plan) -> list[dict[str, float]]:
+    conds: list[dict[str, float]] = []
+    for row in plan.row_conditions:
+        c = {name: float(row[name]) for name in plan.cond_names}
+        if c not in conds:
+            conds.append(c)
+    return conds or [{}]
+
+
+def effect_config_error(
+    plans: Sequence[Plan], free: Sequence[Parameter], fields: Sequence[list[str]],
+    name: str,
+) -> str | None:  # fmt: skip
+    """Why the constitutive effect ``name`` at a bound of its range would make a
+    DEM run of these experiments invalid (the free parameters at the middle of
+    their ranges), or None."""
+    from dem_core.scenarios import load_config
+
+    eff = LIBRARY[name]
+    middle = np.full(len(free), 0.5)
+    for k, plan in enumerate(plans):
+        if plan.empty or len(eff.parameters) != 1 or not _changes(plan, eff):
+            continue
+        lo, hi = eff.bounds()
+        for cond in _distinct_conditions(plan):
+            at = "".join(f", {c} = {v:g}" for c, v in sorted(cond.items()))
+            for side, phi in (("lower", float(lo[0])), ("upper", float(hi[0]))):
+                if phi == 0.0:
+                    continue
+                try:
+                    load_config(_config(plan, free, middle, cond, eff, phi, 0, fields))
+                except ConfigError as exc:
+                    return (
+                        f"`experiments[{k}]` ({plan.exp.id}){at}: the effect `{name}` "
+                        f"at its {side} bound ({eff.parameters[0].name} = {phi:g}) "
+                        f"makes the set-up invalid: {exc}"
+                    )
+    return None
+
+
+def effects_that_fit(
+    rec: Recording, names: Sequence[str]
+) -> tuple[tuple[str, ...], dict[str, str]]:
+    """Split ``names`` into the effects whose DEM runs these experiments can
+    hold over the effect's whole range, and the others with the reason."""
+    plans = plan_experiments(rec, {})
+    free_p = [p for p in rec.parameters if p.value is None]
+    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
+    fields = [p.fields for p in free_p]
+    left_out = {}
+    for n in names:
+        reason = effect_config_error(plans, free, fields, n)
+        if reason:
+            left_out[n] = reason
+    return tuple(n for n in names if n not in left_out), left_out
+
+
+def default_effects(rec: Recording) -> tuple[str, ...]:
+    """The library effects that act on at least one of the recording's experiments."""
+    kinds = {e.kind for e in rec.experiments}
+    return tuple(e.name for e in LIBRARY.values() if set(e.kinds) & kinds)
+
+
+def check_recording(rec: Recording, effects: Sequence[str] | None = ()) -> None:
+    """Refuse a recording whose experiments cannot be planned or whose DEM runs
+    would be invalid (see :func:`check_run_configs`), with the effects asked for;
+    ``effects`` None (the default candidates) checks the baseline only, since a
+    default candidate that a set-up cannot hold is left out (see
+    :func:`effects_that_fit`)."""
+    plans = plan_experiments(rec, {})
+    free_p = [p for p in rec.parameters if p.value is None]
+    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
+    names = () if effects is None else tuple(effects)
+    check_run_configs(plans, free, [p.fields for p in free_p], names)
+
+
 def _changes(plan: Plan, effect: Effect) -> bool:
     if effect.sort != "constitutive" or plan.kind not in effect.kinds:
         return False
@@ -639,6 +769,7 @@ def build_model(
     free_p = [p for p in rec.parameters if p.value is None]
     free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
     fields = [p.fields for p in free_p]
+    check_run_configs(plans, free, fields, effects)
     designs: dict[
         tuple[int, str | None], list[tuple[np.ndarray, dict, float, dict]]
     ] = {}
@@ -1043,9 +1174,11 @@ def run_diagnosis(
             if n not in free_names and any(p.name == n for p in rec.parameters):
                 fixed_extra[n] = float(v["value"] if isinstance(v, Mapping) else v)
     kinds = {e.kind for e in rec.experiments}
-    names = opts.effects if opts.effects is not None else tuple(
-        e.name for e in LIBRARY.values() if set(e.kinds) & kinds)  # fmt: skip
+    names = opts.effects if opts.effects is not None else default_effects(rec)
     names = tuple(n for n in names if set(LIBRARY[n].kinds) & kinds)
+    left_out: dict[str, str] = {}
+    if opts.effects is None:  # a default candidate the set-ups cannot hold is left out
+        names, left_out = effects_that_fit(rec, names)
     cache = RunCache(opts.cache_dir)
     execute = execute or local_executor(opts.workers or os.cpu_count() or 1)
     model, build = build_model(rec, opts, names, execute, cache, progress, fixed_extra)
@@ -1066,7 +1199,9 @@ def run_diagnosis(
     unreliable = unreliable_effects(build["quality"])
     diag = dsc.diagnose(model, data, names, [p.name for p in model.free], top=opts.top,
                         seed=opts.seed, base=start, unreliable=unreliable)  # fmt: skip
-    return report(model, diag, rec, build, opts, baseline_set)
+    out = report(model, diag, rec, build, opts, baseline_set)
+    out["provenance"]["effects_left_out"] = left_out
+    return out
 
 
 def lambda_80(dof: int) -> float:

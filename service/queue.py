@@ -335,6 +335,18 @@ class JobQueue:
                 (error, t, t, job_id),
             )
             self._event(job_id, "failed", {"error": error})
+            # what a failed parent submitted is no longer wanted
+            n = self.con.execute(
+                "UPDATE jobs SET state = 'cancelled', finished = ?, updated = ? "
+                "WHERE parent_id = ? AND state = 'queued'",
+                (t, t, job_id),
+            ).rowcount
+            self.con.execute(
+                "UPDATE jobs SET cancel_requested = 1, updated = ? WHERE parent_id = ? AND state = 'running'",
+                (t, job_id),
+            )
+            if n:
+                self._event(job_id, "queued children cancelled", {"count": n})
             return "failed"
 
     def release(self, job_id: int, token: str) -> bool:

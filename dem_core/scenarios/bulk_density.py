@@ -51,6 +51,7 @@ from .common import (
     ProgressFn,
     TimeStepSpec,
     check_gas,
+    check_seed,
     settle,
 )
 from .config import to_dict
@@ -86,6 +87,7 @@ class BulkDensityConfig:
 
     def __post_init__(self) -> None:
         check_gas(self.gas)
+        check_seed(self.seed)
         positive("cylinder_diameter", self.cylinder_diameter)
         positive("cylinder_height", self.cylinder_height)
         d_max = self.particle.size.d_max

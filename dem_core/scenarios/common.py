@@ -185,6 +185,20 @@ def check_gas(gas: Any) -> None:
         )
 
 
+#: largest run seed (NumPy's generators take any non-negative integer; this is int64's)
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(seed: Any) -> None:
+    """Refuse a run ``seed`` that is not an integer in [0, MAX_SEED]."""
+    if (
+        isinstance(seed, bool)
+        or not isinstance(seed, int | np.integer)
+        or not (0 <= seed <= MAX_SEED)
+    ):
+        raise ConfigError(f"`seed` must be an integer in [0, 2^63 - 1]; got {seed!r}")
+
+
 ProgressFn = Callable[[dict[str, Any]], None]
 
 

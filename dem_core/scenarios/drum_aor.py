@@ -63,6 +63,7 @@ from .common import (
     ProgressFn,
     TimeStepSpec,
     check_gas,
+    check_seed,
     settle,
 )
 from .config import to_dict
@@ -105,6 +106,7 @@ class DrumAoRConfig:
 
     def __post_init__(self) -> None:
         check_gas(self.gas)
+        check_seed(self.seed)
         positive("drum_diameter", self.drum_diameter)
         positive("drum_depth", self.drum_depth)
         in_range("fill_fraction", self.fill_fraction, 0.0, 0.7, lo_open=True)

@@ -70,6 +70,7 @@ from .common import (
     ProgressFn,
     TimeStepSpec,
     check_gas,
+    check_seed,
 )
 from .config import to_dict
 
@@ -122,6 +123,7 @@ class PlanetaryMillConfig:
 
     def __post_init__(self) -> None:
         check_gas(self.gas)
+        check_seed(self.seed)
         in_range("disk_rpm", self.disk_rpm, 0.0, 1500.0, lo_open=True)
         in_range("ratio", self.ratio, -5.0, 5.0)
         positive("orbit_radius", self.orbit_radius)

@@ -87,6 +87,9 @@ BAD = [
     ("drum_aor", {"gas": "air"}, "`gas` must be an object"),
     ("planetary_mill", {"spin_up_s": -1.0}, "`spin_up_s` must be in [0, 60]; got -1.0"),
     ("planetary_mill", {"spin_up_s": 61}, "`spin_up_s` must be in [0, 60]"),
+    ("bulk_density", {"seed": -1}, "`seed` must be an integer in [0, 2^63 - 1]; got -1"),
+    ("drum_aor", {"seed": -5}, "`seed` must be an integer in [0, 2^63 - 1]"),
+    ("planetary_mill", {"seed": -1}, "`seed` must be an integer in [0, 2^63 - 1]"),
 ]  # fmt: skip
 
 

@@ -130,6 +130,85 @@ def test_run_kinds_follow_the_target_conditions():
             },
             "`targets[0].test` must be one of",
         ),
+        ({"fixed": {"nosuch": 1}}, "`fixed`: no test has a field 'nosuch'"),
+        (
+            {"fixed": {"particle.material.density": 4000.0}},
+            "`fixed`: 'particle.material.density' is set by the free parameter "
+            "`particle_density` too",
+        ),
+        (
+            {"fixed": {"particle_particle.restitution": 1.2}},
+            "`tests.fill`, from `fixed`: `particle_particle.restitution` must be in "
+            "(0, 1]; got 1.2",
+        ),
+        (
+            {
+                "parameters": [
+                    {
+                        "name": "rho",
+                        "lower": 3000.0,
+                        "upper": 5000.0,
+                        "fields": ["particle.material.density"],
+                    },
+                    {
+                        "name": "e",
+                        "lower": 0.5,
+                        "upper": 1.2,
+                        "fields": ["particle_particle.restitution"],
+                    },
+                ]
+            },
+            "`tests.fill`, `parameters[1]` (`e`) at its upper bound 1.2: "
+            "`particle_particle.restitution` must be in (0, 1]",
+        ),
+        (
+            {
+                "parameters": [
+                    {
+                        "name": "e",
+                        "lower": 1.05,
+                        "upper": 1.2,
+                        "fields": ["particle_particle.restitution"],
+                    },
+                ]
+            },
+            "`parameters[0]` (`e`, range [1.05, 1.2]) at its middle: "
+            "`particle_particle.restitution` must be in (0, 1]",
+        ),
+        (
+            {
+                "parameters": [
+                    {
+                        "name": "rho",
+                        "lower": 3000.0,
+                        "upper": 5000.0,
+                        "fields": ["particle.material.density"],
+                    },
+                    {
+                        "name": "rho2",
+                        "lower": 3000.0,
+                        "upper": 5000.0,
+                        "fields": ["particle.material.density"],
+                    },
+                ]
+            },
+            "'particle.material.density' is set twice (by `rho` already)",
+        ),
+        (
+            {
+                "targets": [
+                    {
+                        "test": "fill",
+                        "observable": "bulk",
+                        "value": 2000.0,
+                        "sigma": 20.0,
+                        "conditions": {"cylinder_height": -0.01},
+                    }
+                ]
+            },
+            "`tests.fill`, cylinder_height = -0.01, with every parameter at the middle "
+            "of its range: `cylinder_height` must be in (0, inf)",
+        ),
         ({"replicates": 11}, "`replicates` must be an integer in [0, 10]"),
         ({"verify_runs": 0}, "`verify_runs` must be an integer in [1, 10]"),
     ],

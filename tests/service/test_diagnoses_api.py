@@ -94,12 +94,55 @@ def test_a_recording_that_cannot_be_diagnosed_is_refused_at_submission(client):
     assert "`parameters`" in r.json()["detail"]
     exp = {**TINY["experiments"][0], "points": [
         {"conditions": {"rpm": 5}, "value": 2000.0, "sigma": 15.0}]}  # fmt: skip
-    rid = client.post(f"{API}/recordings", json={**TINY, "experiments": [exp]},
-                      headers=AUTH).json()["id"]  # fmt: skip
-    r = submit(client, {"recording_id": rid})
-    assert r.status_code == 422
+    r = client.post(f"{API}/recordings", json={**TINY, "experiments": [exp]},
+                    headers=AUTH)  # fmt: skip
+    assert r.status_code == 422  # a recording that can never be planned is not stored
     assert "'rpm'" in r.json()["detail"]
+    assert client.get(f"{API}/recordings").json()["total"] == 1
     assert client.get(f"{API}/jobs").json()["total"] == 0
+
+
+@pytest.mark.parametrize(
+    ("patch", "message"),
+    [
+        ({"particle": {"size": {"kind": "monodisperse", "diameter": -0.003}}},
+         "`particle.size.diameter` must be in (0, inf)"),
+        ({"parameters": [{"name": "particle_density", "lower": 3000, "upper": 5000,
+                          "fields": ["particle.material.densty"]}]},
+         "unknown field 'densty' in `particle.material`"),
+        ({"parameters": [{"name": "e", "lower": 0.5, "upper": 1.2,
+                          "fields": ["particle_particle.restitution"]}]},
+         "`e` at its upper bound 1.2: `particle_particle.restitution` must be in (0, 1]"),
+        ({"experiments": [{**TINY["experiments"][0], "points": [
+            {"conditions": {"cylinder_height": -0.01}, "value": 2000.0, "sigma": 15.0}]}]},
+         "`experiments[0]`: `cylinder_height` must be in (0, inf)"),
+    ],
+)  # fmt: skip
+def test_a_recording_whose_runs_would_be_invalid_is_not_stored(client, patch, message):
+    r = client.post(f"{API}/recordings", json={**TINY, **patch}, headers=AUTH)
+    assert r.status_code == 422
+    assert message in r.json()["detail"]
+    assert client.get(f"{API}/recordings").json()["total"] == 0
+
+
+def test_an_effect_that_breaks_a_set_up_is_refused_at_submission(client):
+    narrow = {
+        **TINY["experiments"][0],
+        "setup": {**TINY["experiments"][0]["setup"], "cylinder_diameter": 0.025},
+    }
+    rid = client.post(f"{API}/recordings", json={**TINY, "experiments": [narrow]},
+                      headers=AUTH).json()["id"]  # fmt: skip
+    r = submit(client, {"recording_id": rid, "effects": ["size_distribution"]})
+    assert r.status_code == 422
+    assert "the effect `size_distribution` at its upper bound" in r.json()["detail"]
+    assert (
+        "`cylinder_diameter` must be at least 8 particle diameters"
+        in r.json()["detail"]
+    )
+    assert (
+        submit(client, {"recording_id": rid, "effects": ["cohesion"]}).status_code
+        == 201
+    )
 
 
 def test_a_set_without_values_is_refused_as_baseline(client, db, recording_id):

@@ -104,6 +104,24 @@ def test_cancel_a_queued_job_and_ask_a_running_one_to_stop(db):
     assert q.get(running.id).state == "cancelled"
 
 
+def test_a_failed_parent_takes_its_queued_children_with_it(db):
+    q = JobQueue(db, backoff_base=0.0)
+    parent, _ = q.submit("campaign", {})
+    p = q.claim("a")
+    assert p.id == parent.id
+    kids = [q.submit("simulate", {"k": k}, parent_id=parent.id)[0] for k in range(3)]
+    running = q.claim("b", kinds=("simulate",))
+    # a crash with attempts left re-queues the parent: its runs are still wanted
+    assert q.fail(parent.id, p.lease_token, "crash", retry=True) == "queued"
+    assert q.children(parent.id, "queued") == 2
+    p = q.claim("a", kinds=("campaign",))
+    assert q.fail(parent.id, p.lease_token, "bad sample", retry=False) == "failed"
+    assert q.children(parent.id, "queued") == 0
+    assert q.children(parent.id, "cancelled") == 2
+    assert q.heartbeat(running.id, running.lease_token) == "cancel"
+    assert {k.id for k in kids} >= {running.id}
+
+
 SMALL_MILL = {
     "scenario": "planetary_mill",
     "warmup_revolutions": 0.1,
