@@ -316,10 +316,15 @@ def create_app(
 
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, exc: RequestValidationError):
-        errors = [
-            {"field": ".".join(str(x) for x in e.get("loc", ()) if x != "body"), "message": e.get("msg", "")}
-            for e in exc.errors()
-        ]  # fmt: skip
+        errors = []
+        for e in exc.errors():
+            loc = [str(x) for x in e.get("loc", ()) if x != "body"]
+            if e.get("type") == "json_invalid":  # its location is a character offset
+                at = f" at character {loc[0]}" if loc else ""
+                errors.append({"field": "body",
+                               "message": f"not valid JSON{at}: {e.get('msg', '')}"})  # fmt: skip
+            else:
+                errors.append({"field": ".".join(loc), "message": e.get("msg", "")})
         text = "; ".join(f"`{e['field']}`: {e['message']}" for e in errors)
         return JSONResponse({"detail": text, "errors": errors}, 422)
 

@@ -153,6 +153,21 @@ def test_campaign_creation_status_and_validation(client):
     bad = client.post("/api/v1/campaigns", json={**campaign, "budget": 0}, headers=AUTH)
     assert bad.status_code == 422
     assert "`budget`" in bad.json()["detail"]
+    # a value no run would accept is refused before anything is stored or queued
+    total = client.get("/api/v1/campaigns").json()["total"]
+    odd = {**campaign, "fixed": {"particle_particle.restitution": 1.2}}
+    bad = client.post("/api/v1/campaigns", json=odd, headers=AUTH)
+    assert bad.status_code == 422
+    assert "`particle_particle.restitution` must be in (0, 1]" in bad.json()["detail"]
+    assert client.get("/api/v1/campaigns").json()["total"] == total
+
+
+def test_malformed_json_is_a_422_on_the_body(client):
+    r = client.post("/api/v1/jobs", content=b'{"scenario": {,}}', headers={
+        **AUTH, "Content-Type": "application/json"})  # fmt: skip
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["field"] == "body"
+    assert "not valid JSON at character" in r.json()["detail"]
 
 
 def test_parameter_sets_are_versioned_and_exported(client, db):
