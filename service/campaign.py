@@ -85,6 +85,11 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise _err(f"unknown campaign fields {unknown}; allowed: {sorted(allowed)}")
+    for key, default, lo, hi in (("name", "campaign", 1, 200),
+                                 ("description", "", 0, 5000)):  # fmt: skip
+        v = data.get(key, default)
+        if not isinstance(v, str) or not lo <= len(v.strip()) <= hi:
+            raise _err(f"`{key}` must be a text of {lo}–{hi} characters; got {v!r}")
     tests_in = data.get("tests")
     if not isinstance(tests_in, Mapping) or not tests_in:
         raise _err("`tests` must map test names to {scenario, observables}")

@@ -130,6 +130,8 @@ def test_run_kinds_follow_the_target_conditions():
             },
             "`targets[0].test` must be one of",
         ),
+        ({"name": {"a": 1}}, "`name` must be a text of 1–200 characters"),
+        ({"name": " "}, "`name` must be a text of 1–200 characters"),
         ({"fixed": {"nosuch": 1}}, "`fixed`: no test has a field 'nosuch'"),
         (
             {"fixed": {"particle.material.density": 4000.0}},
