@@ -25,7 +25,7 @@ from typing import Any
 from dem_core import ConfigError
 from surrogate.adaptive import AdaptiveCampaign, Run, RunKind
 from surrogate.calibrate import Requirement, Target
-from surrogate.space import Parameter, ParameterSpace, SpaceError
+from surrogate.space import Parameter, ParameterSpace, SpaceError, corner_probes
 
 SCHEMA = "millcal.campaign/1"
 RESULT_SCHEMA = "millcal.calibrated/1"
@@ -254,18 +254,11 @@ def check_run_configs(c: Campaign) -> None:
     from dem_core.scenarios import load_config
 
     params = c.space.parameters
-    middle = {p.name: float(p.from_unit(0.5)) for p in params}
-    probes: list[tuple[str, dict[str, float]]] = [
-        ("with every parameter at the middle of its range", middle)
-    ]
-    for k, p in enumerate(params):
-        for side, v in (("lower", p.lower), ("upper", p.upper)):
-            probes.append((f"`parameters[{k}]` (`{p.name}`) at its {side} bound {v:g}",
-                           {**middle, p.name: float(v)}))  # fmt: skip
-    if len(params) > 1:
-        for side in ("lower", "upper"):
-            probes.append((f"every parameter at its {side} bound",
-                           {p.name: float(getattr(p, side)) for p in params}))  # fmt: skip
+    probes = [
+        (where, {p.name: float(p.from_unit(u)) for p, u in zip(params, unit, strict=True)})
+        for where, unit in corner_probes(params, lambda k, p: f"`parameters[{k}]` (`{p.name}`)")
+    ]  # fmt: skip
+    middle = probes[0][1]
     for kind in run_kinds(c):
         test = kind.name.split("@")[0]
         at = "".join(f", {f} = {v!r}" for f, v in sorted(kind.conditions.items()))

@@ -43,7 +43,7 @@ from surrogate.design import latin_hypercube
 from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
 from surrogate.kriging import KrigingModel
 from surrogate.scatter import fit_scatter
-from surrogate.space import Parameter
+from surrogate.space import Parameter, corner_probes
 
 from .campaign import Executor, local_executor, versions
 from .recordings import SCENARIO_OF_KIND, Experiment, Recording
@@ -623,21 +623,8 @@ def check_run_configs(
     field and its allowed range."""
     from dem_core.scenarios import load_config
 
-    n = len(free)
-    middle = np.full(n, 0.5)
-    probes: list[tuple[str, np.ndarray]] = [
-        ("with every free parameter at the middle of its range", middle)
-    ]
-    for j, p in enumerate(free):
-        for side, u in (("lower", 0.0), ("upper", 1.0)):
-            theta = middle.copy()
-            theta[j] = u
-            probes.append(
-                (f"`{p.name}` at its {side} bound {getattr(p, side):g}", theta)
-            )
-    if n > 1:
-        probes += [("every free parameter at its lower bound", np.zeros(n)),
-                   ("every free parameter at its upper bound", np.ones(n))]  # fmt: skip
+    probes = corner_probes(free)
+    middle = probes[0][1]
     for k, plan in enumerate(plans):
         if plan.empty:
             continue

@@ -9,7 +9,7 @@ but are not calibrated; fixed parameters are passed to the simulator as they are
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -202,3 +202,31 @@ class ParameterSpace:
         if not isinstance(fixed, Mapping):
             raise SpaceError(f"`fixed` must be an object; got {fixed!r}")
         return cls(tuple(many("parameters")), tuple(many("conditions")), dict(fixed))
+
+
+def corner_probes(
+    params: Sequence[Parameter], name_of: Callable[[int, Parameter], str] | None = None
+) -> list[tuple[str, np.ndarray]]:
+    """Unit-cube points that check a set-up over a box before anything runs.
+
+    Every parameter at the middle of its range (first), each one alone at either
+    bound, and, for more than one parameter, all at their lower and at their
+    upper bounds; each with a description of where it lies (``name_of(k, p)``
+    names parameter ``k``, by default by its name). A field that takes values
+    in an interval is valid over the whole box when it is at these points.
+    """
+    name_of = name_of or (lambda k, p: f"`{p.name}`")
+    n = len(params)
+    middle = np.full(n, 0.5)
+    out = [("with every parameter at the middle of its range", middle)]
+    for k, p in enumerate(params):
+        for side, u in (("lower", 0.0), ("upper", 1.0)):
+            unit = middle.copy()
+            unit[k] = u
+            out.append(
+                (f"{name_of(k, p)} at its {side} bound {getattr(p, side):g}", unit)
+            )
+    if n > 1:
+        out += [("every parameter at its lower bound", np.zeros(n)),
+                ("every parameter at its upper bound", np.ones(n))]  # fmt: skip
+    return out

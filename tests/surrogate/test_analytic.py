@@ -232,3 +232,19 @@ def test_without_centring_the_prior_mean_is_zero_and_known_noise_weighs_points()
     assert np.all(sd < 0.1)
     with pytest.raises(ValueError, match="noise_variances"):
         m.fit(X, y, noise_variances=-noise)
+
+
+def test_corner_probes_cover_each_bound_and_the_two_far_corners():
+    from surrogate.space import corner_probes
+
+    params = (Parameter("a", 0.0, 1.0), Parameter("b", 1e-3, 1e-1, "log"))
+    probes = corner_probes(params)
+    assert len(probes) == 1 + 2 * 2 + 2
+    assert probes[0][0].startswith("with every parameter at the middle")
+    assert np.array_equal(probes[0][1], [0.5, 0.5])
+    units = np.array([u for _, u in probes])
+    for k in range(2):  # each bound of each parameter, the other at its middle
+        assert any(u[k] == 0.0 and u[1 - k] == 0.5 for u in units)
+        assert any(u[k] == 1.0 and u[1 - k] == 0.5 for u in units)
+    assert "`b` at its upper bound 0.1" in [w for w, _ in probes]
+    assert len(corner_probes(params[:1])) == 3  # no far corners for one parameter
