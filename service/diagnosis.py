@@ -696,15 +696,21 @@ def effects_that_fit(
     """Split ``names`` into the effects whose DEM runs these experiments can
     hold over the effect's whole range, and the others with the reason."""
     plans = plan_experiments(rec, {})
-    free_p = [p for p in rec.parameters if p.value is None]
-    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
-    fields = [p.fields for p in free_p]
+    free, fields = free_parameters(rec)
     left_out = {}
     for n in names:
         reason = effect_config_error(plans, free, fields, n)
         if reason:
             left_out[n] = reason
     return tuple(n for n in names if n not in left_out), left_out
+
+
+def free_parameters(rec: Recording) -> tuple[list[Parameter], list[list[str]]]:
+    """The recording's free baseline parameters and the scenario fields each sets."""
+    free_p = [p for p in rec.parameters if p.value is None]
+    return [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p], [
+        list(p.fields) for p in free_p
+    ]
 
 
 def default_effects(rec: Recording) -> tuple[str, ...]:
@@ -719,11 +725,9 @@ def check_recording(rec: Recording, effects: Sequence[str] | None = ()) -> None:
     ``effects`` None (the default candidates) checks the baseline only, since a
     default candidate that a set-up cannot hold is left out (see
     :func:`effects_that_fit`)."""
-    plans = plan_experiments(rec, {})
-    free_p = [p for p in rec.parameters if p.value is None]
-    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
+    free, fields = free_parameters(rec)
     names = () if effects is None else tuple(effects)
-    check_run_configs(plans, free, [p.fields for p in free_p], names)
+    check_run_configs(plan_experiments(rec, {}), free, fields, names)
 
 
 def _changes(plan: Plan, effect: Effect) -> bool:
@@ -753,9 +757,7 @@ def build_model(
 ) -> tuple[RecordingModel, dict[str, Any]]:  # fmt: skip
     """Plan, run (or reuse) and fit the DEM designs of every experiment."""
     plans = plan_experiments(rec, fixed_extra or {})
-    free_p = [p for p in rec.parameters if p.value is None]
-    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
-    fields = [p.fields for p in free_p]
+    free, fields = free_parameters(rec)
     check_run_configs(plans, free, fields, effects)
     designs: dict[
         tuple[int, str | None], list[tuple[np.ndarray, dict, float, dict]]
