@@ -212,6 +212,16 @@ def candidates_table(report: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
+def left_out_list(report: Mapping[str, Any]) -> str:
+    """The default candidates that were not tried because a set-up cannot hold
+    them over their range, each with the reason (empty when none was left out)."""
+    left = (report.get("provenance") or {}).get("effects_left_out") or {}
+    if not left:
+        return ""
+    items = "".join(f"<li><b>{_e(n)}</b>: {_e(why)}</li>" for n, why in left.items())
+    return f"<p>Not tried, since a set-up cannot hold them:</p><ul>{items}</ul>"
+
+
 def reach_table(report: Mapping[str, Any]) -> str:
     """Per candidate: the rise of the baseline χ² it would cause at the library's
     largest magnitude, against the 80 %-power threshold of its test."""
@@ -305,7 +315,7 @@ caption{{text-align:left;font-weight:600}}</style></head><body>
 {residual_table(after["residuals"], "with " + after["effect"]) if after else ""}</div>
 <p>Experiments that cannot be fitted with one set of parameters:</p><ul>{inc}</ul>
 <h2>Parameter drift across conditions</h2>{drift_plots(report)}
-<h2>Candidates</h2>{candidates_table(report)}
+<h2>Candidates</h2>{candidates_table(report)}{left_out_list(report)}
 <h2>What these recordings can see at all</h2>{reach_table(report)}
 <h2>What the baseline had absorbed</h2>{absorbed_table(report)}
 <h2>Fit of every experiment</h2>{fit_plots(report)}

@@ -278,3 +278,17 @@ def test_a_diagnosis_runs_in_a_worker_and_its_report_is_served(
     assert html.status_code == 200
     assert html.headers["content-type"].startswith("text/html")
     assert "Verdict" in html.text
+
+
+def test_the_report_page_lists_the_candidates_left_out():
+    from service.diagnosis_html import left_out_list
+
+    assert left_out_list({"provenance": {"effects_left_out": {}}}) == ""
+    reason = (
+        "`experiments[0]` (bulk): the effect `size_distribution` at its upper bound"
+    )
+    page = left_out_list(
+        {"provenance": {"effects_left_out": {"size_distribution": reason}}}
+    )
+    assert "size_distribution" in page
+    assert "at its upper bound" in page
