@@ -682,7 +682,7 @@ def create_app(
 
     def check_diagnosis(q: JobQueue, body: DiagnosisRequest) -> None:
         """Refuse now what the worker would refuse later; the error names the field."""
-        from .diagnosis import check_recording, load_recording, plan_experiments
+        from .diagnosis import check_recording, load_recording
         from .worker import diagnosis_options
 
         doc = document(q, "recordings", "recording_id", body.recording_id)
@@ -698,8 +698,7 @@ def create_app(
                 raise ConfigError(
                     "`parameters`: the recording declares no free baseline parameter"
                 )
-            plan_experiments(rec, {})
-            check_recording(rec, body.effects)
+            check_recording(rec, body.effects)  # plans the experiments too
         except ConfigError as exc:
             raise ConfigError(
                 f"`recording_id`: recording {body.recording_id} cannot be diagnosed: {exc}"

@@ -25,7 +25,13 @@ from typing import Any
 from dem_core import ConfigError
 from surrogate.adaptive import AdaptiveCampaign, Run, RunKind
 from surrogate.calibrate import Requirement, Target
-from surrogate.space import Parameter, ParameterSpace, SpaceError, corner_probes
+from surrogate.space import (
+    Parameter,
+    ParameterSpace,
+    SpaceError,
+    corner_probes,
+    field_owner,
+)
 
 SCHEMA = "millcal.campaign/1"
 RESULT_SCHEMA = "millcal.calibrated/1"
@@ -267,10 +273,7 @@ def check_run_configs(c: Campaign) -> None:
                 load_config(scenario_for(c, kind, values))
             except ConfigError as exc:
                 if values is middle:  # name the parameter whose field it is, if one is
-                    owner = next(
-                        (k for k, p in enumerate(params)
-                         if any(f"`{f}`" in str(exc) for f in c.fields[p.name])), None,
-                    )  # fmt: skip
+                    owner = field_owner(str(exc), [c.fields[p.name] for p in params])
                     if owner is not None:
                         p = params[owner]
                         where = (f"`parameters[{owner}]` (`{p.name}`, range "

@@ -43,7 +43,7 @@ from surrogate.design import latin_hypercube
 from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
 from surrogate.kriging import KrigingModel
 from surrogate.scatter import fit_scatter
-from surrogate.space import Parameter, corner_probes
+from surrogate.space import Parameter, corner_probes, field_owner
 
 from .campaign import Executor, local_executor, versions
 from .recordings import SCENARIO_OF_KIND, Experiment, Recording
@@ -636,11 +636,10 @@ def check_run_configs(
                     load_config(_config(plan, free, theta, cond, None, 0.0, 0, fields))
                 except ConfigError as exc:
                     if theta is middle:
-                        owner = next((p for p, fl in zip(free, fields, strict=True)
-                                      if any(f"`{f}`" in str(exc) for f in fl)), None)  # fmt: skip
-                        if owner is not None:
-                            where = (f"`{owner.name}` (range [{owner.lower:g}, "
-                                     f"{owner.upper:g}]) at its middle")  # fmt: skip
+                        k_own = field_owner(str(exc), fields)
+                        if k_own is not None:
+                            p = free[k_own]
+                            where = f"`{p.name}` (range [{p.lower:g}, {p.upper:g}]) at its middle"
                     raise ConfigError(f"{where_exp}, {where}: {exc}") from None
     for name in effects:
         reason = effect_config_error(plans, free, fields, name)

@@ -336,18 +336,24 @@ class JobQueue:
             )
             self._event(job_id, "failed", {"error": error})
             # what a failed parent submitted is no longer wanted
-            n = self.con.execute(
-                "UPDATE jobs SET state = 'cancelled', finished = ?, updated = ? "
-                "WHERE parent_id = ? AND state = 'queued'",
-                (t, t, job_id),
-            ).rowcount
-            self.con.execute(
-                "UPDATE jobs SET cancel_requested = 1, updated = ? WHERE parent_id = ? AND state = 'running'",
-                (t, job_id),
-            )
+            n = self._cancel_children(job_id, t)
             if n:
                 self._event(job_id, "queued children cancelled", {"count": n})
             return "failed"
+
+    def _cancel_children(self, job_id: int, t: float) -> int:
+        """Cancel the queued children of ``job_id`` and ask its running ones to stop
+        (inside the caller's transaction); return how many queued ones went."""
+        n = self.con.execute(
+            "UPDATE jobs SET state = 'cancelled', finished = ?, updated = ? "
+            "WHERE parent_id = ? AND state = 'queued'",
+            (t, t, job_id),
+        ).rowcount
+        self.con.execute(
+            "UPDATE jobs SET cancel_requested = 1, updated = ? WHERE parent_id = ? AND state = 'running'",
+            (t, job_id),
+        )
+        return n
 
     def release(self, job_id: int, token: str) -> bool:
         """Give a running job back to the queue (its worker is shutting down);
@@ -398,16 +404,7 @@ class JobQueue:
                     (t, job_id),
                 )
                 self._event(job_id, "cancel requested")
-            # children of a cancelled parent go too
-            self.con.execute(
-                "UPDATE jobs SET state = 'cancelled', finished = ?, updated = ? "
-                "WHERE parent_id = ? AND state = 'queued'",
-                (t, t, job_id),
-            )
-            self.con.execute(
-                "UPDATE jobs SET cancel_requested = 1, updated = ? WHERE parent_id = ? AND state = 'running'",
-                (t, job_id),
-            )
+            self._cancel_children(job_id, t)  # children of a cancelled parent go too
         return self.get(job_id)
 
     # ------------------------------------------------------------ workers

@@ -230,3 +230,12 @@ def corner_probes(
         out += [("every parameter at its lower bound", np.zeros(n)),
                 ("every parameter at its upper bound", np.ones(n))]  # fmt: skip
     return out
+
+
+def field_owner(message: str, fields: Sequence[Sequence[str]]) -> int | None:
+    """Index of the parameter whose scenario field (one of ``fields[k]``) an error
+    ``message`` names in backquotes, or None."""
+    return next(
+        (k for k, fl in enumerate(fields) if any(f"`{f}`" in message for f in fl)),
+        None,
+    )
