@@ -7,8 +7,15 @@ rolling. Conventions (all SI):
 * ``n`` is the unit normal pointing from the partner (particle j or wall) to
   particle i; ``delta > 0`` is the overlap [m].
 * ``v`` is the velocity of i's contact point minus the partner's [m/s];
-  ``w`` is ``ω_i - ω_partner`` [rad/s] (a moving wall's own angular velocity);
-  ``e`` and ``q`` are the same at the full step, for the energy books.
+  ``w`` is ``ω_i - ω_partner`` [rad/s] (a moving wall's own angular velocity).
+* Energy books: ``e`` is the full-step estimate of the relative velocity of the
+  contact points without the particles' spins (``v_i - v_j``; against a wall
+  ``v_i`` minus the wall's velocity there) and ``q`` the part of the relative
+  spin the caller knows exactly (``-ω_wall``; 0 between particles). The
+  particles' own spins change too fast to estimate (a light grain under a heavy
+  ball reverses its spin every step under CDT rolling friction), so the work of
+  the torques on them is booked after the step, with the true full-step spins
+  (:func:`book_spin_torques`, :func:`book_spin_work`).
 * The returned force and rolling torque act on particle i; the partner gets the
   opposite. The torque of the tangential force is added by the caller, who knows
   the lever arms.
@@ -70,20 +77,23 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     over a block of contacts can run in SIMD lanes. The arguments are those of
     :func:`hertz_mindlin` grouped in tuples: ``geo = (delta, nx, ny, nz, R_eff)``,
     the half-step and full-step relative velocities ``vel``, ``ang``,
-    ``vel_full``, ``ang_full`` (3-tuples), ``inertia = (1/m*, inv_I_sum, c2I,
-    cI_diff)``, the pair parameters ``par`` (``materials.P_*`` order) and the
-    history row ``hist_row`` (14 values). Returns the forces, the new history
-    row (14 values) and the dissipated energies.
+    ``vel_full``, ``ang_full`` (3-tuples; the energy books' parts, see the
+    module docstring), ``inertia = (1/m*, inv_I_sum)``, the pair parameters
+    ``par`` (``materials.P_*`` order) and the history row ``hist_row`` (11
+    values). Returns the forces, the new history row (11 values), the
+    dissipated energies and, as one 7-tuple, the books' split of the torques:
+    the tangential dashpot force ``g`` [N], whether the contact slides (1.0 or
+    0.0) and the spring part of the rolling torque [N m] (EPSD while elastic).
     """
     delta, nx, ny, nz, R_eff = geo
     vx, vy, vz = vel
     wx, wy, wz = ang
     ex, ey, ez = vel_full
     qx, qy, qz = ang_full
-    inv_m_sum, inv_I_sum, c2I, cI_diff = inertia
+    inv_m_sum, inv_I_sum = inertia
     E_eff, G_eff, damp, mu_s, mu_r, k_coh, eta_r, t_ratio = par
     rolling = rolling_model if mu_r > 0.0 else 0  # no rolling friction for this pair
-    s0, s1, s2, r0, r1, r2, u_t_old, u_r_old, a0, a1, a2, a3, a4, a5 = hist_row
+    s0, s1, s2, r0, r1, r2, u_t_old, u_r_old, a0, a1, a2 = hist_row
     m_eff = 1.0 / inv_m_sum
     # --- normal: Hertz spring + Tsuji-type dashpot
     vn = vx * nx + vy * ny + vz * nz
@@ -124,6 +134,9 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     mx = 0.0
     my = 0.0
     mz = 0.0
+    msx = 0.0
+    msy = 0.0
+    msz = 0.0
     c_r = 0.0
     u_r = 0.0
     plastic = False
@@ -152,6 +165,9 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
         mx = r0 - c_r * wsx
         my = r1 - c_r * wsy
         mz = r2 - c_r * wsz
+        msx = 0.0 if plastic else r0
+        msy = 0.0 if plastic else r1
+        msz = 0.0 if plastic else r2
         u_r = 0.5 * (r0 * r0 + r1 * r1 + r2 * r2) / kr_safe
     fx = fnet * nx + ftx
     fy = fnet * ny + fty
@@ -162,28 +178,17 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     d_rl = 0.0
     d_rel = 0.0
     if (flags & 2) != 0:
-        # energy books: the full-step relative velocities (e, q) were estimated
-        # with last step's accelerations; swap in this contact's own new share
-        mnx = my * nz - mz * ny
-        mny = mz * nx - mx * nz
-        mnz = mx * ny - my * nx
-        nfx = ny * ftz - nz * fty
-        nfy = nz * ftx - nx * ftz
-        nfz = nx * fty - ny * ftx
-        b0 = fx * inv_m_sum + c2I * ftx - cI_diff * mnx
-        b1 = fy * inv_m_sum + c2I * fty - cI_diff * mny
-        b2 = fz * inv_m_sum + c2I * ftz - cI_diff * mnz
-        b3 = inv_I_sum * mx - cI_diff * nfx
-        b4 = inv_I_sum * my - cI_diff * nfy
-        b5 = inv_I_sum * mz - cI_diff * nfz
+        # energy books, the parts without the particles' spins: the full-step
+        # estimate e was made with last step's accelerations; swap in this
+        # contact's own new share
+        b0 = fx * inv_m_sum
+        b1 = fy * inv_m_sum
+        b2 = fz * inv_m_sum
         h = 0.5 * dt
         ex += h * (b0 - a0)
         ey += h * (b1 - a1)
         ez += h * (b2 - a2)
-        qx += h * (b3 - a3)
-        qy += h * (b4 - a4)
-        qz += h * (b5 - a5)
-        a0, a1, a2, a3, a4, a5 = b0, b1, b2, b3, b4, b5
+        a0, a1, a2 = b0, b1, b2
         en = ex * nx + ey * ny + ez * nz
         etx = ex - en * nx
         ety = ey - en * ny
@@ -207,17 +212,21 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
             rest_r = w_r - d_rd - (u_r - u_r_old)
             d_rl = rest_r if plastic else d_rd
             d_rel += 0.0 if plastic else rest_r
+    # the books' split of the torques, nested: a flat tuple this long would
+    # not compile
+    split = (-gamma_t * vtx, -gamma_t * vty, -gamma_t * vtz, 1.0 if sliding else 0.0,
+             msx, msy, msz)  # fmt: skip
     return (
         fx, fy, fz, ftx, fty, ftz, mx, my, mz,
-        sx, sy, sz, r0, r1, r2, u_t, u_r, a0, a1, a2, a3, a4, a5,
-        d_nd, d_td, d_sl, d_rl, d_rel,
+        sx, sy, sz, r0, r1, r2, u_t, u_r, a0, a1, a2,
+        d_nd, d_td, d_sl, d_rl, d_rel, split,
     )  # fmt: skip
 
 
 @njit(inline="always")
 def hertz_mindlin(
     delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
-    R_eff, inv_m_sum, inv_I_sum, c2I, cI_diff, pp, ma, mb, coh_area, hist, k,
+    R_eff, inv_m_sum, inv_I_sum, pp, ma, mb, coh_area, hist, k,
     rolling_model, flags, dt,
 ):  # fmt: skip
     """Evaluate one Hertz–Mindlin contact and update its history in place.
@@ -234,34 +243,31 @@ def hertz_mindlin(
     wx, wy, wz : float
         Relative angular velocity (i minus partner) [rad/s], half-step.
     ex, ey, ez, qx, qy, qz : float
-        The same two relative velocities estimated at the full step
-        (``v + ½ dt a`` with the last accelerations); they book the work of the
-        contact forces, so that the energy books match the integrator's kinetic
-        energy to second order in ``dt``.
+        For the energy books: the full-step estimate (``v + ½ dt a`` with the
+        last accelerations) of the relative velocity without the particles'
+        spins, and the part of the relative spin that is not the particles'
+        (see the module docstring). With the spin work booked by
+        :func:`book_spin_work` the books match the integrator's kinetic energy
+        to second order in ``dt``.
     R_eff : float
         Effective radius [m].
     inv_m_sum : float
         ``1/m_i + 1/m_j`` (wall: ``1/m_i``) [1/kg] = 1/m*.
     inv_I_sum : float
-        ``1/I_i + 1/I_j`` (wall: ``1/I_i``) [1/(kg m²)]; also sets the EPSD rolling
+        ``1/I_i + 1/I_j`` (wall: ``1/I_i``) [1/(kg m²)]: sets the EPSD rolling
         inertia ``3.5 / inv_I_sum`` (= 1.4 m R² against a wall).
-    c2I, cI_diff : float
-        ``c_i²/I_i + c_j²/I_j`` [1/kg] and ``c_i/I_i - c_j/I_j`` [1/(kg m)] with the
-        lever arms ``c`` (wall: the ``i`` terms only): they give the relative
-        acceleration this contact causes, for the energy books.
     pp : ndarray, shape (M, M, N_PAIR_SLOTS)
         Mixed pair parameters (see ``materials.P_*``).
     ma, mb : int
         Material ids of i and of the partner.
     coh_area : float
         SJKR contact area [m²] (ignored when the cohesion energy density is 0).
-    hist : ndarray, shape (P, 15)
+    hist : ndarray, shape (P, 12)
         Contact history, row ``k`` read and written: the tangential spring
         displacement [m] in columns 0–2, the EPSD spring torque [N m] in 3–5,
         the energy [J] those two springs hold in 6 and 7, and the relative
-        linear [m/s²] and angular [rad/s²] accelerations the contact caused at
-        the last step in 8–13. Column 14 (1 while the contact lasts) belongs
-        to the caller.
+        acceleration of the centres [m/s²] the contact caused at the last step
+        in 8–10. Column 11 (1 while the contact lasts) belongs to the caller.
     rolling_model : int
         A :class:`RollingModel` code.
     flags : int
@@ -273,23 +279,25 @@ def hertz_mindlin(
     Returns
     -------
     tuple
-        ``(fx, fy, fz, ftx, fty, ftz, mx, my, mz, d_nd, d_td, d_sl, d_rl, d_rel)``:
-        the total force on i [N], its tangential part [N], the rolling torque on
-        i [N m], and the energy [J] dissipated this step by normal damping,
-        tangential damping, sliding and rolling, plus ``d_rel``: the part of
-        the work of the springs that they do not store, because their stiffness
-        follows the overlap (``S_t ∝ sqrt(δ)``) and they are turned with the
-        contact plane. It is lost to the particles and booked as dissipation.
+        ``(fx, fy, fz, ftx, fty, ftz, mx, my, mz, d_nd, d_td, d_sl, d_rl, d_rel,
+        gx, gy, gz, slide, msx, msy, msz)``: the total force on i [N], its
+        tangential part [N], the rolling torque on i [N m], and the energy [J]
+        dissipated this step by normal damping, tangential damping, sliding and
+        rolling, plus ``d_rel``: the part of the work of the springs that they
+        do not store, because their stiffness follows the overlap
+        (``S_t ∝ sqrt(δ)``) and they are turned with the contact plane. It is
+        lost to the particles and booked as dissipation. The ``d_*`` leave out
+        the work of the torques on the particles' spins; the last seven values
+        (see :func:`contact_law`) let :func:`book_spin_torques` book it.
     """
     par = (pp[ma, mb, 0], pp[ma, mb, 1], pp[ma, mb, 2], pp[ma, mb, 3], pp[ma, mb, 4],
            pp[ma, mb, 5], pp[ma, mb, 6], pp[ma, mb, 7])  # fmt: skip
     row = (hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4], hist[k, 5],
-           hist[k, 6], hist[k, 7], hist[k, 8], hist[k, 9], hist[k, 10], hist[k, 11],
-           hist[k, 12], hist[k, 13])  # fmt: skip
+           hist[k, 6], hist[k, 7], hist[k, 8], hist[k, 9], hist[k, 10])  # fmt: skip
     (fx, fy, fz, ftx, fty, ftz, mx, my, mz, s0, s1, s2, r0, r1, r2, u_t, u_r,
-     a0, a1, a2, a3, a4, a5, d_nd, d_td, d_sl, d_rl, d_rel) = contact_law(
+     a0, a1, a2, d_nd, d_td, d_sl, d_rl, d_rel, split) = contact_law(
         (delta, nx, ny, nz, R_eff), (vx, vy, vz), (wx, wy, wz), (ex, ey, ez),
-        (qx, qy, qz), (inv_m_sum, inv_I_sum, c2I, cI_diff), par, row, coh_area,
+        (qx, qy, qz), (inv_m_sum, inv_I_sum), par, row, coh_area,
         rolling_model, flags, dt,
     )  # fmt: skip
     hist[k, 0] = s0
@@ -303,10 +311,123 @@ def hertz_mindlin(
     hist[k, 8] = a0
     hist[k, 9] = a1
     hist[k, 10] = a2
-    hist[k, 11] = a3
-    hist[k, 12] = a4
-    hist[k, 13] = a5
-    return (fx, fy, fz, ftx, fty, ftz, mx, my, mz, d_nd, d_td, d_sl, d_rl, d_rel)
+    gx, gy, gz, slide, msx, msy, msz = split
+    return (fx, fy, fz, ftx, fty, ftz, mx, my, mz, d_nd, d_td, d_sl, d_rl, d_rel,
+            gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
+
+
+#: columns of a particle's row in the spin books (see book_spin_torques): the
+#: torques on it [N m] of the tangential dashpots, of the sliding tangential
+#: forces, of the springs (tangential while sticking, EPSD while elastic) and
+#: the dissipative rolling torques, 3 columns each
+SPIN_TD, SPIN_SL, SPIN_REL, SPIN_RL = 0, 3, 6, 9
+SPIN_COLS = 12
+
+
+@njit(inline="always")
+def spin_torque_parts(
+    c, nx, ny, nz, sign, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
+):  # fmt: skip
+    """One contact's torques on one of its particles, by what they dissipate.
+
+    ``c`` is the particle's lever arm [m], ``n`` the normal from the partner to
+    i, ``sign`` +1 for i and -1 for the partner j (whose rolling torque is
+    opposite; the torque of the tangential force ``-c (n × F_t)`` has the same
+    sign on both). ``ft``, ``m``, ``g``, ``slide``, ``ms`` are as returned by
+    :func:`hertz_mindlin`. Returns the 12 values of a spin-books row (see
+    ``SPIN_*``) [N m].
+    """
+    # the dashpot's torque, then that of the rest of the tangential force
+    dx = -c * (ny * gz - nz * gy)
+    dy = -c * (nz * gx - nx * gz)
+    dz = -c * (nx * gy - ny * gx)
+    px = ftx - gx
+    py = fty - gy
+    pz = ftz - gz
+    tx = -c * (ny * pz - nz * py)
+    ty = -c * (nz * px - nx * pz)
+    tz = -c * (nx * py - ny * px)
+    stick = 1.0 - slide
+    return (
+        dx, dy, dz, slide * tx, slide * ty, slide * tz,
+        stick * tx + sign * msx, stick * ty + sign * msy, stick * tz + sign * msz,
+        sign * (mx - msx), sign * (my - msy), sign * (mz - msz),
+    )  # fmt: skip
+
+
+@njit(inline="always")
+def book_spin_torques(
+    books, i, c, nx, ny, nz, sign, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide,
+    msx, msy, msz,
+):  # fmt: skip
+    """Add one contact's torques on particle ``i`` to row ``i`` of the spin books
+    (out: books); the arguments are those of :func:`spin_torque_parts`."""
+    parts = spin_torque_parts(
+        c, nx, ny, nz, sign, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
+    )  # fmt: skip
+    # unrolled: a tuple indexed by a loop variable would be copied to the stack
+    (b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11) = parts
+    books[i, 0] += b0
+    books[i, 1] += b1
+    books[i, 2] += b2
+    books[i, 3] += b3
+    books[i, 4] += b4
+    books[i, 5] += b5
+    books[i, 6] += b6
+    books[i, 7] += b7
+    books[i, 8] += b8
+    books[i, 9] += b9
+    books[i, 10] += b10
+    books[i, 11] += b11
+
+
+@njit
+def book_spin_work(omega, torque, inv_inertia, books, dt, diss):
+    """Book the work of the contact torques on the particles' spins (out: diss).
+
+    Called once all forces of a step are summed, when ``omega`` is the
+    half-step spin: the full-step spin is then ``ω + ½ dt T / I`` exactly, and
+    the work of torque ``K`` over the step is ``dt K · ω_full`` (velocity
+    Verlet's two half kicks). The dissipated energy is minus that work, added
+    to ``diss[1]`` (tangential damping), ``diss[2]`` (sliding), ``diss[4]``
+    (spring release) and ``diss[3]`` (rolling) [J].
+    """
+    half = 0.5 * dt
+    d_td = 0.0
+    d_sl = 0.0
+    d_rel = 0.0
+    d_rl = 0.0
+    for i in range(omega.shape[0]):
+        ii = inv_inertia[i]
+        wx = omega[i, 0] + half * torque[i, 0] * ii
+        wy = omega[i, 1] + half * torque[i, 1] * ii
+        wz = omega[i, 2] + half * torque[i, 2] * ii
+        d_td -= (
+            wx * books[i, SPIN_TD]
+            + wy * books[i, SPIN_TD + 1]
+            + wz * books[i, SPIN_TD + 2]
+        )
+        d_sl -= (
+            wx * books[i, SPIN_SL]
+            + wy * books[i, SPIN_SL + 1]
+            + wz * books[i, SPIN_SL + 2]
+        )
+        d_rel -= (
+            wx * books[i, SPIN_REL]
+            + wy * books[i, SPIN_REL + 1]
+            + wz * books[i, SPIN_REL + 2]
+        )
+        d_rl -= (
+            wx * books[i, SPIN_RL]
+            + wy * books[i, SPIN_RL + 1]
+            + wz * books[i, SPIN_RL + 2]
+        )
+        for col in range(SPIN_COLS):
+            books[i, col] = 0.0
+    diss[1] += d_td * dt
+    diss[2] += d_sl * dt
+    diss[4] += d_rel * dt
+    diss[3] += d_rl * dt
 
 
 @njit

@@ -16,6 +16,7 @@ import numpy as np
 
 from ._jit import njit
 from .contact import (
+    book_spin_torques,
     contact_stored_energy,
     hertz_mindlin,
     sjkr_area_sphere,
@@ -29,7 +30,7 @@ from .walls import wall_distance, wall_velocity
 _OVERLAP_TOO_LARGE = 8
 
 #: history column that is 1 while a contact lasts (0: no contact yet / parted)
-LIVE = 14
+LIVE = 11
 
 #: impact statistics: columns of one class row (count, summed normal impact
 #: energy [J], summed approach speed [m/s], then a histogram of the energy in
@@ -145,7 +146,7 @@ def pair_forces(
     vel,
     omega,
     vel_est,
-    omega_est,
+    spin_books,
     radius,
     inv_mass,
     inv_inertia,
@@ -167,8 +168,11 @@ def pair_forces(
     impact_class,
     impact_stats,
 ):
-    """Add all particle–particle contact forces (out: force, torque, hist, diss).
+    """Add all particle–particle contact forces (out: force, torque, hist, diss,
+    spin_books).
 
+    With the energy books (``flags`` bit 1), each contact's torques are added to
+    both particles' rows of ``spin_books`` (see ``contact.book_spin_torques``).
     Only the pairs ``near[:n_near, 0]`` of the pair list are visited (see
     :func:`near_pairs`), in increasing order, so the forces are summed in pair
     order as over the whole list.
@@ -225,9 +229,9 @@ def pair_forces(
         vx, vy, vz, wx, wy, wz = _relative_velocity(
             vel, omega, i, j, ci, cj, nx, ny, nz
         )
-        ex, ey, ez, qx, qy, qz = _relative_velocity(
-            vel_est, omega_est, i, j, ci, cj, nx, ny, nz
-        )
+        ex = vel_est[i, 0] - vel_est[j, 0]
+        ey = vel_est[i, 1] - vel_est[j, 1]
+        ez = vel_est[i, 2] - vel_est[j, 2]
         if hist[k, LIVE] == 0.0:
             hist[k, LIVE] = 1.0
             c = impact_class[mat_id[i], mat_id[j]]
@@ -237,13 +241,18 @@ def pair_forces(
                     1.0 / (inv_mass[i] + inv_mass[j]),
                 )  # fmt: skip
         area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
-        (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
-            delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
-            R_eff, inv_mass[i] + inv_mass[j], Ii + Ij, ci * ci * Ii + cj * cj * Ij,
-            ci * Ii - cj * Ij,
+        (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel,
+         gx, gy, gz, slide, msx, msy, msz) = hertz_mindlin(
+            delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, 0.0, 0.0, 0.0,
+            R_eff, inv_mass[i] + inv_mass[j], Ii + Ij,
             pp, np.uint64(mat_id[i]), np.uint64(mat_id[j]), area, hist, k, rolling_model,
             flags, dt,
         )  # fmt: skip
+        if (flags & 2) != 0:
+            book_spin_torques(spin_books, i, ci, nx, ny, nz, 1.0, ftx, fty, ftz, mx, my,
+                              mz, gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
+            book_spin_torques(spin_books, j, cj, nx, ny, nz, -1.0, ftx, fty, ftz, mx,
+                              my, mz, gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
         d_nd += e_nd
         d_td += e_td
         d_sl += e_sl
@@ -276,7 +285,7 @@ def pair_forces(
 
 @njit(inline="always")
 def _wall_contact(
-    i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+    i, w, pos, vel, omega, vel_est, spin_books, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_hist, k, pp, rolling_model, cohesion_model,
     flags, overlap_limit, dt, force, torque, wall_work, diss, impact_class, impact_stats,
 ):  # fmt: skip
@@ -312,24 +321,24 @@ def _wall_contact(
     swx = wall_frame[w, 12]
     swy = wall_frame[w, 13]
     swz = wall_frame[w, 14]
-    qx = omega_est[i, 0]
-    qy = omega_est[i, 1]
-    qz = omega_est[i, 2]
-    ex = vel_est[i, 0] - c_arm * (qy * nz - qz * ny) - uwx
-    ey = vel_est[i, 1] - c_arm * (qz * nx - qx * nz) - uwy
-    ez = vel_est[i, 2] - c_arm * (qx * ny - qy * nx) - uwz
+    ex = vel_est[i, 0] - uwx
+    ey = vel_est[i, 1] - uwy
+    ez = vel_est[i, 2] - uwz
     if wall_hist[k, LIVE] == 0.0:
         wall_hist[k, LIVE] = 1.0
         c = impact_class[mat_id[i], wall_mat[w]]
         if c >= 0:
             log_impact(impact_stats, c, -(ex * nx + ey * ny + ez * nz), mass[i])
     area = sjkr_area_wall(d, ri) if cohesion_model == 1 else 0.0
-    (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel) = hertz_mindlin(
+    (fx, fy, fz, ftx, fty, ftz, mx, my, mz, e_nd, e_td, e_sl, e_rl, e_rel,
+     gx, gy, gz, slide, msx, msy, msz) = hertz_mindlin(
         delta, nx, ny, nz, vx, vy, vz, ox - swx, oy - swy, oz - swz, ex, ey, ez,
-        qx - swx, qy - swy, qz - swz, ri, 1.0 / mass[i], inv_inertia[i],
-        c_arm * c_arm * inv_inertia[i], c_arm * inv_inertia[i], pp, mat_id[i], wall_mat[w], area, wall_hist, k,
-        rolling_model, flags, dt,
+        -swx, -swy, -swz, ri, 1.0 / mass[i], inv_inertia[i], pp, mat_id[i],
+        wall_mat[w], area, wall_hist, k, rolling_model, flags, dt,
     )  # fmt: skip
+    if (flags & 2) != 0:
+        book_spin_torques(spin_books, i, c_arm, nx, ny, nz, 1.0, ftx, fty, ftz, mx, my,
+                          mz, gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
     diss[0] += e_nd
     diss[1] += e_td
     diss[2] += e_sl
@@ -398,12 +407,13 @@ def scatter_candidate_history(cand_i, cand_w, n_cand, n_walls, cand_hist, wall_h
 
 @njit(_nrt=False)  # no reference counts: inlined per-contact code would pay them
 def wall_forces(
-    pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
+    pos, vel, omega, vel_est, spin_books, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, cand_hist, wall_hist, pp,
     rolling_model, cohesion_model, flags, overlap_limit, dt,
     force, torque, diss, wall_work, impact_class, impact_stats,
 ):  # fmt: skip
-    """Add all particle–wall contact forces (out: force, torque, wall_hist, diss, wall_work).
+    """Add all particle–wall contact forces (out: force, torque, wall_hist, diss,
+    wall_work, spin_books).
 
     Walls whose geometry is unchanged by their motion (``wall_static``: fixed
     walls, a drum turning about its own axis) are checked only for the
@@ -421,7 +431,7 @@ def wall_forces(
     for q in range(n_cand):
         i = cand_i[q]
         st = _wall_contact(
-            i, cand_w[q], pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
+            i, cand_w[q], pos, vel, omega, vel_est, spin_books, radius, mass, inv_inertia, mat_id, wall_kind,
             wall_geom, wall_frame, wall_mat, cand_hist, q, pp, rolling_model,
             cohesion_model, flags, overlap_limit, dt, force, torque,
             wall_work, diss, impact_class, impact_stats,
@@ -435,7 +445,7 @@ def wall_forces(
             continue
         for i in range(pos.shape[0]):
             st = _wall_contact(
-                i, w, pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id, wall_kind,
+                i, w, pos, vel, omega, vel_est, spin_books, radius, mass, inv_inertia, mat_id, wall_kind,
                 wall_geom, wall_frame, wall_mat, wall_hist, i * n_walls + w, pp, rolling_model,
                 cohesion_model, flags, overlap_limit, dt, force, torque,
                 wall_work, diss, impact_class, impact_stats,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from ._jit import njit
+from .contact import book_spin_work
 from .drag import gas_drag
 from .forces import (
     gather_candidate_history,
@@ -54,7 +55,7 @@ def body_acceleration(t, gravity, shake_acc, shake_omega):
 
 @njit
 def compute_forces(
-    t, dt, pos, vel, omega, vel_est, omega_est, radius, mass, inv_mass, inv_inertia,
+    t, dt, pos, vel, omega, vel_est, spin_books, radius, mass, inv_mass, inv_inertia,
     mat_id, gravity,
     shake_acc, shake_omega, gas_density, gas_viscosity,
     near, n_near, near_hist, block_in, block_out, block_lane,
@@ -73,7 +74,9 @@ def compute_forces(
 
     With ``gas_density > 0`` the drag of a still gas (``drag.gas_drag``) is
     added and its work booked in ``diss[6]``; without, the drag pass is skipped
-    as a whole.
+    as a whole. With the energy books (``flags`` bit 1) the contacts' torques
+    gather in ``spin_books`` (zero on entry, zeroed again on return) and their
+    work is booked once all forces are summed (``contact.book_spin_work``).
     """
     n = pos.shape[0]
     ax, ay, az = body_acceleration(t, gravity, shake_acc, shake_omega)
@@ -87,14 +90,14 @@ def compute_forces(
         torque[i, 2] = 0.0
     wall_frames(t, wall_geom, wall_motion, wall_frame)
     st1, bad1 = pair_forces_blocked(
-        pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
+        pos, vel, omega, vel_est, spin_books, radius, inv_mass, inv_inertia, mat_id,
         near, n_near, near_hist, pp,
         rolling_model, cohesion_model, flags, periodic_axis, period_len,
         overlap_limit, dt, force, torque, diss, impact_class, impact_stats,
         block_in, block_out, block_lane,
     )  # fmt: skip
     st2, bad2 = wall_forces(
-        pos, vel, omega, vel_est, omega_est, radius, mass, inv_inertia, mat_id,
+        pos, vel, omega, vel_est, spin_books, radius, mass, inv_inertia, mat_id,
         wall_kind, wall_geom,
         wall_frame, wall_mat, wall_static, cand_i, cand_w, n_cand, cand_hist, wall_hist, pp,
         rolling_model, cohesion_model, flags, overlap_limit, dt,
@@ -105,6 +108,8 @@ def compute_forces(
             vel, vel_est, radius, gas_density, gas_viscosity, (flags & 2) != 0, dt,
             force,
         )  # fmt: skip
+    if (flags & 2) != 0:
+        book_spin_work(omega, torque, inv_inertia, spin_books, dt, diss)
     if st1 != 0:
         return st1, bad1
     return st2, bad2
@@ -112,8 +117,8 @@ def compute_forces(
 
 @njit(inline="always")
 def _kick_drift_pass(
-    dt, kick_pending, estimates, pos, vel, omega, vel_est, omega_est, force, torque,
-    inv_mass, inv_inertia,
+    dt, kick_pending, estimates, pos, vel, omega, vel_est, force, torque, inv_mass,
+    inv_inertia,
 ):  # fmt: skip
     half = 0.5 * dt
     for i in range(inv_mass.shape[0]):
@@ -126,10 +131,9 @@ def _kick_drift_pass(
             if estimates:
                 vel_est[b + d] = v + half * force[b + d] * im
             pos[b + d] = pos[b + d] + dt * v
-            w = _half_kicks(omega[b + d], torque[b + d], ii, half, kick_pending)
-            omega[b + d] = w
-            if estimates:
-                omega_est[b + d] = w + half * torque[b + d] * ii
+            omega[b + d] = _half_kicks(
+                omega[b + d], torque[b + d], ii, half, kick_pending
+            )
 
 
 @njit(inline="always")
@@ -150,13 +154,12 @@ def _moved2_flat(ref, b, x, y, z):
 
 @njit(_nrt=False)
 def kick_drift(
-    dt, kick_pending, estimates, pos, vel, omega, vel_est, omega_est, force, torque,
-    inv_mass, inv_inertia, pos_build, pos_near, half_skin2, half_near2, domain_lo,
-    domain_hi,
+    dt, kick_pending, estimates, pos, vel, omega, vel_est, force, torque, inv_mass,
+    inv_inertia, pos_build, pos_near, half_skin2, half_near2, domain_lo, domain_hi,
 ):  # fmt: skip
     """Half kick (after the previous step's pending one), then drift by ``dt`` [s]
-    (out: vel, omega, pos and, with ``estimates``, the full-step estimates
-    ``vel_est``, ``omega_est``).
+    (out: vel, omega, pos and, with ``estimates``, the full-step estimate
+    ``vel_est``).
 
     The vector arrays are the flat (3 N,) views of the (N, 3) state. Returns
     how many particles have moved more than ``sqrt(half_skin2)`` [m] from
@@ -169,17 +172,17 @@ def kick_drift(
     """
     if kick_pending:
         if estimates:
-            _kick_drift_pass(dt, True, True, pos, vel, omega, vel_est, omega_est,
-                             force, torque, inv_mass, inv_inertia)  # fmt: skip
+            _kick_drift_pass(dt, True, True, pos, vel, omega, vel_est, force,
+                             torque, inv_mass, inv_inertia)  # fmt: skip
         else:
-            _kick_drift_pass(dt, True, False, pos, vel, omega, vel_est, omega_est,
-                             force, torque, inv_mass, inv_inertia)  # fmt: skip
+            _kick_drift_pass(dt, True, False, pos, vel, omega, vel_est, force,
+                             torque, inv_mass, inv_inertia)  # fmt: skip
     elif estimates:
-        _kick_drift_pass(dt, False, True, pos, vel, omega, vel_est, omega_est,
-                         force, torque, inv_mass, inv_inertia)  # fmt: skip
+        _kick_drift_pass(dt, False, True, pos, vel, omega, vel_est, force,
+                         torque, inv_mass, inv_inertia)  # fmt: skip
     else:
-        _kick_drift_pass(dt, False, False, pos, vel, omega, vel_est, omega_est,
-                         force, torque, inv_mass, inv_inertia)  # fmt: skip
+        _kick_drift_pass(dt, False, False, pos, vel, omega, vel_est, force,
+                         torque, inv_mass, inv_inertia)  # fmt: skip
     far = 0
     far_near = 0
     fast = 0
@@ -364,7 +367,7 @@ def _copy_near_home(swapped, n_near, near, near_hist, home, home_hist):
 @njit
 def run_chunk(
     n_steps, step0, dt, resume_after_drift,
-    pos, vel, omega, vel_est, omega_est, force, torque, radius, mass, inv_mass,
+    pos, vel, omega, vel_est, spin_books, force, torque, radius, mass, inv_mass,
     inv_inertia, mat_id,
     gravity, shake_acc, shake_omega, gas_density, gas_viscosity, domain_lo, domain_hi,
     level, level_cell, skin, periodic_axis, period_lo, period_len,
@@ -391,7 +394,8 @@ def run_chunk(
     Times are formed as ``step * dt`` so that a run split into chunks is
     bit-identical to one long run. ``flags`` bit 0: tangential damping while
     sticking, bit 1: energy books, bit 2: keep the full-step velocity estimates
-    ``vel_est``, ``omega_est`` (read by the energy books and impact statistics).
+    ``vel_est`` (read by the energy books and impact statistics). ``spin_books``
+    is the (N, ``contact.SPIN_COLS``) work array of the energy books, all zero.
 
     ``counts`` is an int64 work array: ``counts[0]`` the number of pairs,
     ``counts[1]`` the number of rebuilds, ``counts[2]`` the pair count wanted
@@ -432,7 +436,6 @@ def run_chunk(
     flat_vel = vel.reshape(3 * n)
     flat_omega = omega.reshape(3 * n)
     flat_vel_est = vel_est.reshape(3 * n)
-    flat_omega_est = omega_est.reshape(3 * n)
     flat_force = force.reshape(3 * n)
     flat_torque = torque.reshape(3 * n)
     flat_pos_build = pos_build.reshape(3 * n)
@@ -447,7 +450,7 @@ def run_chunk(
             )
             far, far_near, fast, flawed = kick_drift(
                 dt, kick_pending, estimates, flat_pos, flat_vel, flat_omega,
-                flat_vel_est, flat_omega_est, flat_force, flat_torque, inv_mass,
+                flat_vel_est, flat_force, flat_torque, inv_mass,
                 inv_inertia, flat_pos_build, flat_pos_near, half_skin2, half_near2,
                 domain_lo, domain_hi,
             )  # fmt: skip
@@ -508,7 +511,7 @@ def run_chunk(
             counts[6] += 1
             _copy_positions(pos, pos_near)
         status, bad = compute_forces(
-            (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, omega_est, radius, mass,
+            (step0 + s + 1) * dt, dt, pos, vel, omega, vel_est, spin_books, radius, mass,
             inv_mass, inv_inertia, mat_id,
             gravity, shake_acc, shake_omega, gas_density, gas_viscosity,
             near, counts[5], near_hist, block_in, block_out, block_lane,

@@ -27,19 +27,19 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit, sqrt
-from .contact import contact_law, sjkr_area_sphere
+from .contact import SPIN_COLS, contact_law, sjkr_area_sphere, spin_torque_parts
 from .forces import LIVE, log_impact, separation, within_reach
 
 # columns of the near history (see gather_near_history): the tangential
 # spring, the live flag, the EPSD spring torque, the springs' energies and the
-# last relative accelerations; a row is cut after the live flag without EPSD
+# last relative acceleration; a row is cut after the live flag without EPSD
 # rolling friction and energy books, and after the spring torque without books
 NH_S, NH_LIVE, NH_R, NH_UT, NH_UR, NH_A = 0, 3, 4, 7, 8, 9
-NEAR_HIST_COLS = 15
+NEAR_HIST_COLS = 12
 
 
 def near_history_width(rolling_model: int, books: bool) -> int:
-    """Columns of near history a model needs (4, 7 or 15)."""
+    """Columns of near history a model needs (4, 7 or 12)."""
     if books:
         return NEAR_HIST_COLS
     return 7 if rolling_model == 2 else 4
@@ -136,18 +136,18 @@ _PAR = 17  # pair parameters (materials.P_* order), 8 rows
 _S = 25  # tangential spring [m], 3 rows
 _R = 28  # EPSD spring torque [N m], 3 rows (EPSD only)
 _UT, _UR = 31, 32  # energy the springs hold [J] (energy books only)
-_A = 33  # last relative accelerations, 6 rows (energy books only)
-_E = 39  # full-step estimate of v_i - v_j, 3 rows (energy books only)
-_QI, _QJ = 42, 45  # full-step estimates of the spins, 3 rows each (energy books only)
-N_IN = 48
+_A = 33  # last relative acceleration of the centres, 3 rows (energy books only)
+_E = 36  # full-step estimate of v_i - v_j, 3 rows (energy books only)
+N_IN = 39
 
 # rows of the output buffer
 _F = 0  # total force on i [N], 3 rows
 _TI = 3  # torque on i [N m], 3 rows
 _TJ = 6  # torque on j [N m], 3 rows
-_H = 9  # new history columns 0-13, 14 rows
-_D = 23  # dissipated energies [J], 5 rows
-N_OUT = 28
+_H = 9  # new history columns 0-10, 11 rows
+_D = 20  # dissipated energies [J], 5 rows
+_BI, _BJ = 25, 37  # spin-books rows of i and of j (energy books only), 12 rows each
+N_OUT = 49
 
 _OVERLAP_TOO_LARGE = 8
 
@@ -189,6 +189,16 @@ def _put3(buf, row, c, a, b, d):
 
 
 @njit(inline="always")
+def _put12(buf, row, c, v):
+    """Put the 12 values of tuple ``v`` into rows ``row`` … ``row + 11`` (unrolled:
+    a tuple indexed by a loop variable would be copied to the stack)."""
+    _put3(buf, row, c, v[0], v[1], v[2])
+    _put3(buf, row + 3, c, v[3], v[4], v[5])
+    _put3(buf, row + 6, c, v[6], v[7], v[8])
+    _put3(buf, row + 9, c, v[9], v[10], v[11])
+
+
+@njit(inline="always")
 def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     """Stage 2 for lane ``c``: the contact law on the buffered inputs."""
     dx, dy, dz = _get3(inp, _DX, c)
@@ -214,24 +224,7 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     sz = ci * oiz + cj * ojz
     vel = (ux - (sy * nz - sz * ny), uy - (sz * nx - sx * nz), uz - (sx * ny - sy * nx))
     ang = (oix - ojx, oiy - ojy, oiz - ojz)
-    ex, ey, ez = _get3(inp, _E, c)
-    qix, qiy, qiz = _get3(inp, _QI, c)
-    qjx, qjy, qjz = _get3(inp, _QJ, c)
-    tx = ci * qix + cj * qjx
-    ty = ci * qiy + cj * qjy
-    tz = ci * qiz + cj * qjz
-    vel_full = (
-        ex - (ty * nz - tz * ny),
-        ey - (tz * nx - tx * nz),
-        ez - (tx * ny - ty * nx),
-    )
-    ang_full = (qix - qjx, qiy - qjy, qiz - qjz)
-    inertia = (
-        _get(inp, _IM, c),
-        Ii + Ij,
-        ci * ci * Ii + cj * cj * Ij,
-        ci * Ii - cj * Ij,
-    )
+    inertia = (_get(inp, _IM, c), Ii + Ij)
     par = (
         _get(inp, _PAR, c), _get(inp, _PAR + 1, c), _get(inp, _PAR + 2, c),
         _get(inp, _PAR + 3, c), _get(inp, _PAR + 4, c), _get(inp, _PAR + 5, c),
@@ -240,14 +233,13 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     s0, s1, s2 = _get3(inp, _S, c)
     r0, r1, r2 = _get3(inp, _R, c)
     a0, a1, a2 = _get3(inp, _A, c)
-    a3, a4, a5 = _get3(inp, _A + 3, c)
     row = (s0, s1, s2, r0, r1, r2, _get(inp, _UT, c), _get(inp, _UR, c),
-           a0, a1, a2, a3, a4, a5)  # fmt: skip
+           a0, a1, a2)  # fmt: skip
     area = sjkr_area_sphere(r, ri, rj) if cohesion_model == 1 else 0.0
     (fx, fy, fz, ftx, fty, ftz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6, h7,
-     h8, h9, h10, h11, h12, h13, d_nd, d_td, d_sl, d_rl, d_rel) = contact_law(
-        (delta, nx, ny, nz, R_eff), vel, ang, vel_full, ang_full, inertia, par, row,
-        area, rolling_model, flags, dt,
+     h8, h9, h10, d_nd, d_td, d_sl, d_rl, d_rel, split) = contact_law(
+        (delta, nx, ny, nz, R_eff), vel, ang, _get3(inp, _E, c), (0.0, 0.0, 0.0),
+        inertia, par, row, area, rolling_model, flags, dt,
     )  # fmt: skip
     # torque of the tangential force: -c (n × F_t) on both spheres
     cx = ny * ftz - nz * fty
@@ -261,10 +253,21 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     _put(out, _H + 6, c, h6)
     _put(out, _H + 7, c, h7)
     _put3(out, _H + 8, c, h8, h9, h10)
-    _put3(out, _H + 11, c, h11, h12, h13)
     _put3(out, _D, c, d_nd, d_td, d_sl)
     _put(out, _D + 3, c, d_rl)
     _put(out, _D + 4, c, d_rel)
+    if (flags & 2) != 0:
+        gx, gy, gz, slide, msx, msy, msz = split
+        parts_i = spin_torque_parts(
+            ci, nx, ny, nz, 1.0, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx,
+            msy, msz,
+        )  # fmt: skip
+        parts_j = spin_torque_parts(
+            cj, nx, ny, nz, -1.0, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx,
+            msy, msz,
+        )  # fmt: skip
+        _put12(out, _BI, c, parts_i)
+        _put12(out, _BJ, c, parts_j)
 
 
 @njit(inline="always")
@@ -304,7 +307,7 @@ def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
 
 @njit(inline="always")
 def _gather(
-    inp, m, q, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est, inv_mass,
+    inp, m, q, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, inv_mass,
     inv_inertia, near_hist, epsd, books,
 ):  # fmt: skip
     """Stage 1 for one touching pair: copy its inputs into lane ``m``."""
@@ -327,48 +330,33 @@ def _gather(
         _put(inp, _UT, m, h[q, NH_UT])
         _put(inp, _UR, m, h[q, NH_UR])
         _put3(inp, _A, m, h[q, NH_A], h[q, NH_A + 1], h[q, NH_A + 2])
-        _put3(inp, _A + 3, m, h[q, NH_A + 3], h[q, NH_A + 4], h[q, NH_A + 5])
         _put3(
             inp, _E, m, vel_est[i, 0] - vel_est[j, 0], vel_est[i, 1] - vel_est[j, 1],
             vel_est[i, 2] - vel_est[j, 2],
         )  # fmt: skip
-        _put3(inp, _QI, m, omega_est[i, 0], omega_est[i, 1], omega_est[i, 2])
-        _put3(inp, _QJ, m, omega_est[j, 0], omega_est[j, 1], omega_est[j, 2])
 
 
 @njit(inline="always")
-def _book_impact(
-    impact_stats, cls, dx, dy, dz, ri, rj, r2, i, j, vel_est, omega_est, inv_mass
-):  # fmt: skip
-    """Book a contact that starts, with the full-step approach speed."""
-    r = sqrt(r2)
-    inv_r = 1.0 / r
-    nx = dx * inv_r
-    ny = dy * inv_r
-    nz = dz * inv_r
-    delta = ri + rj - r
-    ci = ri - 0.5 * delta
-    cj = rj - 0.5 * delta
-    tx = ci * omega_est[i, 0] + cj * omega_est[j, 0]
-    ty = ci * omega_est[i, 1] + cj * omega_est[j, 1]
-    tz = ci * omega_est[i, 2] + cj * omega_est[j, 2]
-    ex = vel_est[i, 0] - vel_est[j, 0] - (ty * nz - tz * ny)
-    ey = vel_est[i, 1] - vel_est[j, 1] - (tz * nx - tx * nz)
-    ez = vel_est[i, 2] - vel_est[j, 2] - (tx * ny - ty * nx)
-    log_impact(
-        impact_stats, cls, -(ex * nx + ey * ny + ez * nz),
-        1.0 / (inv_mass[i] + inv_mass[j]),
-    )  # fmt: skip
+def _book_impact(impact_stats, cls, dx, dy, dz, r2, i, j, vel_est, inv_mass):
+    """Book a contact that starts, with the full-step approach speed (the spins
+    do not move the contact points along the normal)."""
+    inv_r = 1.0 / sqrt(r2)
+    ex = vel_est[i, 0] - vel_est[j, 0]
+    ey = vel_est[i, 1] - vel_est[j, 1]
+    ez = vel_est[i, 2] - vel_est[j, 2]
+    approach = -(ex * (dx * inv_r) + ey * (dy * inv_r) + ez * (dz * inv_r))
+    log_impact(impact_stats, cls, approach, 1.0 / (inv_mass[i] + inv_mass[j]))
 
 
 @njit(_nrt=False)
 def pair_forces_blocked(
-    pos, vel, omega, vel_est, omega_est, radius, inv_mass, inv_inertia, mat_id,
+    pos, vel, omega, vel_est, spin_books, radius, inv_mass, inv_inertia, mat_id,
     near, n_near, near_hist, pp, rolling_model, cohesion_model, flags,
     periodic_axis, period_len, overlap_limit, dt, force, torque, diss,
     impact_class, impact_stats, inp, out, lane,
 ):  # fmt: skip
-    """Add all particle–particle contact forces (out: force, torque, near_hist, diss).
+    """Add all particle–particle contact forces (out: force, torque, near_hist, diss,
+    spin_books).
 
     Same contract and results as :func:`forces.pair_forces`, except that the
     history of near pair ``q`` is row ``q`` of ``near_hist`` (see
@@ -416,7 +404,7 @@ def pair_forces_blocked(
             lane[m, 1] = i
             lane[m, 2] = j
             _gather(
-                inp, m, r, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, omega_est,
+                inp, m, r, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est,
                 inv_mass, inv_inertia, near_hist, epsd, books,
             )  # fmt: skip
             ma = np.uint64(mat_id[i])
@@ -431,9 +419,8 @@ def pair_forces_blocked(
                 cls = impact_class[ma, mb]
                 if cls >= 0:
                     _book_impact(
-                        impact_stats, cls, dx, dy, dz, ri, rj, r2, i, j, vel_est,
-                        omega_est, inv_mass,
-                    )  # fmt: skip
+                        impact_stats, cls, dx, dy, dz, r2, i, j, vel_est, inv_mass
+                    )
             lim = rs - overlap_limit * min(ri, rj)  # overlap limit, as a distance
             if lim > 0.0 and r2 < lim * lim:
                 status |= _OVERLAP_TOO_LARGE
@@ -492,8 +479,12 @@ def pair_forces_blocked(
             if books:
                 h[kk, NH_UT] = _get(out, _H + 6, c)
                 h[kk, NH_UR] = _get(out, _H + 7, c)
-                for col in range(6):
+                for col in range(3):
                     h[kk, NH_A + col] = _get(out, _H + 8 + col, c)
+                for col in range(SPIN_COLS):
+                    spin_books[i, col] += _get(out, _BI + col, c)
+                for col in range(SPIN_COLS):
+                    spin_books[j, col] += _get(out, _BJ + col, c)
                 d_nd += _get(out, _D, c)
                 d_td += _get(out, _D + 1, c)
                 d_sl += _get(out, _D + 2, c)

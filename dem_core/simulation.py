@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._validate import array_field, in_range, positive, vector3
-from .contact import CohesionModel, RollingModel
+from .contact import SPIN_COLS, CohesionModel, RollingModel
 from .drag import Gas, relaxation_time
 from .errors import (
     ConfigError,
@@ -250,7 +250,20 @@ class EnergyReport:
 #: made to last longer
 NEAR_SKIN_FRACTION = 0.0625
 NEAR_SKIN_FRACTION_BOOKS = 0.25
-HIST_COLS = 15  # contact history columns (see contact.hertz_mindlin; 14: contact live)
+HIST_COLS = 12  # contact history columns (see contact.hertz_mindlin; 11: contact live)
+#: history columns of states saved before the spins' work was booked after the
+#: step (they also held the relative angular acceleration, in 11-13)
+_HIST_COLS_BEFORE_SPIN_BOOKS = 15
+
+
+def _current_history(hist: np.ndarray) -> np.ndarray:
+    """A saved contact history in the current column layout."""
+    hist = np.asarray(hist, dtype=float)
+    if hist.shape[1] == _HIST_COLS_BEFORE_SPIN_BOOKS:
+        return np.concatenate([hist[:, :LIVE], hist[:, -1:]], axis=1)
+    return hist
+
+
 N_DISS = 7  # energy books: the five dissipation channels, body work, drag
 
 ProgressFn = Callable[["Simulation"], bool | None]
@@ -626,7 +639,7 @@ class Simulation:
         self.force = np.zeros((self.n, 3))
         self.torque = np.zeros((self.n, 3))
         self._vel_est = self.vel.copy()
-        self._omega_est = self.omega.copy()
+        self._spin_books = np.zeros((self.n, SPIN_COLS))  # zero between steps
         scratch_diss = np.zeros(N_DISS)
         scratch_work = np.zeros(len(self.walls))
         hist = b.hist.copy()
@@ -639,7 +652,7 @@ class Simulation:
         )  # fmt: skip
         n_near, n_cand = int(b.counts[5]), int(b.counts[3])
         status, bad = compute_forces(
-            self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self.omega,
+            self.time, 0.0, self.pos, self.vel, self.omega, self.vel, self._spin_books,
             self.radius, self.mass,
             self.inv_mass, self.inv_inertia, self.mat_id, self.gravity, self._shake_acc, self._shake_omega,
             self._gas_density, self._gas_viscosity, b.near, n_near, b.near_hist,
@@ -690,7 +703,7 @@ class Simulation:
         for name in ("pos", "vel", "omega", "force", "torque"):
             getattr(self, name)[:] = state[name]
         self._pos_build[:] = state["pos_build"]
-        self.wall_hist[:] = state["wall_hist"]
+        self.wall_hist[:] = _current_history(state["wall_hist"])
         diss = np.asarray(state["diss"])  # states saved before the drag channel have 6
         self.diss[:] = 0.0
         self.diss[: diss.shape[0]] = diss
@@ -701,7 +714,7 @@ class Simulation:
         b = self._buf
         b.pair_i[:n] = state["pair_i"]
         b.pair_j[:n] = state["pair_j"]
-        b.hist[:n] = state["hist"]
+        b.hist[:n] = _current_history(state["hist"])
         b.counts[0] = n
         self.step = int(state["step"])
         self.time = self.step * self.dt
@@ -751,7 +764,7 @@ class Simulation:
         inv[perm] = np.arange(n)
         for name in (
             "pos", "vel", "omega", "force", "torque", "radius", "mass", "inv_mass",
-            "inv_inertia", "mat_id", "level", "ids", "_pos_build", "_vel_est", "_omega_est",
+            "inv_inertia", "mat_id", "level", "ids", "_pos_build", "_vel_est",
         ):  # fmt: skip
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
         n_w = max(len(self.walls), 1)
@@ -768,7 +781,7 @@ class Simulation:
         second = np.where(swap, pi, pj)
         hist = b.hist[:p].copy()
         hist[swap, :6] *= -1.0  # spring displacement and torque are those of `first`
-        hist[swap, 8:14] *= -1.0  # so are the relative accelerations
+        hist[swap, 8:11] *= -1.0  # so is the relative acceleration
         order = np.lexsort((second, first))
         b.pair_i[:p] = first[order]
         b.pair_j[:p] = second[order]
@@ -838,7 +851,7 @@ class Simulation:
             )  # fmt: skip
             status, done, bad = run_chunk(
                 n_now, self.step, self.dt, resume,
-                self.pos, self.vel, self.omega, self._vel_est, self._omega_est,
+                self.pos, self.vel, self.omega, self._vel_est, self._spin_books,
                 self.force, self.torque, self.radius,
                 self.mass, self.inv_mass, self.inv_inertia, self.mat_id,
                 self.gravity, self._shake_acc, self._shake_omega, self._gas_density,

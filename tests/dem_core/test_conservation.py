@@ -7,8 +7,9 @@
 * An elastic, frictionless gas in a box conserves kinetic + Hertz energy up to
   the O(dt²) Verlet error.
 * With damping, friction, rolling resistance and moving walls the residual
-  ΔE_kin + ΔE_stored - W_walls - W_body + D is the integration error, below 1 %
-  of the dissipated energy at the automatic step.
+  ΔE_kin + ΔE_stored - W_walls - W_body + D is the integration error, about 1 %
+  of the dissipated energy or less at the automatic step, also where CDT rolling
+  friction reverses a light grain's spin every step.
 """
 
 import math
@@ -29,6 +30,7 @@ from dem_core import (
     Particles,
     Plane,
     Simulation,
+    box_walls,
     insert_random,
 )
 
@@ -258,3 +260,41 @@ def test_energy_residual_shrinks_with_dt(e, mu, theta):
     ]
     assert res[1] < 0.6 * res[0]
     assert res[2] < 0.6 * res[1]
+
+
+def balls_on_grains(dt_factor):
+    """Six 5 mm balls dropped onto 200 light 1 mm grains in a steel box, CDT rolling."""
+    n_balls, n_grains = 6, 200
+    radius = np.concatenate([np.full(n_balls, 2.5e-3), np.full(n_grains, 0.5e-3)])
+    pos = np.vstack([
+        insert_random(BoxRegion((0, 0, 0.022), (0.03, 0.03, 0.03)), radius[:n_balls], rng=8),
+        insert_random(BoxRegion((0, 0, 0), (0.03, 0.03, 0.02)), radius[n_balls:], rng=7),
+    ])  # fmt: skip
+    names = ("ball", "grain", "steel")
+    inter = {(a, b): Interaction(0.5, 0.5, 0.1) for a in names for b in names}
+    args = (
+        Particles(pos, radius, ["ball"] * n_balls + ["grain"] * n_grains),
+        [Material("ball", 2e8, 0.3, 2500), Material("grain", 5e6, 0.3, 2500), STEEL],
+        inter,
+        box_walls((0, 0, 0), (0.03, 0.03, 0.04), "steel"),
+    )
+    kw = {"model": ContactModel(rolling="cdt"), "impact_speed": 1.0}
+    auto = Simulation(*args, dt="auto", **kw).dt
+    return Simulation(*args, dt=auto * dt_factor, **kw)
+
+
+def test_energy_books_close_when_cdt_reverses_light_grains_every_step():
+    """A grain under a ball 125 times heavier: CDT's torque μ_r F_n R* reverses
+    the grain's spin at every step, so last step's accelerations say nothing of
+    its full-step spin. The work on the spins is booked with the true full-step
+    spins, and the residual is integration error again (it was 22 % of the
+    dissipation at dt='auto' and 7.5 % at half that step with estimated spins)."""
+    residuals = []
+    for factor in (1.0, 0.5):
+        sim = balls_on_grains(factor)
+        sim.run(0.15)
+        rep = sim.energy()
+        assert rep.dissipation["rolling"] > 0.1 * rep.dissipated
+        residuals.append(abs(rep.residual) / rep.dissipated)
+    assert residuals[0] < 0.02
+    assert residuals[1] < 0.3 * residuals[0]

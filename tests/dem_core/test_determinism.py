@@ -129,3 +129,24 @@ def test_split_run_equals_single_run(setup, split):
     assert parts.step == whole.step
     assert parts.time == whole.time
     assert_bit_identical(state(whole), state(parts))
+
+
+def test_a_saved_state_resumes_the_run_bit_for_bit():
+    """save_state / load_state into a fresh set-up continues the run exactly,
+    also from a state saved in the older 15-column history layout (whose
+    angular accelerations in columns 11-13 are no longer read)."""
+    whole = small_drum()
+    whole.run(steps=2000)
+    saved = whole.save_state()
+    whole.run(steps=1000)
+    old_layout = dict(saved)
+    for key in ("hist", "wall_hist"):
+        h = saved[key]
+        junk = np.full((h.shape[0], 3), 7.0)
+        old_layout[key] = np.concatenate([h[:, :-1], junk, h[:, -1:]], axis=1)
+    for state_ in (saved, old_layout):
+        resumed = small_drum()
+        resumed.load_state(state_)
+        resumed.run(steps=1000)
+        assert resumed.step == whole.step
+        assert_bit_identical(state(whole), state(resumed))

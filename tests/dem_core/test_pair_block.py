@@ -21,6 +21,7 @@ from dem_core import (
     Simulation,
     insert_random,
 )
+from dem_core.contact import SPIN_COLS
 from dem_core.forces import LIVE, near_pairs, pair_forces
 from dem_core.pair_block import (
     BLOCK,
@@ -65,10 +66,9 @@ def _packed(rolling: str, cohesion: float, books: bool, periodic: bool, seed: in
     sim.vel[:] = rng.normal(0.0, 0.2, sim.vel.shape)
     sim.omega[:] = rng.normal(0.0, 50.0, sim.omega.shape)
     sim._vel_est[:] = sim.vel + rng.normal(0.0, 0.01, sim.vel.shape)
-    sim._omega_est[:] = sim.omega + rng.normal(0.0, 1.0, sim.omega.shape)
     b = sim._buf
     p = sim.n_pairs
-    b.hist[:p, :14] = rng.normal(0.0, 1e-6, (p, 14))
+    b.hist[:p, :LIVE] = rng.normal(0.0, 1e-6, (p, LIVE))
     b.hist[:p, LIVE] = (rng.random(p) < 0.7).astype(float)  # some contacts are new
     return sim
 
@@ -86,7 +86,8 @@ def _run(sim, blocked: bool):
     torque = np.zeros_like(sim.pos)
     diss = np.zeros(8)
     impacts = np.zeros_like(sim._impact_stats)
-    state = (sim.pos, sim.vel, sim.omega, sim._vel_est, sim._omega_est, sim.radius,
+    spin_books = np.zeros((sim.n, SPIN_COLS))
+    state = (sim.pos, sim.vel, sim.omega, sim._vel_est, spin_books, sim.radius,
              sim.inv_mass, sim.inv_inertia, sim.mat_id)  # fmt: skip
     model = (sim._pp, sim._rolling, sim._cohesion, sim._flags, ax, plen,
              sim.overlap_limit, sim.dt, force, torque, diss, sim._impact_class, impacts)  # fmt: skip
@@ -101,7 +102,7 @@ def _run(sim, blocked: bool):
         scatter_near_history(near, n_near, near_hist, hist)
     else:
         status = pair_forces(*state, near, n_near, hist, *model)
-    return status, hist, force, torque, diss, impacts
+    return status, hist, force, torque, diss, impacts, spin_books
 
 
 @pytest.mark.parametrize(
@@ -123,8 +124,8 @@ def test_blocked_kernel_is_bit_identical_to_the_reference(
     touching = int(np.count_nonzero(ref[1][: sim.n_pairs, LIVE]))
     assert touching > 3 * BLOCK  # several full blocks and a part-filled last one
     assert np.count_nonzero(ref[2]) > 0
-    # the springs' energies and accelerations (6-13) and the dissipation are
-    # kept only with the energy books on
+    # the springs' energies and accelerations (6-10), the dissipation and the
+    # spin books are kept only with the energy books on
     cols = (
         slice(None)
         if books
@@ -136,6 +137,8 @@ def test_blocked_kernel_is_bit_identical_to_the_reference(
     np.testing.assert_array_equal(got[3], ref[3])  # torque
     if books:
         np.testing.assert_array_equal(got[4], ref[4])
+        np.testing.assert_array_equal(got[6], ref[6])
+        assert np.count_nonzero(ref[6]) > 0
     np.testing.assert_array_equal(got[5], ref[5])  # impact statistics
 
 
@@ -159,7 +162,7 @@ def test_renewed_near_list_equals_one_made_from_the_full_history(
     """Between rebuilds a near list is made from the last one. The list, its
     history rows and the full history afterwards must equal what writing the
     rows back, listing from the full history and copying the rows out gives."""
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(8)
     sim = _packed(rolling, 0.0, books, periodic, seed=9)
     b = sim._buf
     ax, _, plen = sim._periodic_args()
