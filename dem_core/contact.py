@@ -15,7 +15,7 @@ rolling. Conventions (all SI):
   particles' own spins change too fast to estimate (a light grain under a heavy
   ball reverses its spin every step under CDT rolling friction), so the work of
   the torques on them is booked after the step, with the true full-step spins
-  (:func:`book_spin_torques`, :func:`book_spin_work`).
+  (:func:`spin_torque_parts`, :func:`book_spin_work`).
 * The returned force and rolling torque act on particle i; the partner gets the
   opposite. The torque of the tangential force is added by the caller, who knows
   the lever arms.
@@ -288,7 +288,7 @@ def hertz_mindlin(
         (``S_t ∝ sqrt(δ)``) and they are turned with the contact plane. It is
         lost to the particles and booked as dissipation. The ``d_*`` leave out
         the work of the torques on the particles' spins; the last seven values
-        (see :func:`contact_law`) let :func:`book_spin_torques` book it.
+        (see :func:`contact_law`) let :func:`spin_torque_parts` book it.
     """
     par = (pp[ma, mb, 0], pp[ma, mb, 1], pp[ma, mb, 2], pp[ma, mb, 3], pp[ma, mb, 4],
            pp[ma, mb, 5], pp[ma, mb, 6], pp[ma, mb, 7])  # fmt: skip
@@ -316,7 +316,7 @@ def hertz_mindlin(
             gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
 
 
-#: columns of a particle's row in the spin books (see book_spin_torques): the
+#: columns of a particle's row in the spin books (see add_spin_parts): the
 #: torques on it [N m] of the tangential dashpots, of the sliding tangential
 #: forces, of the springs (tangential while sticking, EPSD while elastic) and
 #: the dissipative rolling torques, 3 columns each
@@ -326,16 +326,16 @@ SPIN_COLS = 12
 
 @njit(inline="always")
 def spin_torque_parts(
-    c, nx, ny, nz, sign, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
+    c, nx, ny, nz, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
 ):  # fmt: skip
-    """One contact's torques on one of its particles, by what they dissipate.
+    """One contact's torques on particle i, by what they dissipate [N m].
 
-    ``c`` is the particle's lever arm [m], ``n`` the normal from the partner to
-    i, ``sign`` +1 for i and -1 for the partner j (whose rolling torque is
-    opposite; the torque of the tangential force ``-c (n × F_t)`` has the same
-    sign on both). ``ft``, ``m``, ``g``, ``slide``, ``ms`` are as returned by
-    :func:`hertz_mindlin`. Returns the 12 values of a spin-books row (see
-    ``SPIN_*``) [N m].
+    ``c`` is i's lever arm [m] and ``n`` the normal from the partner to i;
+    ``ft``, ``m``, ``g``, ``slide``, ``ms`` are as returned by
+    :func:`hertz_mindlin`. Returns 15 values, 3 each: the torque of the
+    tangential dashpot, of the sliding tangential force, of the tangential
+    spring while sticking, the dissipative rolling torque and the rolling
+    spring's torque (see :func:`add_spin_parts`).
     """
     # the dashpot's torque, then that of the rest of the tangential force
     dx = -c * (ny * gz - nz * gy)
@@ -349,36 +349,35 @@ def spin_torque_parts(
     tz = -c * (nx * py - ny * px)
     stick = 1.0 - slide
     return (
-        dx, dy, dz, slide * tx, slide * ty, slide * tz,
-        stick * tx + sign * msx, stick * ty + sign * msy, stick * tz + sign * msz,
-        sign * (mx - msx), sign * (my - msy), sign * (mz - msz),
+        dx, dy, dz, slide * tx, slide * ty, slide * tz, stick * tx, stick * ty,
+        stick * tz, mx - msx, my - msy, mz - msz, msx, msy, msz,
     )  # fmt: skip
 
 
 @njit(inline="always")
-def book_spin_torques(
-    books, i, c, nx, ny, nz, sign, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide,
-    msx, msy, msz,
-):  # fmt: skip
-    """Add one contact's torques on particle ``i`` to row ``i`` of the spin books
-    (out: books); the arguments are those of :func:`spin_torque_parts`."""
-    parts = spin_torque_parts(
-        c, nx, ny, nz, sign, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
-    )  # fmt: skip
-    # unrolled: a tuple indexed by a loop variable would be copied to the stack
-    (b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11) = parts
-    books[i, 0] += b0
-    books[i, 1] += b1
-    books[i, 2] += b2
-    books[i, 3] += b3
-    books[i, 4] += b4
-    books[i, 5] += b5
-    books[i, 6] += b6
-    books[i, 7] += b7
-    books[i, 8] += b8
-    books[i, 9] += b9
-    books[i, 10] += b10
-    books[i, 11] += b11
+def add_spin_parts(books, i, parts, lever, sign):
+    """Add a contact's torques (:func:`spin_torque_parts`) to row ``i`` of the
+    spin books (out: books).
+
+    For the contact's particle i: ``lever`` 1, ``sign`` +1. For its partner j:
+    ``lever = c_j / c_i`` (the tangential force's torque ``-c (n × F_t)`` has the
+    same sign on both, scaled by the lever arm) and ``sign`` -1 (the rolling
+    torque is opposite).
+    """
+    (td0, td1, td2, sl0, sl1, sl2, st0, st1, st2, rl0, rl1, rl2, ms0, ms1,
+     ms2) = parts  # fmt: skip
+    books[i, SPIN_TD] += lever * td0
+    books[i, SPIN_TD + 1] += lever * td1
+    books[i, SPIN_TD + 2] += lever * td2
+    books[i, SPIN_SL] += lever * sl0
+    books[i, SPIN_SL + 1] += lever * sl1
+    books[i, SPIN_SL + 2] += lever * sl2
+    books[i, SPIN_REL] += lever * st0 + sign * ms0
+    books[i, SPIN_REL + 1] += lever * st1 + sign * ms1
+    books[i, SPIN_REL + 2] += lever * st2 + sign * ms2
+    books[i, SPIN_RL] += sign * rl0
+    books[i, SPIN_RL + 1] += sign * rl1
+    books[i, SPIN_RL + 2] += sign * rl2
 
 
 @njit

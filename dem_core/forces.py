@@ -16,13 +16,14 @@ import numpy as np
 
 from ._jit import njit
 from .contact import (
-    book_spin_torques,
+    add_spin_parts,
     contact_stored_energy,
     hertz_mindlin,
     sjkr_area_sphere,
     sjkr_area_wall,
     sjkr_energy_sphere,
     sjkr_energy_wall,
+    spin_torque_parts,
 )
 from .walls import wall_distance, wall_velocity
 
@@ -172,7 +173,7 @@ def pair_forces(
     spin_books).
 
     With the energy books (``flags`` bit 1), each contact's torques are added to
-    both particles' rows of ``spin_books`` (see ``contact.book_spin_torques``).
+    both particles' rows of ``spin_books`` (see ``contact.add_spin_parts``).
     Only the pairs ``near[:n_near, 0]`` of the pair list are visited (see
     :func:`near_pairs`), in increasing order, so the forces are summed in pair
     order as over the whole list.
@@ -249,10 +250,10 @@ def pair_forces(
             flags, dt,
         )  # fmt: skip
         if (flags & 2) != 0:
-            book_spin_torques(spin_books, i, ci, nx, ny, nz, 1.0, ftx, fty, ftz, mx, my,
-                              mz, gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
-            book_spin_torques(spin_books, j, cj, nx, ny, nz, -1.0, ftx, fty, ftz, mx,
-                              my, mz, gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
+            parts = spin_torque_parts(ci, nx, ny, nz, ftx, fty, ftz, mx, my, mz, gx,
+                                      gy, gz, slide, msx, msy, msz)  # fmt: skip
+            add_spin_parts(spin_books, i, parts, 1.0, 1.0)
+            add_spin_parts(spin_books, j, parts, cj / ci, -1.0)
         d_nd += e_nd
         d_td += e_td
         d_sl += e_sl
@@ -337,8 +338,9 @@ def _wall_contact(
         wall_mat[w], area, wall_hist, k, rolling_model, flags, dt,
     )  # fmt: skip
     if (flags & 2) != 0:
-        book_spin_torques(spin_books, i, c_arm, nx, ny, nz, 1.0, ftx, fty, ftz, mx, my,
-                          mz, gx, gy, gz, slide, msx, msy, msz)  # fmt: skip
+        parts = spin_torque_parts(c_arm, nx, ny, nz, ftx, fty, ftz, mx, my, mz, gx, gy,
+                                  gz, slide, msx, msy, msz)  # fmt: skip
+        add_spin_parts(spin_books, i, parts, 1.0, 1.0)
     diss[0] += e_nd
     diss[1] += e_td
     diss[2] += e_sl

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit, sqrt
-from .contact import SPIN_COLS, contact_law, sjkr_area_sphere, spin_torque_parts
+from .contact import add_spin_parts, contact_law, sjkr_area_sphere, spin_torque_parts
 from .forces import LIVE, log_impact, separation, within_reach
 
 # columns of the near history (see gather_near_history): the tangential
@@ -146,8 +146,9 @@ _TI = 3  # torque on i [N m], 3 rows
 _TJ = 6  # torque on j [N m], 3 rows
 _H = 9  # new history columns 0-10, 11 rows
 _D = 20  # dissipated energies [J], 5 rows
-_BI, _BJ = 25, 37  # spin-books rows of i and of j (energy books only), 12 rows each
-N_OUT = 49
+_B = 25  # i's torques by what they dissipate, 15 rows (energy books only)
+_LEVER = 40  # c_j / c_i (energy books only)
+N_OUT = 41
 
 _OVERLAP_TOO_LARGE = 8
 
@@ -186,16 +187,6 @@ def _put3(buf, row, c, a, b, d):
     buf[row * BLOCK + c] = a
     buf[(row + 1) * BLOCK + c] = b
     buf[(row + 2) * BLOCK + c] = d
-
-
-@njit(inline="always")
-def _put12(buf, row, c, v):
-    """Put the 12 values of tuple ``v`` into rows ``row`` … ``row + 11`` (unrolled:
-    a tuple indexed by a loop variable would be copied to the stack)."""
-    _put3(buf, row, c, v[0], v[1], v[2])
-    _put3(buf, row + 3, c, v[3], v[4], v[5])
-    _put3(buf, row + 6, c, v[6], v[7], v[8])
-    _put3(buf, row + 9, c, v[9], v[10], v[11])
 
 
 @njit(inline="always")
@@ -258,16 +249,16 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     _put(out, _D + 4, c, d_rel)
     if (flags & 2) != 0:
         gx, gy, gz, slide, msx, msy, msz = split
-        parts_i = spin_torque_parts(
-            ci, nx, ny, nz, 1.0, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx,
-            msy, msz,
+        p = spin_torque_parts(
+            ci, nx, ny, nz, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
         )  # fmt: skip
-        parts_j = spin_torque_parts(
-            cj, nx, ny, nz, -1.0, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx,
-            msy, msz,
-        )  # fmt: skip
-        _put12(out, _BI, c, parts_i)
-        _put12(out, _BJ, c, parts_j)
+        # unrolled: a tuple indexed by a loop variable would be copied to the stack
+        _put3(out, _B, c, p[0], p[1], p[2])
+        _put3(out, _B + 3, c, p[3], p[4], p[5])
+        _put3(out, _B + 6, c, p[6], p[7], p[8])
+        _put3(out, _B + 9, c, p[9], p[10], p[11])
+        _put3(out, _B + 12, c, p[12], p[13], p[14])
+        _put(out, _LEVER, c, cj / ci)
 
 
 @njit(inline="always")
@@ -481,10 +472,15 @@ def pair_forces_blocked(
                 h[kk, NH_UR] = _get(out, _H + 7, c)
                 for col in range(3):
                     h[kk, NH_A + col] = _get(out, _H + 8 + col, c)
-                for col in range(SPIN_COLS):
-                    spin_books[i, col] += _get(out, _BI + col, c)
-                for col in range(SPIN_COLS):
-                    spin_books[j, col] += _get(out, _BJ + col, c)
+                parts = (
+                    _get(out, _B, c), _get(out, _B + 1, c), _get(out, _B + 2, c),
+                    _get(out, _B + 3, c), _get(out, _B + 4, c), _get(out, _B + 5, c),
+                    _get(out, _B + 6, c), _get(out, _B + 7, c), _get(out, _B + 8, c),
+                    _get(out, _B + 9, c), _get(out, _B + 10, c), _get(out, _B + 11, c),
+                    _get(out, _B + 12, c), _get(out, _B + 13, c), _get(out, _B + 14, c),
+                )  # fmt: skip
+                add_spin_parts(spin_books, i, parts, 1.0, 1.0)
+                add_spin_parts(spin_books, j, parts, _get(out, _LEVER, c), -1.0)
                 d_nd += _get(out, _D, c)
                 d_td += _get(out, _D + 1, c)
                 d_sl += _get(out, _D + 2, c)
