@@ -256,11 +256,17 @@ HIST_COLS = 12  # contact history columns (see contact.hertz_mindlin; 11: contac
 _HIST_COLS_BEFORE_SPIN_BOOKS = 15
 
 
-def _current_history(hist: np.ndarray) -> np.ndarray:
-    """A saved contact history in the current column layout."""
+def _current_history(hist: np.ndarray, key: str) -> np.ndarray:
+    """A saved contact history ``state[key]`` in the current column layout."""
     hist = np.asarray(hist, dtype=float)
-    if hist.shape[1] == _HIST_COLS_BEFORE_SPIN_BOOKS:
+    width = hist.shape[1] if hist.ndim == 2 else None
+    if width == _HIST_COLS_BEFORE_SPIN_BOOKS:
         return np.concatenate([hist[:, :LIVE], hist[:, -1:]], axis=1)
+    if width != HIST_COLS:
+        raise ConfigError(
+            f"`state['{key}']` must have {HIST_COLS} columns (or "
+            f"{_HIST_COLS_BEFORE_SPIN_BOOKS} from older versions); got shape {hist.shape}"
+        )
     return hist
 
 
@@ -703,7 +709,7 @@ class Simulation:
         for name in ("pos", "vel", "omega", "force", "torque"):
             getattr(self, name)[:] = state[name]
         self._pos_build[:] = state["pos_build"]
-        self.wall_hist[:] = _current_history(state["wall_hist"])
+        self.wall_hist[:] = _current_history(state["wall_hist"], "wall_hist")
         diss = np.asarray(state["diss"])  # states saved before the drag channel have 6
         self.diss[:] = 0.0
         self.diss[: diss.shape[0]] = diss
@@ -714,7 +720,7 @@ class Simulation:
         b = self._buf
         b.pair_i[:n] = state["pair_i"]
         b.pair_j[:n] = state["pair_j"]
-        b.hist[:n] = _current_history(state["hist"])
+        b.hist[:n] = _current_history(state["hist"], "hist")
         b.counts[0] = n
         self.step = int(state["step"])
         self.time = self.step * self.dt

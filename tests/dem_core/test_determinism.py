@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dem_core import (
+    ConfigError,
     ContactModel,
     Cylinder,
     CylinderRegion,
@@ -150,3 +151,11 @@ def test_a_saved_state_resumes_the_run_bit_for_bit():
         resumed.run(steps=1000)
         assert resumed.step == whole.step
         assert_bit_identical(state(whole), state(resumed))
+
+
+def test_a_state_with_a_foreign_history_layout_is_refused():
+    sim = small_drum()
+    saved = sim.save_state()
+    saved["hist"] = saved["hist"][:, :5]
+    with pytest.raises(ConfigError, match=r"`state\['hist'\]` must have 12 columns"):
+        small_drum().load_state(saved)
