@@ -14,7 +14,10 @@ from schemathesis.checks import not_a_server_error, response_schema_conformance 
 from service.app import create_app  # noqa: E402
 
 TOKEN = "fuzz"
-APP = create_app(Path(tempfile.mkdtemp(prefix="millcal-fuzz-")) / "f.db", token=TOKEN)
+# the schema is read at import, so the app is made here; the directory goes with
+# the test process
+_DB_DIR = tempfile.TemporaryDirectory(prefix="millcal-fuzz-")
+APP = create_app(Path(_DB_DIR.name) / "f.db", token=TOKEN)
 schema = schemathesis.openapi.from_asgi("/api/v1/openapi.json", APP)
 
 
