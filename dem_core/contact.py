@@ -380,6 +380,12 @@ def add_spin_parts(books, i, parts, lever, sign):
     books[i, SPIN_RL + 2] += sign * rl2
 
 
+@njit(inline="always")
+def _dot_row(a, i, col, x, y, z):
+    """``(x, y, z) · a[i, col:col + 3]``."""
+    return x * a[i, col] + y * a[i, col + 1] + z * a[i, col + 2]
+
+
 @njit
 def book_spin_work(omega, torque, inv_inertia, books, dt, diss):
     """Book the work of the contact torques on the particles' spins (out: diss).
@@ -401,26 +407,10 @@ def book_spin_work(omega, torque, inv_inertia, books, dt, diss):
         wx = omega[i, 0] + half * torque[i, 0] * ii
         wy = omega[i, 1] + half * torque[i, 1] * ii
         wz = omega[i, 2] + half * torque[i, 2] * ii
-        d_td -= (
-            wx * books[i, SPIN_TD]
-            + wy * books[i, SPIN_TD + 1]
-            + wz * books[i, SPIN_TD + 2]
-        )
-        d_sl -= (
-            wx * books[i, SPIN_SL]
-            + wy * books[i, SPIN_SL + 1]
-            + wz * books[i, SPIN_SL + 2]
-        )
-        d_rel -= (
-            wx * books[i, SPIN_REL]
-            + wy * books[i, SPIN_REL + 1]
-            + wz * books[i, SPIN_REL + 2]
-        )
-        d_rl -= (
-            wx * books[i, SPIN_RL]
-            + wy * books[i, SPIN_RL + 1]
-            + wz * books[i, SPIN_RL + 2]
-        )
+        d_td -= _dot_row(books, i, SPIN_TD, wx, wy, wz)
+        d_sl -= _dot_row(books, i, SPIN_SL, wx, wy, wz)
+        d_rel -= _dot_row(books, i, SPIN_REL, wx, wy, wz)
+        d_rl -= _dot_row(books, i, SPIN_RL, wx, wy, wz)
         for col in range(SPIN_COLS):
             books[i, col] = 0.0
     diss[1] += d_td * dt
