@@ -281,6 +281,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Job Id
       - name: authorization
         in: header
@@ -339,6 +341,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Job Id
       - name: authorization
         in: header
@@ -401,6 +405,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Job Id
       - name: authorization
         in: header
@@ -461,6 +467,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Job Id
       - name: authorization
         in: header
@@ -661,6 +669,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Campaign Id
       - name: authorization
         in: header
@@ -721,6 +731,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Campaign Id
       - name: authorization
         in: header
@@ -933,6 +945,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Set Id
       - name: authorization
         in: header
@@ -993,6 +1007,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Set Id
       - name: format
         in: query
@@ -1459,6 +1475,8 @@ paths:
         required: true
         schema:
           type: integer
+          maximum: 9007199254740992
+          minimum: 1
           title: Recording Id
       - name: authorization
         in: header

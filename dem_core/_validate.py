@@ -10,26 +10,41 @@ import numpy as np
 from .errors import ConfigError
 
 
+def show(value: object, limit: int = 60) -> str:
+    """``repr(value)`` for an error message, cut to ``limit`` characters (an
+    integer too long for Python to print is described instead)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int of more digits than Python converts
+        bits = value.bit_length() if isinstance(value, int) else 0
+        text = f"an integer of about {bits * 0.30103:.0f} digits"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def finite(name: str, value: float) -> float:
     """Return ``value`` as float, or raise if it is NaN or infinite."""
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"`{name}` must be a number; got {value!r}") from exc
+        raise ConfigError(f"`{name}` must be a number; got {show(value)}") from exc
+    except OverflowError:
+        raise ConfigError(f"`{name}` must be finite; got {show(value)}") from None
     if not math.isfinite(v):
-        raise ConfigError(f"`{name}` must be finite; got {value!r}")
+        raise ConfigError(f"`{name}` must be finite; got {show(value)}")
     return v
 
 
 def positive(name: str, value: float, *, allow_inf: bool = False) -> float:
     """Return ``value`` if it is > 0 (and finite unless ``allow_inf``)."""
+    rng = "(0, inf]" if allow_inf else "(0, inf)"
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"`{name}` must be a number > 0; got {value!r}") from exc
+        raise ConfigError(f"`{name}` must be a number > 0; got {show(value)}") from exc
+    except OverflowError:
+        raise ConfigError(f"`{name}` must be in {rng}; got {show(value)}") from None
     if math.isnan(v) or v <= 0.0 or (math.isinf(v) and not allow_inf):
-        rng = "(0, inf]" if allow_inf else "(0, inf)"
-        raise ConfigError(f"`{name}` must be in {rng}; got {value!r}")
+        raise ConfigError(f"`{name}` must be in {rng}; got {show(value)}")
     return v
 
 
@@ -37,7 +52,7 @@ def non_negative(name: str, value: float) -> float:
     """Return ``value`` if it is finite and >= 0."""
     v = finite(name, value)
     if v < 0.0:
-        raise ConfigError(f"`{name}` must be in [0, inf); got {value!r}")
+        raise ConfigError(f"`{name}` must be in [0, inf); got {show(value)}")
     return v
 
 
@@ -57,18 +72,21 @@ def in_range(
         left = "(" if lo_open else "["
         right = ")" if hi_open else "]"
         raise ConfigError(
-            f"`{name}` must be in {left}{lo:g}, {hi:g}{right}; got {value!r}"
+            f"`{name}` must be in {left}{lo:g}, {hi:g}{right}; got {show(value)}"
         )
     return v
 
 
 def vector3(name: str, value: Sequence[float]) -> tuple[float, float, float]:
     """Return a finite 3-vector as a tuple of floats."""
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"`{name}` must be 3 numbers; got {show(value)}") from None
     if arr.shape != (3,):
-        raise ConfigError(f"`{name}` must have 3 components; got {value!r}")
+        raise ConfigError(f"`{name}` must have 3 components; got {show(value)}")
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"`{name}` must be finite; got {value!r}")
+        raise ConfigError(f"`{name}` must be finite; got {show(value)}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
@@ -77,7 +95,7 @@ def unit3(name: str, value: Sequence[float]) -> tuple[float, float, float]:
     v = np.asarray(vector3(name, value))
     n = float(np.linalg.norm(v))
     if n == 0.0:
-        raise ConfigError(f"`{name}` must be a non-zero direction; got {value!r}")
+        raise ConfigError(f"`{name}` must be a non-zero direction; got {show(value)}")
     v = v / n
     return (float(v[0]), float(v[1]), float(v[2]))
 

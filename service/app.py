@@ -185,6 +185,8 @@ Offset = Annotated[int, Query(ge=0, le=10**9, description="items to skip")]
 DiagnosisId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
 SetId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
 CampaignId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
+JobId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
+RecordingId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
@@ -382,23 +384,23 @@ def create_app(
         return job
 
     @app.get(f"{API}/jobs/{{job_id}}", tags=["jobs"], dependencies=R)
-    def get_job(job_id: int, q: Q) -> JobOut:
+    def get_job(job_id: JobId, q: Q) -> JobOut:
         return JobOut(**job_or_404(q, job_id).public())
 
     @app.get(f"{API}/jobs/{{job_id}}/events", tags=["jobs"], dependencies=R)
-    def job_events(job_id: int, q: Q) -> list[dict[str, Any]]:
+    def job_events(job_id: JobId, q: Q) -> list[dict[str, Any]]:
         job_or_404(q, job_id)
         return q.events(job_id)
 
     @app.get(f"{API}/jobs/{{job_id}}/result", tags=["jobs"], dependencies=R)
-    def job_result(job_id: int, q: Q) -> dict[str, Any]:
+    def job_result(job_id: JobId, q: Q) -> dict[str, Any]:
         job = job_or_404(q, job_id)
         if job.state != "succeeded":
             raise HTTPException(409, f"job {job_id} is {job.state}; it has no result")
         return job.result
 
     @app.post(f"{API}/jobs/{{job_id}}/cancel", tags=["jobs"], dependencies=W)
-    def cancel_job(job_id: int, q: Q) -> JobOut:
+    def cancel_job(job_id: JobId, q: Q) -> JobOut:
         job_or_404(q, job_id)
         return JobOut(**q.cancel(job_id).public())
 
@@ -475,14 +477,14 @@ def create_app(
         return row
 
     @app.get(f"{API}/campaigns/{{campaign_id}}", tags=["campaigns"], dependencies=R)
-    def get_campaign(campaign_id: int, q: Q) -> dict[str, Any]:
+    def get_campaign(campaign_id: CampaignId, q: Q) -> dict[str, Any]:
         row = campaign_row(q, campaign_id)
         return {**campaign_out(q, row), "campaign": loads(row["body"])}
 
     @app.post(
         f"{API}/campaigns/{{campaign_id}}/cancel", tags=["campaigns"], dependencies=W
     )
-    def cancel_campaign(campaign_id: int, q: Q) -> dict[str, Any]:
+    def cancel_campaign(campaign_id: CampaignId, q: Q) -> dict[str, Any]:
         row = campaign_row(q, campaign_id)
         if row["job_id"]:
             q.cancel(row["job_id"])
@@ -573,12 +575,12 @@ def create_app(
     @app.get(
         f"{API}/parameter-sets/{{set_id}}", tags=["parameter-sets"], dependencies=R
     )
-    def get_set(set_id: int, q: Q) -> dict[str, Any]:
+    def get_set(set_id: SetId, q: Q) -> dict[str, Any]:
         return set_out(set_row(q, set_id), full=True)
 
     @app.get(f"{API}/parameter-sets/{{set_id}}/export", tags=["parameter-sets"], dependencies=R,
              response_class=PlainTextResponse)  # fmt: skip
-    def export_set(set_id: int, q: Q, format: Literal["json", "liggghts"] = "json"):
+    def export_set(set_id: SetId, q: Q, format: Literal["json", "liggghts"] = "json"):
         row = set_row(q, set_id)
         body = loads(row["body"])
         if format == "json":
@@ -657,7 +659,7 @@ def create_app(
         return Page(items=items, total=total, limit=limit, offset=offset)
 
     @app.get(f"{API}/recordings/{{recording_id}}", tags=["recordings"], dependencies=R)
-    def get_recording(recording_id: int, q: Q) -> dict[str, Any]:
+    def get_recording(recording_id: RecordingId, q: Q) -> dict[str, Any]:
         row = q.con.execute(
             "SELECT * FROM recordings WHERE id = ?", (recording_id,)
         ).fetchone()

@@ -31,6 +31,7 @@ from surrogate.space import (
     SpaceError,
     corner_probes,
     field_owner,
+    is_finite_number,
 )
 
 SCHEMA = "millcal.campaign/1"
@@ -129,7 +130,7 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
             {},
         )
         for o, f in obs.items():
-            if f not in res_fields:
+            if not isinstance(f, str) or f not in res_fields:
                 raise _err(
                     f"`tests.{name}.observables.{o}`: {f!r} is not a result of "
                     f"{sc['scenario']}; results are {sorted(res_fields)}"
@@ -193,30 +194,30 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         if extra:
             raise _err(f"unknown fields {sorted(extra)} in `targets[{k}]`")
         test = t.get("test")
-        if test not in tests:
+        if not isinstance(test, str) or test not in tests:
             raise _err(
                 f"`targets[{k}].test` must be one of {sorted(tests)}; got {test!r}"
             )
         obs = t.get("observable")
-        if obs not in tests[test].observables:
+        if not isinstance(obs, str) or obs not in tests[test].observables:
             raise _err(
                 f"`targets[{k}].observable` must be one of {sorted(tests[test].observables)}; got {obs!r}"
             )
         cond = t.get("conditions", {})
         if not isinstance(cond, Mapping):
             raise _err(f"`targets[{k}].conditions` must map scenario fields to values")
-        for c in cond:
+        for c, v in cond.items():
             if not _has_field(tests[test].scenario, c):
                 raise _err(
                     f"`targets[{k}].conditions`: test {test!r} has no field {c!r}"
                 )
+            if not is_finite_number(v):
+                raise _err(
+                    f"`targets[{k}].conditions.{c}` must be a finite number; got {v!r}"
+                )
         for name in ("value", "sigma"):
             v = t.get(name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or not math.isfinite(v)
-            ):
+            if not is_finite_number(v):
                 raise _err(f"`targets[{k}].{name}` must be a finite number; got {v!r}")
         if not t["sigma"] > 0:
             raise _err(f"`targets[{k}].sigma` must be in (0, inf); got {t['sigma']!r}")

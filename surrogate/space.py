@@ -35,11 +35,7 @@ class Parameter:
             )
         for attr in ("lower", "upper"):
             v = getattr(self, attr)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or not math.isfinite(v)
-            ):
+            if not is_finite_number(v):
                 raise SpaceError(
                     f"`{self.name}.{attr}` must be a finite number; got {v!r}"
                 )
@@ -74,7 +70,10 @@ class Parameter:
 
     def check(self, value: float) -> float:
         """Return ``value`` if it lies within the bounds, else raise naming the parameter."""
-        v = float(value)
+        try:
+            v = float(value)
+        except (TypeError, ValueError, OverflowError):
+            v = math.nan
         if not (math.isfinite(v) and self.lower <= v <= self.upper):
             raise SpaceError(
                 f"`{self.name}` must be in [{self.lower:g}, {self.upper:g}]; got {value!r}"
@@ -202,6 +201,16 @@ class ParameterSpace:
         if not isinstance(fixed, Mapping):
             raise SpaceError(f"`fixed` must be an object; got {fixed!r}")
         return cls(tuple(many("parameters")), tuple(many("conditions")), dict(fixed))
+
+
+def is_finite_number(v: object) -> bool:
+    """Whether ``v`` is an int or float (not a bool) of finite value as a float."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an int beyond the float range
+        return False
 
 
 def corner_probes(

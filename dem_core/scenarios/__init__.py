@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from .._validate import show
 from ..errors import ConfigError
 from . import bulk_density, drum_aor, planetary_mill
 from .bulk_density import BulkDensityConfig, BulkDensityResult
@@ -34,9 +35,9 @@ def load_config(data: Mapping[str, Any], overrides: tuple[str, ...] | list[str] 
         )
     data = apply_overrides(data, list(overrides))
     name = data.get("scenario")
-    if name not in SCENARIOS:
+    if not isinstance(name, str) or name not in SCENARIOS:
         raise ConfigError(
-            f"`scenario` must be one of {', '.join(repr(s) for s in SCENARIOS)}; got {name!r}"
+            f"`scenario` must be one of {', '.join(repr(s) for s in SCENARIOS)}; got {show(name)}"
         )
     module = SCENARIOS[name]
     return from_dict(module.CONFIG, data)

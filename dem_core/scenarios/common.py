@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .._validate import in_range, non_negative, positive
+from .._validate import in_range, non_negative, positive, show
 from ..drag import Gas
 from ..errors import ConfigError
 from ..materials import Interaction, Material
@@ -196,7 +196,9 @@ def check_seed(seed: Any) -> None:
         or not isinstance(seed, int | np.integer)
         or not (0 <= seed <= MAX_SEED)
     ):
-        raise ConfigError(f"`seed` must be an integer in [0, 2^63 - 1]; got {seed!r}")
+        raise ConfigError(
+            f"`seed` must be an integer in [0, 2^63 - 1]; got {show(seed)}"
+        )
 
 
 ProgressFn = Callable[[dict[str, Any]], None]

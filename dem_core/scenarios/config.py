@@ -12,6 +12,7 @@ error is a :class:`~dem_core.ConfigError` naming the dotted path of the field
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -21,6 +22,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
+from .._validate import show
 from ..errors import ConfigError
 
 T = TypeVar("T")
@@ -92,16 +94,22 @@ def _convert(value: Any, hint: Any, path: str) -> Any:
         if (
             isinstance(value, bool)
             or not isinstance(value, int | float)
+            or (isinstance(value, float) and not math.isfinite(value))
             or value != int(value)
         ):
-            raise ConfigError(f"`{path}` must be an integer; got {value!r}")
+            raise ConfigError(f"`{path}` must be an integer; got {show(value)}")
         return int(value)
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"`{path}` must be a number; got {value!r}")
-        if math.isnan(value):
+            raise ConfigError(f"`{path}` must be a number; got {show(value)}")
+        if isinstance(value, float) and math.isnan(value):
             raise ConfigError(f"`{path}` must be a number, not NaN")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise ConfigError(
+                f"`{path}` must be a number of at most ~1.8e308 in size; got {show(value)}"
+            ) from None
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(f"`{path}` must be a string; got {value!r}")
@@ -206,7 +214,9 @@ def apply_overrides(
     Intermediate objects are created when absent; the result is validated when
     the config is built from it, so a misspelt name is reported there.
     """
-    out = json.loads(json.dumps(data))
+    if not overrides:
+        return dict(data)
+    out = copy.deepcopy(dict(data))
     for item in overrides:
         name, sep, text = item.partition("=")
         name = name.strip()

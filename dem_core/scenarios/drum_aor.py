@@ -151,9 +151,20 @@ class DrumAoRConfig:
                 f"`frames_per_revolution` must be an integer in [2, 1000]; got {self.frames_per_revolution!r}"
             )
         in_range("central_fraction", self.central_fraction, 0.2, 1.0)
-        if self.particle.material.name == self.drum_material.name:
+        pname, dname = self.particle.material.name, self.drum_material.name
+        if pname == dname:
             raise ConfigError(
                 "`drum_material.name` must differ from `particle.material.name`"
+            )
+        e = self.end_wall_material
+        if e is not None and e.name == pname:
+            raise ConfigError(
+                "`end_wall_material.name` must differ from `particle.material.name`"
+            )
+        if e is not None and e.name == dname and e != self.drum_material:
+            raise ConfigError(
+                f"`end_wall_material` is named {dname!r} like `drum_material` but has "
+                "other properties: give it a name of its own"
             )
 
     @property

@@ -144,9 +144,10 @@ class PlanetaryMillConfig:
         ball_volume = self.n_balls * math.pi / 6.0 * self.ball_diameter**3
         room = len(
             ball_sites(
-                0.5 * self.bowl_diameter, self.bowl_height, 0.5 * self.ball_diameter
+                0.5 * self.bowl_diameter, self.bowl_height, 0.5 * self.ball_diameter,
+                limit=self.n_balls,
             )
-        )
+        )  # fmt: skip
         if self.n_balls > room:
             raise ConfigError(
                 f"`n_balls` must be in [0, {room}]: only {room} balls of "
@@ -235,26 +236,33 @@ class PlanetaryMillResult:
 
 
 def ball_sites(
-    bowl_radius: float, bowl_height: float, r: float, turn: float = 0.0
+    bowl_radius: float,
+    bowl_height: float,
+    r: float,
+    turn: float = 0.0,
+    limit: int | None = None,
 ) -> np.ndarray:
     """Non-overlapping ball centres in a bowl (axis z through the origin) [m].
 
     Layers from the floor up, each filled with rings from the wall inwards;
     the sites of layer ``k`` are turned by ``turn × (k + 1)`` [rad]. Returns
-    shape (S, 3), lowest layer first.
+    shape (S, 3), lowest layer first; with ``limit``, at most ``limit`` + 1
+    sites (enough to tell whether ``limit`` balls fit, at a bounded cost
+    however small the balls are against the bowl).
     """
     gap = 0.02 * r
-    sites = []
+    cap = math.inf if limit is None else limit + 1
+    sites: list[tuple[float, float, float]] = []
     z = r + gap
     k = 0
-    while z <= bowl_height - r - gap + 1e-15:
+    while z <= bowl_height - r - gap + 1e-15 and len(sites) < cap:
         ring = bowl_radius - r - gap
-        while ring >= 0.0:
+        while ring >= 0.0 and len(sites) < cap:
             if ring < r + 0.5 * gap:
                 sites.append((0.0, 0.0, z))
                 break
             count = int(math.pi / math.asin(min(1.0, (r + 0.5 * gap) / ring)))
-            for m in range(count):
+            for m in range(int(min(count, cap - len(sites)))):
                 a = turn * (k + 1) + 2.0 * math.pi * m / count
                 sites.append((ring * math.cos(a), ring * math.sin(a), z))
             ring -= 2.0 * r + gap
@@ -303,7 +311,9 @@ def build(config: PlanetaryMillConfig) -> tuple[Simulation, list[list[str]]]:
         ]  # fmt: skip
         groups.append(names)
         r_ball = 0.5 * c.ball_diameter
-        sites = ball_sites(Rb, H, r_ball, turn=2.0 * math.pi * rng.random())
+        sites = ball_sites(
+            Rb, H, r_ball, turn=2.0 * math.pi * rng.random(), limit=c.n_balls
+        )
         balls = sites[: c.n_balls] + np.array([cx, cy, 0.0])
         positions.append(balls)
         radii.append(np.full(c.n_balls, r_ball))

@@ -90,6 +90,16 @@ BAD = [
     ("bulk_density", {"seed": -1}, "`seed` must be an integer in [0, 2^63 - 1]; got -1"),
     ("drum_aor", {"seed": -5}, "`seed` must be an integer in [0, 2^63 - 1]"),
     ("planetary_mill", {"seed": -1}, "`seed` must be an integer in [0, 2^63 - 1]"),
+    ("drum_aor", {"seed": math.nan}, "`seed` must be an integer; got nan"),
+    ("drum_aor", {"end_walls": True, "end_wall_material": {"name": "steel", "young_modulus": 1e7, "poisson_ratio": 0.3, "density": 7800}},
+     "`end_wall_material` is named 'steel' like `drum_material` but has other properties"),
+    ("drum_aor", {"end_walls": True, "end_wall_material": {"name": "powder", "young_modulus": 1e7, "poisson_ratio": 0.3, "density": 7800}},
+     "`end_wall_material.name` must differ from `particle.material.name`"),
+    ("drum_aor", {"seed": math.inf}, "`seed` must be an integer; got inf"),
+    ("planetary_mill", {"n_balls": -math.inf}, "`n_balls` must be an integer; got -inf"),
+    ("drum_aor", {"seed": 10**5000}, "`seed` must be an integer in [0, 2^63 - 1]; got an integer of about 5000 digits"),
+    ("drum_aor", {"rpm": 10**400}, "`rpm` must be a number of at most ~1.8e308 in size"),
+    ("planetary_mill", {"ball_diameter": 1e-4, "n_balls": 10001}, "`n_balls` must be an integer in [0, 10000]"),
 ]  # fmt: skip
 
 
@@ -105,6 +115,16 @@ def test_invalid_configs_name_the_field(name, patch, message):
 def test_unknown_scenario_is_refused():
     with pytest.raises(ConfigError, match="`scenario` must be one of"):
         load_config({"scenario": "hopper"})
+    with pytest.raises(ConfigError, match="`scenario` must be one of"):
+        load_config({"scenario": ["drum_aor"]})
+
+
+def test_room_for_the_balls_is_counted_quickly_however_small_they_are():
+    """Tiny balls in a vast bowl: the check counts sites only up to n_balls."""
+    cfg = load_config(
+        {"scenario": "planetary_mill", "ball_diameter": 1e-4, "bowl_diameter": 1e300}
+    )
+    assert cfg.n_balls == 7
 
 
 def test_bad_override_syntax():

@@ -126,6 +126,12 @@ def test_bad_paging_and_ids_are_4xx(client):
     assert client.get("/api/v1/jobs/999").status_code == 404
     assert client.get("/api/v1/jobs/abc").status_code == 422
     assert client.get("/api/v1/campaigns/5").status_code == 404
+    huge = 10**23  # beyond sqlite's integers: refused as input, not a server error
+    for path in (f"/api/v1/jobs/{huge}", f"/api/v1/jobs/{huge}/events",
+                 f"/api/v1/campaigns/{huge}", f"/api/v1/recordings/{huge}",
+                 f"/api/v1/parameter-sets/{huge}"):  # fmt: skip
+        r = client.get(path)
+        assert r.status_code == 422, path
 
 
 def test_oversized_bodies_are_refused(db):

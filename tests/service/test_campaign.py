@@ -212,6 +212,46 @@ def test_run_kinds_follow_the_target_conditions():
             "of its range: `cylinder_height` must be in (0, inf)",
         ),
         ({"replicates": 11}, "`replicates` must be an integer in [0, 10]"),
+        (
+            {
+                "targets": [
+                    {
+                        "test": ["fill"],
+                        "observable": "bulk",
+                        "value": 2000.0,
+                        "sigma": 20.0,
+                    }
+                ]
+            },
+            "`targets[0].test` must be one of ['fill']; got ['fill']",
+        ),
+        (
+            {
+                "targets": [
+                    {
+                        "test": "fill",
+                        "observable": "bulk",
+                        "value": 10**400,
+                        "sigma": 20.0,
+                    }
+                ]
+            },
+            "`targets[0].value` must be a finite number",
+        ),
+        (
+            {
+                "targets": [
+                    {
+                        "test": "fill",
+                        "observable": "bulk",
+                        "value": 2000.0,
+                        "sigma": 20.0,
+                        "conditions": {"cylinder_height": "tall"},
+                    }
+                ]
+            },
+            "`targets[0].conditions.cylinder_height` must be a finite number; got 'tall'",
+        ),
         ({"verify_runs": 0}, "`verify_runs` must be an integer in [1, 10]"),
     ],
 )
