@@ -23,6 +23,8 @@ def show(value: object, limit: int = 60) -> str:
 
 def finite(name: str, value: float) -> float:
     """Return ``value`` as float, or raise if it is NaN or infinite."""
+    if isinstance(value, bool):
+        raise ConfigError(f"`{name}` must be a number; got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
@@ -37,6 +39,8 @@ def finite(name: str, value: float) -> float:
 def positive(name: str, value: float, *, allow_inf: bool = False) -> float:
     """Return ``value`` if it is > 0 (and finite unless ``allow_inf``)."""
     rng = "(0, inf]" if allow_inf else "(0, inf)"
+    if isinstance(value, bool):
+        raise ConfigError(f"`{name}` must be a number > 0; got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:

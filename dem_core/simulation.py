@@ -923,11 +923,16 @@ class Simulation:
                 f"an overlap exceeded {self.overlap_limit:g} × its radius "
                 "(tunnelling through a wall or a blow-up)"
             )
+        advice = (
+            "The run starts that way: check the initial positions (particles that "
+            "overlap each other or a wall, or lie outside the domain)."
+            if step == 0
+            else f"Reduce `dt` (now {self.dt:.3g} s) or check the set-up."
+        )
         raise SimulationDivergedError(
             f"simulation diverged at step {step} (t = {step * self.dt:.6g} s): particle "
             f"{particle} {what}; position {detail['position']}, velocity "
-            f"{detail['velocity']} m/s. Reduce `dt` (now {self.dt:.3g} s) or check the "
-            "set-up.",
+            f"{detail['velocity']} m/s. {advice}",
             step=step,
             particle=int(particle),
             detail=detail,

@@ -131,6 +131,13 @@ class ParticleSpec:
     material: Material = SEED_POWDER
     size: SizeDistribution = field(default_factory=SizeDistribution)
 
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.material.young_modulus):
+            raise ConfigError(
+                "material.young_modulus must be in (0, inf) for particles (inf "
+                f"marks a rigid wall); got {self.material.young_modulus!r}"
+            )
+
 
 @dataclass(frozen=True)
 class TimeStepSpec:

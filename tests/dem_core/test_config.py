@@ -249,6 +249,7 @@ def test_heavy_initial_overlap_diverges_at_step_zero():
     assert info.value.step == 0
     assert info.value.particle in (1, 2)
     assert "overlap" in str(info.value)
+    assert "check the initial positions" in str(info.value)
 
 
 def test_step_far_too_large_diverges_with_step_and_particle():
