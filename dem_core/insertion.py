@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
-from ._validate import in_range, positive, unit3, vector3
+from ._validate import finite, in_range, positive, unit3, vector3
 from .errors import ConfigError
 
 
@@ -304,19 +304,37 @@ def insert_random(
         if isinstance(rng, np.random.Generator)
         else int(rng) % (2**31 - 1)
     )
+    if not np.all(np.isfinite(radius)):
+        raise ConfigError("`radius` must be finite")
     plo, plen = 0.0, 1.0
+    if isinstance(periodic_axis, bool) or periodic_axis not in (-1, 0, 1, 2):
+        raise ConfigError(
+            f"`periodic_axis` must be -1 (none), 0, 1 or 2; got {periodic_axis!r}"
+        )
     if periodic_axis >= 0:
         if period is None:
             raise ConfigError("`period` (lo, hi) is required with `periodic_axis`")
-        plo, plen = float(period[0]), float(period[1]) - float(period[0])
+        lo_hi = np.asarray(period, dtype=float).reshape(-1)
+        if lo_hi.size != 2 or not np.all(np.isfinite(lo_hi)) or not lo_hi[0] < lo_hi[1]:
+            raise ConfigError(
+                f"`period` must be finite (lo, hi) with lo < hi; got {period!r}"
+            )
+        plo, plen = float(lo_hi[0]), float(lo_hi[1] - lo_hi[0])
     n_new = radius.size
     obs_pos = np.zeros((0, 3))
     obs_r = np.zeros(0)
     if obstacles is not None:
         obs_pos = np.ascontiguousarray(obstacles[0], dtype=np.float64).reshape(-1, 3)
         obs_r = np.ascontiguousarray(obstacles[1], dtype=np.float64).reshape(-1)
-        if obs_r.shape[0] != obs_pos.shape[0] or not np.all(obs_r > 0):
-            raise ConfigError("`obstacles` must be (positions (F, 3), radii (F,) > 0)")
+        if (
+            obs_r.shape[0] != obs_pos.shape[0]
+            or not np.all(obs_r > 0)
+            or not np.all(np.isfinite(obs_r))
+            or not np.all(np.isfinite(obs_pos))
+        ):
+            raise ConfigError(
+                "`obstacles` must be (positions (F, 3), radii (F,) > 0), all finite"
+            )
     n_fixed = obs_r.size
     order = n_fixed + np.argsort(-radius, kind="stable")
     all_r = np.concatenate([obs_r, radius])
@@ -360,6 +378,9 @@ def poured_fill(
     """
     radius = np.ascontiguousarray(radius, dtype=np.float64)
     phi = in_range("solid_fraction", solid_fraction, 0.0, 0.4, lo_open=True)
+    if isinstance(axis, bool) or axis not in (0, 1, 2):
+        raise ConfigError(f"`axis` must be 0, 1 or 2; got {axis!r}")
+    drop_speed = finite("drop_speed", drop_speed)
     vol = float(np.sum(4.0 / 3.0 * np.pi * radius**3)) / phi
     if isinstance(base, BoxRegion):
         lo = list(base.lo)

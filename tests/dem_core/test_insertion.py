@@ -94,3 +94,31 @@ def test_poured_fill_settles_into_the_container():
     # 400 grains of 2 mm at a loose packing fill 2.5-3.5 diameters of the cup
     height = sim.pos[:, 2].max()
     assert 0.005 < height < 0.012
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"periodic_axis": 7, "period": (0.0, 0.01)}, "`periodic_axis` must be -1"),
+        (
+            {"periodic_axis": 0, "period": (0.0, float("nan"))},
+            "`period` must be finite",
+        ),
+        ({"periodic_axis": 0, "period": (0.01, 0.0)}, "lo < hi"),
+        ({"obstacles": (np.full((1, 3), np.nan), np.ones(1))}, "all finite"),
+    ],
+)
+def test_bad_insertion_arguments_are_refused(kwargs, message):
+    box = BoxRegion((0.0, 0.0, 0.0), (0.01, 0.01, 0.01))
+    with pytest.raises(ConfigError, match=message):
+        insert_random(box, np.full(3, 1e-3), rng=1, **kwargs)
+
+
+def test_bad_pour_arguments_are_refused():
+    box = BoxRegion((0.0, 0.0, 0.0), (0.01, 0.01, 0.01))
+    with pytest.raises(ConfigError, match="`drop_speed` must be a number"):
+        poured_fill(box, np.full(3, 1e-3), drop_speed="fast", rng=1)
+    with pytest.raises(ConfigError, match="`drop_speed` must be finite"):
+        poured_fill(box, np.full(3, 1e-3), drop_speed=float("nan"), rng=1)
+    with pytest.raises(ConfigError, match="`axis` must be 0, 1 or 2"):
+        poured_fill(box, np.full(3, 1e-3), axis=5, rng=1)
