@@ -865,18 +865,14 @@ def app_from_env() -> FastAPI:
 def check_baseline(doc: Any, set_id: int) -> None:
     """A calibrated set used as a diagnosis baseline maps names to numbers or
     ``{"value": number, ...}``; otherwise the error names ``parameter_set_id``."""
-    pars = doc.get("parameters") if isinstance(doc, dict) else None
-    ok = isinstance(pars, dict) and all(
-        _number(v.get("value") if isinstance(v, dict) else v) for v in pars.values()
-    )
-    if not ok:
+    from .diagnosis import baseline_values
+
+    try:
+        baseline_values(doc)
+    except ConfigError:
         raise ConfigError(
             f"`parameter_set_id`: set {set_id} does not map parameter names to values"
-        )
-
-
-def _number(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
+        ) from None
 
 
 def liggghts_table(name: str, version: int, doc: dict[str, Any]) -> str:

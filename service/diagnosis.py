@@ -43,7 +43,7 @@ from surrogate.design import latin_hypercube
 from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
 from surrogate.kriging import KrigingModel
 from surrogate.scatter import fit_scatter
-from surrogate.space import Parameter, corner_probes, field_owner
+from surrogate.space import Parameter, corner_probes, field_owner, is_finite_number
 
 from .campaign import Executor, local_executor, versions
 from .recordings import SCENARIO_OF_KIND, Experiment, Recording
@@ -1136,6 +1136,26 @@ def load_recording(data: Any) -> Recording:
         raise ConfigError("; ".join(msgs)) from None
 
 
+def baseline_values(doc: Any) -> dict[str, float]:
+    """The parameter values of a baseline set (``millcal.calibrated/1``, or any
+    object whose ``parameters`` map names to numbers or ``{"value": number}``)."""
+    pars = doc.get("parameters") if isinstance(doc, Mapping) else None
+    if not isinstance(pars, Mapping):
+        raise ConfigError(
+            "`baseline.parameters` must map parameter names to numbers or {value, ...}"
+        )
+    out = {}
+    for n, v in pars.items():
+        x = v.get("value") if isinstance(v, Mapping) else v
+        if not is_finite_number(x):
+            raise ConfigError(
+                f"`baseline.parameters.{n}` must be a finite number or "
+                f'{{"value": number, ...}}; got {v!r}'
+            )
+        out[str(n)] = float(x)
+    return out
+
+
 def run_diagnosis(
     recording: Mapping[str, Any] | Recording,
     baseline_set: Mapping[str, Any] | None = None,
@@ -1154,13 +1174,10 @@ def run_diagnosis(
             "`parameters`: the recording declares no free baseline parameter"
         )
     fixed_extra: dict[str, float] = {}
-    if baseline_set:
-        pars = baseline_set.get("parameters")
-        if not isinstance(pars, Mapping):
-            raise ConfigError("`baseline.parameters` must map names to {value, ...}")
-        for n, v in pars.items():
-            if n not in free_names and any(p.name == n for p in rec.parameters):
-                fixed_extra[n] = float(v["value"] if isinstance(v, Mapping) else v)
+    base_values = baseline_values(baseline_set) if baseline_set is not None else {}
+    for n, v in base_values.items():
+        if n not in free_names and any(p.name == n for p in rec.parameters):
+            fixed_extra[n] = v
     kinds = {e.kind for e in rec.experiments}
     names = opts.effects if opts.effects is not None else default_effects(rec)
     names = tuple(n for n in names if set(LIBRARY[n].kinds) & kinds)
@@ -1177,9 +1194,8 @@ def run_diagnosis(
     if baseline_set:
         theta0 = np.full(model.n_theta, 0.5)
         for j, p in enumerate(model.free):
-            v = (baseline_set.get("parameters") or {}).get(p.name)
-            if v is not None:
-                val = float(v["value"] if isinstance(v, Mapping) else v)
+            val = base_values.get(p.name)
+            if val is not None:
                 theta0[j] = float(
                     np.clip(p.to_unit(min(max(val, p.lower), p.upper)), 0, 1)
                 )

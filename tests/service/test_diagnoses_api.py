@@ -2,12 +2,14 @@
 ``diagnosis`` job kind run by a worker on a tiny recording, and its reports."""
 
 import json
+import re
 import time
 from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
+from dem_core import ConfigError
 from service.app import create_app
 from service.queue import JobQueue
 from service.worker import (
@@ -292,3 +294,31 @@ def test_the_report_page_lists_the_candidates_left_out():
     )
     assert "size_distribution" in page
     assert "at its upper bound" in page
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        ([1, 2], "`baseline.parameters` must map parameter names"),
+        (
+            {"parameters": {"e": {"val": 0.3}}},
+            "`baseline.parameters.e` must be a finite number",
+        ),
+        (
+            {"parameters": {"e": "abc"}},
+            "`baseline.parameters.e` must be a finite number",
+        ),
+        (
+            {"parameters": {"e": float("nan")}},
+            "`baseline.parameters.e` must be a finite number",
+        ),
+    ],
+)
+def test_bad_baseline_sets_name_the_parameter(doc, message):
+    from service.diagnosis import baseline_values
+
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        baseline_values(doc)
+    assert baseline_values({"parameters": {"e": {"value": 0.3}, "mu": 2}}) == {
+        "e": 0.3, "mu": 2.0,
+    }  # fmt: skip
