@@ -183,11 +183,18 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
     fixed = {p.name: p.value for p in rec.parameters if p.value is not None}
     fixed.update(fixed_extra)
     plans = []
+    used_materials: set[str] = set()
+    used_fields: set[str] = set()
     for k, exp in enumerate(rec.experiments):
         where = f"experiments[{k}]"
         sc: dict[str, Any] = {**exp.setup, "scenario": SCENARIO_OF_KIND[exp.kind]}
         full = effective(sc)
         from dem_core.scenarios.config import set_path
+
+        used_materials.update(name for name in rec.materials if name in full)
+        used_fields.update(
+            f for p in rec.parameters for f in p.fields if _top_field(sc, f, full)
+        )
 
         # the recording's materials (scenario material fields) and particle
         for name, mat in rec.materials.items():
@@ -239,6 +246,18 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
             raise ConfigError(f"`{where}`: {exc}") from None
         plans.append(Plan(exp, sc, theta_idx, varying, {c: levels[c] for c in varying},
                           rows, times))  # fmt: skip
+    for name in rec.materials:
+        if name not in used_materials:
+            raise ConfigError(
+                f"`materials.{name}` is not a material field of any experiment's scenario"
+            )
+    for j, p in enumerate(rec.parameters):
+        for m, f in enumerate(p.fields):
+            if f not in used_fields:
+                raise ConfigError(
+                    f"`parameters[{j}].fields[{m}]`: {f!r} is not a field of any "
+                    "experiment's scenario"
+                )
     return plans
 
 

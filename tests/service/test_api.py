@@ -277,6 +277,22 @@ def test_recordings_upload_and_read_back(client):
             "lower",
         ),
         ({"parameters": [{"name": "mu_s", "fields": ["x"]}]}, "either"),
+        (
+            {
+                "parameters": [
+                    {
+                        "name": "rho",
+                        "value": 4088.0,
+                        "fields": ["partcle.material.density"],
+                    }
+                ]
+            },
+            "`parameters[0].fields[0]`: 'partcle.material.density' is not a field",
+        ),
+        (
+            {"materials": {"wal_material": {"young_modulus": 1e9}}},
+            "`materials.wal_material`",
+        ),
     ],
 )
 def test_bad_recordings_name_the_field(client, patch, field):
