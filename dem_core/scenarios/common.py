@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .._validate import in_range, non_negative, positive, show
+from .._validate import in_range, positive, show
 from ..drag import Gas
 from ..errors import ConfigError
 from ..materials import Interaction, Material
@@ -60,8 +60,14 @@ class SizeDistribution:
                     "`table` must list [diameter, fraction] rows for kind 'table'"
                 )
             for k, (d, f) in enumerate(self.table):
-                positive(f"table[{k}].diameter", d)
-                non_negative(f"table[{k}].fraction", f)
+                if not (math.isfinite(d) and 1e-9 <= d <= 10.0):
+                    raise ConfigError(
+                        f"`table` row {k}: the diameter must be in [1e-09, 10] m; got {d!r}"
+                    )
+                if not (math.isfinite(f) and f >= 0.0):
+                    raise ConfigError(
+                        f"`table` row {k}: the fraction must be in [0, inf); got {f!r}"
+                    )
             if sum(f for _, f in self.table) <= 0.0:
                 raise ConfigError("`table` fractions must not all be 0")
 
