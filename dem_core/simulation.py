@@ -530,6 +530,12 @@ class Simulation:
                         f"overlaps wall {wall.name!r} at start by {self.radius[i] - d:.3g} m; "
                         "move it inside the walls"
                     )
+                if inside and d <= -self.radius[i]:
+                    raise ConfigError(
+                        f"particle {i} (radius {self.radius[i]:g} m at {self.pos[i].tolist()}) "
+                        f"starts behind wall {wall.name!r}, which it would never touch; "
+                        "move it inside the walls"
+                    )
 
     def _setup_domain(self, domain) -> None:
         if domain is None:

@@ -235,6 +235,11 @@ def test_particle_overlapping_wall_at_start():
         two_grains(position=np.array([[0, 0, 0.01], [0.01, 0, 1.0001e-3]])),
         walls=[floor],
     )
+    with pytest.raises(ConfigError, match=r"particle 1 .*starts behind wall 'floor'"):
+        build(
+            two_grains(position=np.array([[0, 0, 0.01], [0.01, 0, -0.05]])),
+            walls=[floor],
+        )
 
 
 # ---------------------------------------------------------------- divergence
