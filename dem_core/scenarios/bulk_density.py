@@ -105,6 +105,10 @@ class BulkDensityConfig:
         in_range("pour_solid_fraction", self.pour_solid_fraction, 0.01, 0.35)
         in_range("overfill", self.overfill, 1.05, 3.0)
         in_range("packing_guess", self.packing_guess, 0.3, 0.74)
+        self.particle.size.check_count(
+            self.overfill * self.cup_volume * self.packing_guess,
+            "`cylinder_diameter` and `cylinder_height`",
+        )
         positive("settle_speed", self.settle_speed)
         positive("settle_max_time", self.settle_max_time)
         if (

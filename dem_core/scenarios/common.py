@@ -21,6 +21,8 @@ from ..timestep import TimestepPolicy
 from .config import to_dict
 
 #: the seed paper's powder (Table 1) with its calibrated particle density
+#: most particles a scenario may draw
+MAX_PARTICLES = 5_000_000
 SEED_POWDER = Material("powder", 1.0e7, 0.3, 4000.0)
 #: steel of the seed's vial and balls (Table 1)
 SEED_STEEL = Material("steel", 1.8e11, 0.27, 7700.0)
@@ -110,6 +112,19 @@ class SizeDistribution:
             return d[rng.choice(len(d), size=n, p=f)]
         return np.full(n, self.diameter)
 
+    def check_count(self, solid_volume: float, fields: str) -> None:
+        """Refuse a ``solid_volume`` [m³] that would take more than
+        ``MAX_PARTICLES`` of these particles, naming the ``fields`` that set it
+        (checked from the mean particle volume, before any is drawn)."""
+        rng = np.random.default_rng(0)
+        mean = float(np.mean(np.pi / 6.0 * self.sample(4096, rng) ** 3))
+        n = solid_volume / mean
+        if not n <= MAX_PARTICLES:
+            raise ConfigError(
+                f"{fields} would need about {n:.3g} particles of this size; at most "
+                f"{MAX_PARTICLES:.0e} are allowed"
+            )
+
     def sample_volume(
         self, solid_volume: float, rng: np.random.Generator
     ) -> np.ndarray:
@@ -126,8 +141,10 @@ class SizeDistribution:
                 return np.concatenate(out)
             out.append(d)
             total = float(v[-1])
-            if sum(len(o) for o in out) > 5_000_000:
-                raise ConfigError("the set-up would need more than 5 million particles")
+            if sum(len(o) for o in out) > MAX_PARTICLES:
+                raise ConfigError(
+                    f"the set-up would need more than {MAX_PARTICLES:.0e} particles"
+                )
 
 
 @dataclass(frozen=True)

@@ -123,6 +123,11 @@ class DrumAoRConfig:
                 f"({3 * d_max:g} m); got {self.drum_depth!r}"
             )
         in_range("packing_guess", self.packing_guess, 0.3, 0.74)
+        self.particle.size.check_count(
+            self.fill_fraction * math.pi * 0.25 * self.drum_diameter * self.drum_diameter
+            * self.drum_depth * self.packing_guess,
+            "`drum_diameter`, `drum_depth` and `fill_fraction`",
+        )  # fmt: skip
         positive("settle_speed", self.settle_speed)
         positive("settle_max_time", self.settle_max_time)
         if (

@@ -92,6 +92,9 @@ class PowderCharge:
     def __post_init__(self) -> None:
         positive("bulk_volume", self.bulk_volume)
         in_range("packing_guess", self.packing_guess, 0.3, 0.74)
+        self.particle.size.check_count(
+            self.bulk_volume * self.packing_guess, "`powder.bulk_volume`"
+        )
 
 
 @dataclass(frozen=True)
