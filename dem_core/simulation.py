@@ -368,6 +368,22 @@ class Simulation:
             raise ConfigError(
                 f"`particles` must be a Particles; got {type(particles).__name__}"
             )
+        for name, value, kind in (
+            ("model", model, ContactModel), ("periodic", periodic, Periodic),
+            ("shake", shake, Shake), ("timestep_policy", timestep_policy, TimestepPolicy),
+        ):  # fmt: skip
+            if value is not None and not isinstance(value, kind):
+                raise ConfigError(
+                    f"`{name}` must be a {kind.__name__} or None; got {type(value).__name__}"
+                )
+        if isinstance(materials, str | bytes) or not all(
+            isinstance(m, Material) for m in materials
+        ):
+            raise ConfigError("`materials` must be a sequence of Material")
+        if not isinstance(interactions, Mapping):
+            raise ConfigError(
+                "`interactions` must map (material, material) name pairs to Interaction"
+            )
         self.model = model or ContactModel()
         self.table = pair_table(materials, interactions)
         self.policy = timestep_policy or TimestepPolicy()

@@ -7,6 +7,7 @@ R = 7.5 mm, E = 1.8e11 Pa, ν = 0.27, ρ = 7700 at dt = 1.01e-4 s.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -220,6 +221,23 @@ def test_bad_input_raises_config_error_naming_the_field(make, field):
     """Invalid configuration fails early with ConfigError naming the field."""
     with pytest.raises(ConfigError, match=field):
         make()
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"model": "cdt"}, "`model` must be a ContactModel or None; got str"),
+        ({"shake": {"amplitude": 1}}, "`shake` must be a Shake or None; got dict"),
+        ({"periodic": (1, 0.0, 1.0)}, "`periodic` must be a Periodic or None"),
+        ({"timestep_policy": {}}, "`timestep_policy` must be a TimestepPolicy or None"),
+        ({"materials": ["m"]}, "`materials` must be a sequence of Material"),
+    ],
+)
+def test_arguments_of_the_wrong_type_are_named(kw, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        build(**kw)
+    with pytest.raises(ConfigError, match="`interactions` must map"):
+        Simulation(two_grains(), [GOOD_MAT], None)
 
 
 def test_particle_overlapping_wall_at_start():
