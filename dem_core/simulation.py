@@ -290,6 +290,12 @@ class _Buffers:
     counts: np.ndarray = field(default_factory=lambda: np.zeros(7, dtype=np.int64))
 
 
+#: the entries of a saved state (see ``Simulation.save_state``)
+_STATE_KEYS = ("pos", "vel", "omega", "force", "torque", "pos_build", "pair_i",
+               "pair_j", "hist", "wall_hist", "diss", "wall_work", "step",
+               "initial_energy", "ids")  # fmt: skip
+
+
 class Simulation:
     """A DEM simulation of spheres with Hertz–Mindlin contacts.
 
@@ -719,6 +725,15 @@ class Simulation:
 
     def load_state(self, state: Mapping[str, np.ndarray]) -> None:
         """Restore a state saved by :meth:`save_state` of an identical set-up."""
+        missing = [k for k in _STATE_KEYS if k not in state]
+        if missing:
+            raise ConfigError(f"`state` lacks {', '.join(missing)}")
+        for name in ("pos", "vel", "omega", "force", "torque"):
+            value = np.asarray(state[name], dtype=float)
+            if value.shape != (self.n, 3) or not np.all(np.isfinite(value)):
+                raise ConfigError(
+                    f"`state[{name!r}]` must be finite with shape ({self.n}, 3)"
+                )
         ids = np.asarray(state["ids"])
         if ids.shape != self.ids.shape or not np.array_equal(
             np.sort(ids), np.arange(self.n)

@@ -159,3 +159,14 @@ def test_a_state_with_a_foreign_history_layout_is_refused():
     saved["hist"] = saved["hist"][:, :5]
     with pytest.raises(ConfigError, match=r"`state\['hist'\]` must have 12 columns"):
         small_drum().load_state(saved)
+
+
+def test_a_state_missing_entries_or_holding_nan_is_refused():
+    saved = small_drum().save_state()
+    with pytest.raises(ConfigError, match="`state` lacks pos, ids"):
+        small_drum().load_state(
+            {k: v for k, v in saved.items() if k not in ("ids", "pos")}
+        )
+    bad = dict(saved, vel=np.where(np.arange(3) == 1, np.nan, saved["vel"]))
+    with pytest.raises(ConfigError, match=r"`state\['vel'\]` must be finite"):
+        small_drum().load_state(bad)
