@@ -15,11 +15,21 @@ step, and follow the same schedule:
 - bulk_density: the same rained column falls into the same cup (a
   ``zcylinder`` primitive and a floor) for the time millcal took to settle;
   particles with centres above the rim are struck off in both.
+- planetary_mill (balls only): the same balls at rest in the same bowl (a
+  triangulated STL cylinder with floor and lid, its flat faces at the bowl's
+  radius) start impulsively; in LIGGGHTS two superposed ``fix move/mesh
+  rotate`` turn it about the sun axis and, in the moving frame, about its own
+  axis. Compared over the same measuring window after the same warm-up: the
+  power the bowl delivers to the charge (LIGGGHTS: from the force and torque
+  on the bowl, ``mesh/surface/stress``, P = -(F·v_axis + T·ω_bowl), averaged
+  over every step) and the mean ball speed relative to the bowl at the same
+  instants.
 
 Prints one JSON object per test with both results and their difference.
 Needs ``liggghts`` on the PATH (Debian: ``apt-get install liggghts``).
 
-Usage: python bench/cross_code.py [--only drum|fill] [--rpm 30] [--drum-depth 0.012]
+Usage: python bench/cross_code.py [--only drum|fill|mill] [--rpm 30] [--drum-depth 0.012]
+       [--mill-seeds 3] [--mill-wall-rolling-friction MU_R]
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ from dem_core.observables import drum_free_surface, fit_angle_of_repose  # noqa:
 from dem_core.scenarios import bulk_density as bulk_mod  # noqa: E402
 from dem_core.scenarios import drum_aor as drum_mod  # noqa: E402
 from dem_core.scenarios import load_config, run_scenario  # noqa: E402
+from dem_core.scenarios import planetary_mill as mill_mod  # noqa: E402
 
 OUT = ROOT / "bench" / "out" / "cross_code"
 
@@ -59,8 +70,35 @@ def write_drum_stl(
         p10, p11 = (x0, depth, z0), (x1, depth, z1)
         tris += [(p00, p01, p11), (p00, p11, p10)]
         tris += [((0.0, 0.0, 0.0), p01, p00), ((0.0, depth, 0.0), p10, p11)]
+    _write_stl(path, "drum", tris)
+
+
+def write_bowl_stl(
+    path: Path,
+    radius: float,
+    height: float,
+    center: tuple[float, float],
+    segments: int = 180,
+) -> None:
+    """A closed bowl (side, floor, lid) about a vertical axis through ``center``,
+    from z = 0 to ``height`` [m]; the side's flat faces lie at ``radius``."""
+    rv = radius / math.cos(math.pi / segments)  # vertices outside, faces at radius
+    a = np.linspace(0.0, 2.0 * np.pi, segments + 1)
+    cx, cy = center
+    ring = np.stack([cx + rv * np.cos(a), cy + rv * np.sin(a)], axis=1)
+    tris = []
+    for k in range(segments):
+        (x0, y0), (x1, y1) = ring[k], ring[k + 1]
+        p00, p01 = (x0, y0, 0.0), (x1, y1, 0.0)
+        p10, p11 = (x0, y0, height), (x1, y1, height)
+        tris += [(p00, p01, p11), (p00, p11, p10)]
+        tris += [((cx, cy, 0.0), p01, p00), ((cx, cy, height), p10, p11)]
+    _write_stl(path, "bowl", tris)
+
+
+def _write_stl(path: Path, name: str, tris: list) -> None:
     with path.open("w") as f:
-        f.write("solid drum\n")
+        f.write(f"solid {name}\n")
         for t in tris:
             v = np.array(t)
             n = np.cross(v[1] - v[0], v[2] - v[0])
@@ -69,7 +107,7 @@ def write_drum_stl(
             for p in v:
                 f.write(f"  vertex {p[0]:.9e} {p[1]:.9e} {p[2]:.9e}\n")
             f.write(" endloop\nendfacet\n")
-        f.write("endsolid drum\n")
+        f.write(f"endsolid {name}\n")
 
 
 def write_data(
@@ -137,7 +175,7 @@ def run_liggghts(workdir: Path, script: str) -> tuple[str, float]:
 
 
 def read_dumps(workdir: Path) -> list[np.ndarray]:
-    """Frames of ``dump custom id x y z radius`` files, in step order."""
+    """Frames of ``dump custom`` files (columns as dumped), in step order."""
     frames = []
     for f in sorted(
         workdir.glob("dump.*.txt"), key=lambda p: int(p.stem.split(".")[1])
@@ -276,9 +314,113 @@ def cross_fill(args) -> dict:
     }  # fmt: skip
 
 
+def cross_mill_once(args, seed: int) -> dict:
+    """One balls-only mill run in both codes from the same start."""
+    spec = {"scenario": "planetary_mill", "seed": seed,
+            "warmup_revolutions": args.mill_warmup, "measure_revolutions": args.mill_measure}  # fmt: skip
+    if args.mill_wall_rolling_friction is not None:
+        base = mill_mod.SEED_STEEL_STEEL
+        spec["ball_wall"] = {"restitution": base.restitution,
+                             "sliding_friction": base.sliding_friction,
+                             "rolling_friction": args.mill_wall_rolling_friction}  # fmt: skip
+    cfg = load_config(spec)
+    ours = run_scenario(cfg)
+    sim, _ = mill_mod.build(cfg)  # the same start as the run above
+    W = cfg.disk_omega
+    w_bowl = (1.0 + cfg.ratio) * W  # the bowl's angular speed in the lab [rad/s]
+    Rb = 0.5 * cfg.bowl_diameter
+    H = cfg.bowl_height
+    r_orb = cfg.orbit_radius
+    work = OUT / "mill"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    write_bowl_stl(work / "bowl.stl", Rb, H, (r_orb, 0.0))
+    span = r_orb + Rb + 0.01
+    write_data(work / "particles.data", sim.pos, sim.radius, cfg.ball_material.density,
+               (-span, -span, -0.01), (span, span, H + 0.01))  # fmt: skip
+    dt = ours.dt
+    T = 60.0 / cfg.disk_rpm
+    n_points = max(1, round(cfg.measure_revolutions * cfg.series_points_per_revolution))
+    gap = round(cfg.measure_revolutions * T / n_points / dt)
+    n_meas = gap * n_points
+    # fix ave/time writes on multiples of its interval: the warm-up is a whole
+    # number of intervals (within one interval of millcal's)
+    n_warm = gap * round(cfg.warmup_revolutions * T / dt / gap)
+    own_axis = "0. 0. 1." if cfg.ratio > 0 else "0. 0. -1."
+    # power the bowl delivers: -(F·v_axis + T·ω) with F, T on the bowl (torque
+    # about its axis point f_bowl[7-9], which moves at Ω z × x)
+    script = f"""
+{setup_block(sim.skin)}
+{material_block(cfg.ball_material, cfg.bowl_material, cfg.ball_ball, cfg.ball_wall)}
+timestep {dt}
+fix bowl all mesh/surface/stress file bowl.stl type 2 reference_point {r_orb} 0. {0.5 * H}
+fix walls all wall/gran model hertz tangential history rolling_friction cdt mesh n_meshes 1 meshes bowl
+fix integr all nve/sphere
+fix grav all gravity 9.81 vector 0.0 0.0 -1.0
+fix sun all move/mesh mesh bowl rotate origin 0. 0. 0. axis 0. 0. 1. period {T}
+fix own all move/mesh mesh bowl rotate origin {r_orb} 0. 0. axis {own_axis} period {T / abs(cfg.ratio)}
+variable P equal -(f_bowl[1]*(-{W}*f_bowl[8])+f_bowl[2]*({W}*f_bowl[7])+f_bowl[6]*({w_bowl}))
+thermo 100000
+thermo_modify lost error norm no
+run {n_warm}
+fix pav all ave/time 1 {gap} {gap} v_P file power.txt
+dump frames all custom {gap} dump.*.txt id x y z vx vy vz
+dump_modify frames sort id
+run {n_meas}
+"""
+    _, wall = run_liggghts(work, script)
+    power_series = np.loadtxt(work / "power.txt", ndmin=2)[:, 1]
+    if len(power_series) != n_points:
+        raise RuntimeError(
+            f"LIGGGHTS wrote {len(power_series)} power values, not {n_points}"
+        )
+    power = float(power_series.mean())
+    speeds = []
+    for k, fr in enumerate(
+        read_dumps(work)[1:], start=1
+    ):  # the first is the window's start
+        t = (n_warm + k * gap) * dt
+        c = np.array([r_orb * math.cos(W * t), r_orb * math.sin(W * t), 0.0])
+        x, v = fr[:, 1:4], fr[:, 4:7]
+        ez = np.array([0.0, 0.0, 1.0])
+        v_bowl = W * np.cross(ez, x) + cfg.ratio * W * np.cross(ez, x - c)
+        speeds.append(np.linalg.norm(v - v_bowl, axis=1))
+    return {
+        "seed": seed, "dt": dt, "millcal_power_w": ours.power_w, "liggghts_power_w": power,
+        "millcal_ball_speed_m_s": ours.ball_speed_mean_m_s,
+        "liggghts_ball_speed_m_s": float(np.mean(np.concatenate(speeds))),
+        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": wall,
+    }  # fmt: skip
+
+
+def cross_mill(args) -> dict:
+    """Balls-only mill runs at ``args.mill_seeds`` seeds: both codes' mean power
+    and mean ball speed relative to the bowl, with standard errors."""
+    runs = [cross_mill_once(args, args.seed + k) for k in range(args.mill_seeds)]
+    out = {"test": "planetary_mill", "seeds": len(runs), "dt": runs[0]["dt"],
+           "wall_rolling_friction": args.mill_wall_rolling_friction}  # fmt: skip
+    for key in ("power_w", "ball_speed_m_s"):
+        ours = np.array([r[f"millcal_{key}"] for r in runs])
+        lig = np.array([r[f"liggghts_{key}"] for r in runs])
+        se = (
+            math.sqrt(ours.var(ddof=1) / len(ours) + lig.var(ddof=1) / len(lig))
+            if len(runs) > 1
+            else math.nan
+        )
+        out.update({
+            f"millcal_{key}": float(ours.mean()), f"liggghts_{key}": float(lig.mean()),
+            f"millcal_{key}_per_seed": ours.tolist(), f"liggghts_{key}_per_seed": lig.tolist(),
+            f"{key}_relative_difference": float(ours.mean() / lig.mean() - 1.0),
+            f"{key}_relative_standard_error": se / float(lig.mean()),
+        })  # fmt: skip
+    out["millcal_wall_s"] = sum(r["millcal_wall_s"] for r in runs)
+    out["liggghts_wall_s"] = sum(r["liggghts_wall_s"] for r in runs)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=["drum", "fill"])
+    ap.add_argument("--only", choices=["drum", "fill", "mill"])
     ap.add_argument("--rpm", type=float, default=30.0)
     ap.add_argument("--drum-depth", type=float, default=0.012)
     ap.add_argument("--sample-revolutions", type=float, default=1.0)
@@ -289,6 +431,13 @@ def main() -> None:
     ap.add_argument(
         "--seeds", type=int, default=4, help="fills per code (different seeds)"
     )
+    ap.add_argument("--mill-seeds", type=int, default=3, help="mill runs per code")
+    ap.add_argument("--mill-warmup", type=float, default=2.0, help="revolutions")
+    ap.add_argument("--mill-measure", type=float, default=5.0, help="revolutions")
+    ap.add_argument(
+        "--mill-wall-rolling-friction", type=float, default=None, metavar="MU_R",
+        help="ball-wall rolling friction instead of the seed's",
+    )  # fmt: skip
     args = ap.parse_args()
     if shutil.which("liggghts") is None:
         sys.exit("liggghts is not installed (apt-get install liggghts)")
@@ -296,6 +445,8 @@ def main() -> None:
         print(json.dumps(cross_fill(args)), flush=True)
     if args.only in (None, "drum"):
         print(json.dumps(cross_drum(args)), flush=True)
+    if args.only in (None, "mill"):
+        print(json.dumps(cross_mill(args)), flush=True)
 
 
 if __name__ == "__main__":
