@@ -18,7 +18,15 @@ at every instant (the wall angles are the integral of the ramped speed, see
 disk at full speed the run is measured over ``measure_revolutions``:
 
 - power drawn: the rate of work done by the bowl walls on the charge
-  (time average and a series of ``series_points_per_revolution`` per revolution);
+  (time average, a series of ``series_points_per_revolution`` per revolution,
+  and the mean of each whole measured revolution);
+- whether the power was steady: over three or more measured revolutions, the
+  straight-line trend of the revolution means (W per revolution, with its
+  standard error). The run warns when the trend is significant (more than
+  three standard errors) and changes the power by more than 5 % over the
+  window: the charge was still settling. A balls-only charge can sit for
+  ten revolutions or more in a cascading state of lower power before it rides
+  the wall (see ``bench/RESULTS.md``), so a short warm-up can measure either;
 - energy balance over the window: wall work + body work = dissipation +
   Δ(kinetic + stored), with its residual;
 - collisions: frequency and normal impact-energy spectra by contact type
@@ -58,6 +66,7 @@ from ..drag import Gas
 from ..errors import ConfigError
 from ..insertion import CylinderRegion, insert_random
 from ..materials import Interaction, Material
+from ..observables import linear_trend
 from ..simulation import ContactModel, Particles, Simulation
 from ..walls import Cylinder, Motion, Plane
 from .common import (
@@ -209,6 +218,10 @@ class PlanetaryMillResult:
     power_per_bowl_w: float
     power_t: list[float]
     power_series_w: list[float]
+    power_per_revolution_w: list[float]
+    power_trend_w_per_revolution: float | None
+    power_trend_se_w_per_revolution: float | None
+    power_steady: bool
     energy_balance: dict[str, Any]
     impacts: dict[str, dict[str, Any]]
     collision_frequency_per_s: dict[str, float]
@@ -430,6 +443,16 @@ def run(
     edges = np.linspace(0.0, max(top, 1e-9) * 1.0001, 31)
     hist, _ = np.histogram(all_speeds, bins=edges)
     power = w_walls / duration
+    per_rev = revolution_means(series_p, c.series_points_per_revolution)
+    trend, trend_se, steady = power_trend(per_rev, power)
+    if not steady:
+        notes.append(
+            f"the mill power drifts by {trend:+.3g} W per revolution "
+            f"(± {trend_se:.2g}) over the {len(per_rev)} measured revolutions "
+            f"(revolution means {', '.join(f'{v:.3g}' for v in per_rev)} W): "
+            "the charge had not settled; warm up longer (`warmup_revolutions`) "
+            "or measure longer (`measure_revolutions`)"
+        )
     if sim.dangerous_steps:
         notes.append(
             f"{sim.dangerous_steps} steps moved a particle more than half the skin"
@@ -439,6 +462,10 @@ def run(
         power_per_bowl_w=power / c.bowls,
         power_t=series_t,
         power_series_w=series_p,
+        power_per_revolution_w=per_rev,
+        power_trend_w_per_revolution=trend,
+        power_trend_se_w_per_revolution=trend_se,
+        power_steady=steady,
         energy_balance=balance,
         impacts=impacts,
         collision_frequency_per_s=freq,
@@ -466,6 +493,42 @@ def run(
         spinup_t=spinup_t,
         spinup_power_w=spinup_p,
     )
+
+
+def revolution_means(series: list[float], points_per_revolution: int) -> list[float]:
+    """Mean of each whole revolution of an evenly sampled power series [W].
+
+    ``series`` holds averages over equal intervals, ``points_per_revolution``
+    of them per revolution; a trailing partial revolution is left out.
+    """
+    whole = len(series) // points_per_revolution
+    values = np.asarray(series[: whole * points_per_revolution], dtype=float)
+    return values.reshape(whole, points_per_revolution).mean(axis=1).tolist()
+
+
+#: a trend is significant beyond this many standard errors ...
+DRIFT_SIGMAS = 3.0
+#: ... and matters when it changes the power by more than this fraction
+DRIFT_FRACTION = 0.05
+
+
+def power_trend(
+    per_revolution: list[float], power: float
+) -> tuple[float | None, float | None, bool]:
+    """Trend of the revolution means [W/revolution], its standard error, steady?
+
+    Steady unless the trend exceeds ``DRIFT_SIGMAS`` standard errors and
+    changes the power by more than ``DRIFT_FRACTION`` of ``power`` [W] over
+    the window. Fewer than three revolutions give None and count as steady
+    (nothing to judge by).
+    """
+    n = len(per_revolution)
+    slope, se = linear_trend(np.arange(n, dtype=float), np.asarray(per_revolution))
+    if not math.isfinite(slope):
+        return None, None, True
+    drift = abs(slope) * n
+    significant = abs(slope) > DRIFT_SIGMAS * se
+    return slope, se, not (significant and drift > DRIFT_FRACTION * abs(power))
 
 
 def spin_up_sample_times(config: PlanetaryMillConfig) -> np.ndarray:

@@ -1,5 +1,6 @@
 """Physics trends of the calibration tests on small, fast set-ups."""
 
+import numpy as np
 import pytest
 
 from dem_core import TimeStepError
@@ -148,3 +149,28 @@ def test_a_charge_rides_with_a_rough_shell_and_slips_on_a_smooth_one():
     assert ride[0.15].shell_speed_ratio < 0.3
     # a slipping charge is not lifted to the powder's angle
     assert ride[0.15].angle_of_repose_deg < ride[0.7].angle_of_repose_deg - 5.0
+
+
+def test_mill_power_per_revolution_averages_to_the_power_and_a_step_is_flagged():
+    from dem_core.scenarios.planetary_mill import power_trend, revolution_means
+
+    assert revolution_means([1.0, 3.0, 2.0, 4.0, 9.0], 2) == [2.0, 3.0]
+    assert power_trend([2.0, 2.0], 2.0) == (None, None, True)
+    rng = np.random.default_rng(5)
+    flat = (2.6 + 0.1 * rng.standard_normal(8)).tolist()
+    assert power_trend(flat, float(np.mean(flat)))[2]
+    step = [1.6, 1.6, 1.65, 2.7, 2.7, 2.75]  # the low state giving way to the high
+    slope, se, steady = power_trend(step, float(np.mean(step)))
+    assert not steady
+    assert slope > 3 * se
+    tiny = [2.0, 2.001, 2.002, 2.003]  # significant but below 5 %
+    assert power_trend(tiny, 2.0)[2]
+
+    cfg = load_config(
+        {"scenario": "planetary_mill", "warmup_revolutions": 1.0,
+         "measure_revolutions": 3.0, "seed": 2},
+    )  # fmt: skip
+    r = run_scenario(cfg)
+    assert len(r.power_per_revolution_w) == 3
+    assert np.mean(r.power_per_revolution_w) == pytest.approx(r.power_w, rel=1e-9)
+    assert r.power_steady == (not any("had not settled" in w for w in r.warnings))

@@ -144,6 +144,8 @@ function millResult(r) {
     ${spectra ? `<figure class="impact-figure">${spectra}<figcaption>Impact-energy spectra (counts per logarithmic bin)</figcaption></figure>` : ""}${spin}</div>
     ${facts([["power", `<span id="result-power" data-value="${r.power_w}">${fmt(r.power_w)}</span> W (${fmt(r.power_per_bowl_w)} W per bowl)`],
       ["specific impact energy", `${fmt(r.specific_impact_energy_w_per_kg, 3)} W/kg`], ["charge", `${r.n_balls} balls, ${r.n_powder} powder particles, ${fmt(r.charge_mass_kg * 1000, 3)} g`],
+      ["power per revolution", (r.power_per_revolution_w || []).map((v) => fmt(v, 3)).join(", ") + " W"
+        + (r.power_trend_w_per_revolution == null ? "" : ` (trend ${fmt(r.power_trend_w_per_revolution, 2)} ± ${fmt(r.power_trend_se_w_per_revolution, 2)} W per revolution${r.power_steady ? "" : ", not settled"})`)],
       ["mean ball speed", `${fmt(r.ball_speed_mean_m_s, 3)} m/s`], ["simulated / wall time", `${fmt(r.simulated_s, 3)} s / ${fmt(r.wall_s, 3)} s`]])}
     ${table(["pair", "impacts", "mean energy [J]", "energy sum [J]", "per second", "mean approach speed [m/s]"], imp, { id: "impacts" })}`;
 }
