@@ -94,6 +94,26 @@ def vector3(name: str, value: Sequence[float]) -> tuple[float, float, float]:
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
+def interval(
+    name: str, value: Sequence[float], *, open_ends: bool = False
+) -> tuple[float, float]:
+    """Return ``(lo, hi)`` with lo < hi, finite unless ``open_ends`` allows ±inf."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(
+            f"`{name}` must be two numbers lo < hi; got {show(value)}"
+        ) from None
+    ends = "lo < hi" if open_ends else "finite lo < hi"
+    if arr.shape != (2,):
+        raise ConfigError(f"`{name}` must be two numbers {ends}; got {show(value)}")
+    lo, hi = float(arr[0]), float(arr[1])
+    ok = lo < hi and (open_ends or (math.isfinite(lo) and math.isfinite(hi)))
+    if not ok:
+        raise ConfigError(f"`{name}` must satisfy {ends}; got {show(value)}")
+    return lo, hi
+
+
 def unit3(name: str, value: Sequence[float]) -> tuple[float, float, float]:
     """Return a normalised non-zero 3-vector."""
     v = np.asarray(vector3(name, value))
@@ -108,7 +128,12 @@ def array_field(
     name: str, value, shape: tuple[int | None, ...], *, dtype=np.float64
 ) -> np.ndarray:
     """Return a C-contiguous copy of ``value`` with the given shape, all finite."""
-    arr = np.ascontiguousarray(np.array(value, dtype=dtype))
+    try:
+        arr = np.ascontiguousarray(np.array(value, dtype=dtype))
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(
+            f"`{name}` must be an array of numbers; got {show(value)}"
+        ) from None
     if arr.ndim != len(shape) or any(
         s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
     ):

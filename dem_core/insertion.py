@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
-from ._validate import finite, in_range, positive, unit3, vector3
+from ._validate import finite, in_range, interval, positive, unit3, vector3
 from .errors import ConfigError
 
 
@@ -48,12 +48,7 @@ class CylinderRegion:
         object.__setattr__(self, "point", vector3("region.point", self.point))
         object.__setattr__(self, "axis", unit3("region.axis", self.axis))
         object.__setattr__(self, "radius", positive("region.radius", self.radius))
-        lo, hi = (float(v) for v in self.z_range)
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ConfigError(
-                f"`region.z_range` needs finite lo < hi; got {self.z_range!r}"
-            )
-        object.__setattr__(self, "z_range", (lo, hi))
+        object.__setattr__(self, "z_range", interval("region.z_range", self.z_range))
 
     @property
     def volume(self) -> float:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import array_field, in_range, positive, vector3
+from ._validate import array_field, finite, in_range, positive, show, vector3
 from .contact import SPIN_COLS, CohesionModel, RollingModel
 from .drag import Gas, relaxation_time
 from .errors import (
@@ -94,9 +94,9 @@ class Periodic:
     def __post_init__(self) -> None:
         if self.axis not in (0, 1, 2):
             raise ConfigError(f"`periodic.axis` must be 0, 1 or 2; got {self.axis!r}")
-        lo = float(self.lo)
-        hi = float(self.hi)
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        lo = finite("periodic.lo", self.lo)
+        hi = finite("periodic.hi", self.hi)
+        if not lo < hi:
             raise ConfigError(
                 f"`periodic` needs finite lo < hi; got lo={self.lo!r}, hi={self.hi!r}"
             )
@@ -167,6 +167,13 @@ class Particles:
                 else array_field(f"particles.{name}", v, (n, 3)),
             )
         if not isinstance(self.material, str):
+            if not isinstance(self.material, Sequence) or not all(
+                isinstance(m, str) for m in self.material
+            ):
+                raise ConfigError(
+                    "`particles.material` must be a material name or a list of "
+                    f"names; got {show(self.material)}"
+                )
             mats = tuple(self.material)
             if len(mats) != n:
                 raise ConfigError(
@@ -576,6 +583,10 @@ class Simulation:
             lo = lo - pad
             hi = hi + pad
         else:
+            if not isinstance(domain, Sequence | np.ndarray) or len(domain) != 2:
+                raise ConfigError(
+                    f"`domain` must be two corners (lo, hi); got {show(domain)}"
+                )
             lo = np.asarray(vector3("domain[0]", domain[0]))
             hi = np.asarray(vector3("domain[1]", domain[1]))
             if not np.all(lo < hi):
@@ -865,9 +876,12 @@ class Simulation:
         if (duration is None) == (steps is None):
             raise ConfigError("give exactly one of `duration` [s] or `steps`")
         if steps is None:
-            positive("duration", duration)
-            steps = math.ceil(duration / self.dt - 1e-9)
-        elif not isinstance(steps, int | np.integer) or steps < 0:
+            steps = math.ceil(positive("duration", duration) / self.dt - 1e-9)
+        elif (
+            not isinstance(steps, int | np.integer)
+            or isinstance(steps, bool)
+            or steps < 0
+        ):
             raise ConfigError(f"`steps` must be a non-negative integer; got {steps!r}")
         dangerous0 = self.dangerous_steps
         remaining = int(steps)
@@ -1063,10 +1077,17 @@ class Simulation:
         self, wall: int, points: np.ndarray, t: float | None = None
     ) -> np.ndarray:
         """Velocity [m/s] of wall ``wall`` at world ``points`` (shape (K, 3)) at time ``t``."""
-        t = self.time if t is None else float(t)
+        n_walls = len(self.walls)
+        if isinstance(wall, bool) or not isinstance(wall, int | np.integer):
+            raise ConfigError(f"`wall` must be a wall index; got {show(wall)}")
+        if n_walls == 0:
+            raise ConfigError(f"`wall` {wall}: this simulation has no walls")
+        if not 0 <= wall < n_walls:
+            raise ConfigError(f"`wall` must be in [0, {n_walls - 1}]; got {wall}")
+        t = self.time if t is None else finite("t", t)
         frame = np.zeros_like(self._frame)
         wall_frames(t, self._walls.geom, self._walls.motion, frame)
-        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        pts = array_field("points", np.atleast_2d(points), (None, 3))
         return np.array([wall_point_velocity(frame, wall, *p) for p in pts])
 
     def wall_frame(self, t: float | None = None) -> np.ndarray:

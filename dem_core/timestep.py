@@ -31,7 +31,11 @@ def rayleigh_time(radius: float, material: Material) -> float:
 
 
 def hertz_contact_time(m_eff: float, R_eff: float, E_eff: float, speed: float) -> float:
-    """Duration [s] of an elastic Hertz impact at relative normal ``speed`` [m/s]."""
+    """Duration [s] of an elastic Hertz impact at relative normal ``speed`` [m/s]
+    (effective mass ``m_eff`` [kg], radius ``R_eff`` [m], modulus ``E_eff`` [Pa])."""
+    for name, value in (("m_eff", m_eff), ("R_eff", R_eff), ("E_eff", E_eff),
+                        ("speed", speed)):  # fmt: skip
+        positive(name, value)
     return 2.87 * (m_eff * m_eff / (R_eff * E_eff * E_eff * speed)) ** 0.2
 
 

@@ -30,7 +30,7 @@ from enum import IntEnum
 import numpy as np
 
 from ._jit import njit
-from ._validate import finite, non_negative, positive, unit3, vector3
+from ._validate import finite, interval, non_negative, positive, unit3, vector3
 from .errors import ConfigError
 
 
@@ -150,7 +150,8 @@ class Motion:
         e1 = helper - k * np.dot(helper, k)
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(k, e1)
-        origin = o + r * (math.cos(phase) * e1 + math.sin(phase) * e2)
+        ph = finite("phase", phase)
+        origin = o + r * (math.cos(ph) * e1 + math.sin(ph) * e2)
         om = finite("disk_omega", disk_omega)
         rat = finite("ratio", ratio)
         return cls(
@@ -261,12 +262,11 @@ class Cylinder:
         object.__setattr__(self, "point", vector3(f"{self.name}.point", self.point))
         object.__setattr__(self, "axis", unit3(f"{self.name}.axis", self.axis))
         object.__setattr__(self, "radius", positive(f"{self.name}.radius", self.radius))
-        lo, hi = (float(v) for v in self.z_range)
-        if math.isnan(lo) or math.isnan(hi) or not lo < hi:
-            raise ConfigError(
-                f"`{self.name}.z_range` must satisfy lo < hi; got {self.z_range!r}"
-            )
-        object.__setattr__(self, "z_range", (lo, hi))
+        object.__setattr__(
+            self,
+            "z_range",
+            interval(f"{self.name}.z_range", self.z_range, open_ends=True),
+        )
         if not isinstance(self.motion, Motion):
             raise ConfigError(
                 f"`{self.name}.motion` must be a Motion; got {self.motion!r}"

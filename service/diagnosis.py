@@ -65,7 +65,8 @@ class DiagnosisOptions:
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("runs_per_dim", 2, 100), ("effect_runs_per_dim", 1, 100),
-                             ("top", 1, 10), ("workers", 0, 1024)):  # fmt: skip
+                             ("top", 1, 10), ("workers", 0, 1024),
+                             ("seed", 0, 2**31 - 1)):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise ConfigError(

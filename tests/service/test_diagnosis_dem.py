@@ -103,6 +103,10 @@ def test_bad_recordings_name_the_field(tmp_path):
         run_diagnosis(bad, options=DiagnosisOptions(effects=EFFECTS))
     with pytest.raises(Exception, match="effects"):
         DiagnosisOptions(effects=("gremlins",))
+    with pytest.raises(
+        ConfigError, match=r"`seed` must be an integer in \[0, 2147483647\]"
+    ):
+        DiagnosisOptions(seed=-1)
     src = tmp_path / "r.json"
     src.write_text("{not json")
     with pytest.raises(SystemExit) as exc:
