@@ -25,11 +25,20 @@ step, and follow the same schedule:
   over every step) and the mean ball speed relative to the bowl at the same
   instants.
 
+Cohesion: a pair with a cohesion energy density (``--set
+particle_particle.cohesion_energy_density=1e5``, ``--fill-set`` for the fill)
+runs with ``cohesion sjkr`` in LIGGGHTS, whose default (the cohesive force
+does not enter the Coulomb limit) is millcal's.
+The rolling model follows the config's ``rolling_model`` (``--set
+rolling_model=epsd``: LIGGGHTS ``rolling_friction epsd`` with each pair's
+rolling viscous damping).
+
 Prints one JSON object per test with both results and their difference.
 Needs ``liggghts`` on the PATH (Debian: ``apt-get install liggghts``).
 
 Usage: python bench/cross_code.py [--only drum|fill|mill] [--rpm 30] [--drum-depth 0.012]
-       [--mill-seeds 3] [--mill-wall-rolling-friction MU_R]
+       [--set NAME=VALUE] [--fill-set NAME=VALUE] [--mill-seeds 3]
+       [--mill-wall-rolling-friction MU_R]
 """
 
 from __future__ import annotations
@@ -139,8 +148,26 @@ neighbor {skin} bin
 neigh_modify delay 0"""
 
 
-def material_block(pmat, wmat, pp, pw) -> str:
-    """LIGGGHTS property/global fixes for particle type 1 and wall type 2."""
+def gran_model(pp, pw, rolling: str = "cdt") -> str:
+    """The LIGGGHTS contact model keywords: Hertz, tangential history, SJKR
+    cohesion where any pair has a cohesion energy density, and the rolling
+    model (millcal's ``cdt``, ``epsd`` or ``none``)."""
+    cohesive = pp.cohesion_energy_density > 0 or pw.cohesion_energy_density > 0
+    coh = " cohesion sjkr" if cohesive else ""
+    roll = "" if rolling == "none" else f" rolling_friction {rolling}"
+    return f"model hertz tangential history{coh}{roll}"
+
+
+def material_block(pmat, wmat, pp, pw, rolling: str = "cdt") -> str:
+    """LIGGGHTS property/global fixes for particle type 1 and wall type 2, and
+    the pair style."""
+    cohesion = ""
+    if pp.cohesion_energy_density > 0 or pw.cohesion_energy_density > 0:
+        kp, kw = pp.cohesion_energy_density, pw.cohesion_energy_density
+        cohesion = f"fix m6 all property/global cohesionEnergyDensity peratomtypepair 2 {kp} {kw} {kw} {kw}"
+    if rolling == "epsd":
+        ep, ew = pp.rolling_damping, pw.rolling_damping
+        cohesion += f"\nfix m7 all property/global coefficientRollingViscousDamping peratomtypepair 2 {ep} {ew} {ew} {ew}"
     return f"""
 hard_particles yes
 fix m1 all property/global youngsModulus peratomtype {pmat.young_modulus} {wmat.young_modulus}
@@ -148,7 +175,8 @@ fix m2 all property/global poissonsRatio peratomtype {pmat.poisson_ratio} {wmat.
 fix m3 all property/global coefficientRestitution peratomtypepair 2 {pp.restitution} {pw.restitution} {pw.restitution} {pw.restitution}
 fix m4 all property/global coefficientFriction peratomtypepair 2 {pp.sliding_friction} {pw.sliding_friction} {pw.sliding_friction} {pw.sliding_friction}
 fix m5 all property/global coefficientRollingFriction peratomtypepair 2 {pp.rolling_friction} {pw.rolling_friction} {pw.rolling_friction} {pw.rolling_friction}
-pair_style gran model hertz tangential history rolling_friction cdt
+{cohesion}
+pair_style gran {gran_model(pp, pw, rolling)}
 pair_coeff * *
 """
 
@@ -213,10 +241,10 @@ def cross_drum(args) -> dict:
     period = cfg.revolution_time
     script = f"""
 {setup_block(sim.skin)}
-{material_block(cfg.particle.material, cfg.drum_material, cfg.particle_particle, cfg.particle_drum)}
+{material_block(cfg.particle.material, cfg.drum_material, cfg.particle_particle, cfg.particle_drum, cfg.rolling_model)}
 timestep {dt}
 fix drum all mesh/surface file drum.stl type 2
-fix walls all wall/gran model hertz tangential history rolling_friction cdt mesh n_meshes 1 meshes drum
+fix walls all wall/gran {gran_model(cfg.particle_particle, cfg.particle_drum, cfg.rolling_model)} mesh n_meshes 1 meshes drum
 fix integr all nve/sphere
 fix grav all gravity 9.81 vector 0.0 0.0 -1.0
 thermo 5000
@@ -242,6 +270,7 @@ run {gap * n_frames}
     lig = float(np.nanmean(angles))
     return {
         "test": "drum_aor", "n": ours.n_particles, "rpm": cfg.rpm, "dt": dt,
+        "overrides": args.set or [],
         "frames": n_frames, "millcal_aor_deg": ours.angle_of_repose_deg,
         "millcal_aor_std_deg": ours.angle_std_deg, "liggghts_aor_deg": lig,
         "liggghts_aor_std_deg": float(np.nanstd(angles)),
@@ -251,7 +280,7 @@ run {gap * n_frames}
 
 
 def cross_fill_once(args, seed: int) -> dict:
-    cfg = load_config({"scenario": "bulk_density", "seed": seed})
+    cfg = load_config({"scenario": "bulk_density", "seed": seed}, args.fill_set or [])
     ours = run_scenario(cfg)
     sim = bulk_mod.build(cfg)
     R = 0.5 * cfg.cylinder_diameter
@@ -266,10 +295,10 @@ def cross_fill_once(args, seed: int) -> dict:
     H = cfg.cylinder_height
     script = f"""
 {setup_block(sim.skin)}
-{material_block(cfg.particle.material, cfg.wall_material, cfg.particle_particle, cfg.particle_wall)}
+{material_block(cfg.particle.material, cfg.wall_material, cfg.particle_particle, cfg.particle_wall, cfg.rolling_model)}
 timestep {dt}
-fix cup all wall/gran model hertz tangential history rolling_friction cdt primitive type 2 zcylinder {R} 0. 0.
-fix floor all wall/gran model hertz tangential history rolling_friction cdt primitive type 2 zplane 0.0
+fix cup all wall/gran {gran_model(cfg.particle_particle, cfg.particle_wall, cfg.rolling_model)} primitive type 2 zcylinder {R} 0. 0.
+fix floor all wall/gran {gran_model(cfg.particle_particle, cfg.particle_wall, cfg.rolling_model)} primitive type 2 zplane 0.0
 fix integr all nve/sphere
 fix grav all gravity 9.81 vector 0.0 0.0 -1.0
 thermo 5000
@@ -286,6 +315,7 @@ print "FILL ${{nin}} ${{min}}"
     lig = mass / cfg.cup_volume
     return {
         "test": "bulk_density", "n": ours.n_particles, "dt": dt,
+        "overrides": args.fill_set or [],
         "millcal_bulk_density": ours.bulk_density, "liggghts_bulk_density": lig,
         "millcal_inside": ours.n_inside, "liggghts_inside": n_in,
         "relative_difference": ours.bulk_density / lig - 1.0,
@@ -305,6 +335,7 @@ def cross_fill(args) -> dict:
     )
     return {
         "test": "bulk_density", "seeds": len(runs), "n": runs[0]["n"], "dt": runs[0]["dt"],
+        "overrides": args.fill_set or [],
         "millcal_bulk_density": float(ours.mean()), "liggghts_bulk_density": float(lig.mean()),
         "millcal_per_seed": ours.tolist(), "liggghts_per_seed": lig.tolist(),
         "relative_difference": float(ours.mean() / lig.mean() - 1.0),
@@ -351,10 +382,10 @@ def cross_mill_once(args, seed: int) -> dict:
     # about its axis point f_bowl[7-9], which moves at Ω z × x)
     script = f"""
 {setup_block(sim.skin)}
-{material_block(cfg.ball_material, cfg.bowl_material, cfg.ball_ball, cfg.ball_wall)}
+{material_block(cfg.ball_material, cfg.bowl_material, cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)}
 timestep {dt}
 fix bowl all mesh/surface/stress file bowl.stl type 2 reference_point {r_orb} 0. {0.5 * H}
-fix walls all wall/gran model hertz tangential history rolling_friction cdt mesh n_meshes 1 meshes bowl
+fix walls all wall/gran {gran_model(cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)} mesh n_meshes 1 meshes bowl
 fix integr all nve/sphere
 fix grav all gravity 9.81 vector 0.0 0.0 -1.0
 fix sun all move/mesh mesh bowl rotate origin 0. 0. 0. axis 0. 0. 1. period {T}
@@ -427,6 +458,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1, help="first seed")
     ap.add_argument(
         "--set", action="append", metavar="NAME=VALUE", help="drum config override"
+    )
+    ap.add_argument(
+        "--fill-set", action="append", metavar="NAME=VALUE", help="fill config override"
     )
     ap.add_argument(
         "--seeds", type=int, default=4, help="fills per code (different seeds)"
