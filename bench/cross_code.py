@@ -365,7 +365,7 @@ def cross_mill_once(args, seed: int) -> dict:
     work = OUT / "mill"
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    write_bowl_stl(work / "bowl.stl", Rb, H, (r_orb, 0.0))
+    write_bowl_stl(work / "bowl.stl", Rb, H, (r_orb, 0.0), segments=args.mill_segments)
     span = r_orb + Rb + 0.01
     write_data(work / "particles.data", sim.pos, sim.radius, cfg.ball_material.density,
                (-span, -span, -0.01), (span, span, H + 0.01))  # fmt: skip
@@ -429,7 +429,8 @@ def cross_mill(args) -> dict:
     and mean ball speed relative to the bowl, with standard errors."""
     runs = [cross_mill_once(args, args.seed + k) for k in range(args.mill_seeds)]
     out = {"test": "planetary_mill", "seeds": len(runs), "dt": runs[0]["dt"],
-           "wall_rolling_friction": args.mill_wall_rolling_friction}  # fmt: skip
+           "wall_rolling_friction": args.mill_wall_rolling_friction,
+           "segments": args.mill_segments}  # fmt: skip
     for key in ("power_w", "ball_speed_m_s"):
         ours = np.array([r[f"millcal_{key}"] for r in runs])
         lig = np.array([r[f"liggghts_{key}"] for r in runs])
@@ -467,6 +468,9 @@ def main() -> None:
     )
     ap.add_argument("--mill-seeds", type=int, default=3, help="mill runs per code")
     ap.add_argument("--mill-warmup", type=float, default=2.0, help="revolutions")
+    ap.add_argument(
+        "--mill-segments", type=int, default=180, help="facets round the STL bowl"
+    )
     ap.add_argument("--mill-measure", type=float, default=5.0, help="revolutions")
     ap.add_argument(
         "--mill-wall-rolling-friction", type=float, default=None, metavar="MU_R",
