@@ -74,7 +74,9 @@ def value(locator) -> float:
     return float(locator.get_attribute("data-value"))
 
 
-def finished(service, path: str, timeout: float = 150.0) -> dict:
+def finished(service, path: str, timeout: float = 400.0) -> dict:
+    """Wait for a job to succeed; the first job of a fresh checkout also waits for
+    Numba to compile the engine (minutes on a 2-core machine)."""
     got = service.wait(path, lambda x: x["state"] in FINAL, timeout)
     assert got["state"] == "succeeded", got
     return got

@@ -162,7 +162,10 @@ def test_a_state_with_a_foreign_history_layout_is_refused():
 
 
 def test_a_state_missing_entries_or_holding_nan_is_refused():
+    from dem_core.simulation import _STATE_KEYS
+
     saved = small_drum().save_state()
+    assert set(saved) == set(_STATE_KEYS)  # the check knows every saved entry
     with pytest.raises(ConfigError, match="`state` lacks pos, ids"):
         small_drum().load_state(
             {k: v for k, v in saved.items() if k not in ("ids", "pos")}
