@@ -477,6 +477,9 @@ def main() -> None:
         help="ball-wall rolling friction instead of the seed's",
     )  # fmt: skip
     args = ap.parse_args()
+    for name, lo in (("mill_segments", 3), ("mill_seeds", 1), ("seeds", 1)):
+        if getattr(args, name) < lo:
+            ap.error(f"--{name.replace('_', '-')} must be at least {lo}")
     if shutil.which("liggghts") is None:
         sys.exit("liggghts is not installed (apt-get install liggghts)")
     if args.only in (None, "fill"):
