@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ._validate import positive
-from .errors import TimeStepError
+from ._validate import in_range, positive
+from .errors import ConfigError, TimeStepError
 from .materials import Material, PairTable, effective_moduli
 
 
@@ -51,12 +51,20 @@ class TimestepPolicy:
         Fewest accepted steps per Hertz contact at the expected impact speed.
     auto_rayleigh_fraction, auto_steps_per_contact : float
         The same for ``dt="auto"``.
+    checked : bool
+        Whether a step is checked at all. With the check on, the accepted step
+        is bounded: ``rayleigh_fraction`` in (0, 1] (one Rayleigh time) and
+        ``min_steps_per_contact`` at least 1 (one step per contact), and the
+        ``auto`` step is no longer than the accepted one. ``checked=False``
+        switches the guard off for a run that is meant to diverge (a test of
+        the divergence report); the fractions then only set ``dt="auto"``.
     """
 
     rayleigh_fraction: float = 0.35
     min_steps_per_contact: float = 10.0
     auto_rayleigh_fraction: float = 0.2
     auto_steps_per_contact: float = 20.0
+    checked: bool = True
 
     def __post_init__(self) -> None:
         for name in (
@@ -66,6 +74,20 @@ class TimestepPolicy:
             "auto_steps_per_contact",
         ):
             positive(f"timestep_policy.{name}", getattr(self, name))
+        if not isinstance(self.checked, bool):
+            raise ConfigError(
+                f"`timestep_policy.checked` must be true or false; got {self.checked!r}"
+            )
+        if not self.checked:
+            return
+        in_range("timestep_policy.rayleigh_fraction", self.rayleigh_fraction, 0.0, 1.0,
+                 lo_open=True)  # fmt: skip
+        in_range("timestep_policy.min_steps_per_contact", self.min_steps_per_contact,
+                 1.0, math.inf)  # fmt: skip
+        in_range("timestep_policy.auto_rayleigh_fraction", self.auto_rayleigh_fraction,
+                 0.0, self.rayleigh_fraction, lo_open=True)  # fmt: skip
+        in_range("timestep_policy.auto_steps_per_contact", self.auto_steps_per_contact,
+                 self.min_steps_per_contact, math.inf)  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,7 +185,7 @@ def check_timestep(dt: float, report: TimestepReport, policy: TimestepPolicy) ->
     the two honest ways out: a smaller step, or a stated reduction of the Young's
     moduli (with what that changes).
     """
-    if dt <= report.limit:
+    if dt <= report.limit or not policy.checked:
         return
     t_r = report.rayleigh[report.rayleigh_limited_by]
     shortest = min(report.contacts, key=lambda c: c.contact_time)

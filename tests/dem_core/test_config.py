@@ -42,7 +42,7 @@ def bowl_steel(E=1.8e11):
     return Material("bowl_steel", E, 0.27, 7700)
 
 
-def seed_mill(dt, E=1.8e11):
+def seed_mill(dt, E=1.8e11, **kw):
     """Three seed balls in a 45 ml-like steel bowl with a floor."""
     pos = np.array([[0.0, 0.0, 0.01], [0.0, 0.016, 0.01], [0.016, 0.0, 0.01]])
     return Simulation(
@@ -53,6 +53,7 @@ def seed_mill(dt, E=1.8e11):
          Plane((0, 0, 0), (0, 0, 1), "bowl_steel", name="floor")],
         model=ContactModel(rolling="none"),
         dt=dt,
+        **kw,
     )  # fmt: skip
 
 
@@ -138,6 +139,36 @@ def test_auto_timestep_is_accepted_and_below_limit():
     with pytest.raises(TimeStepError):
         seed_mill(sim.timestep.limit * 1.01)
     sim.run(steps=50)  # and it runs
+
+
+@pytest.mark.parametrize(
+    ("kw", "field", "allowed"),
+    [
+        ({"rayleigh_fraction": 2.0}, "timestep_policy.rayleigh_fraction", "(0, 1]"),
+        ({"min_steps_per_contact": 0.5}, "timestep_policy.min_steps_per_contact",
+         "[1, inf]"),
+        ({"auto_rayleigh_fraction": 0.5}, "timestep_policy.auto_rayleigh_fraction",
+         "(0, 0.35]"),
+        ({"auto_steps_per_contact": 5.0}, "timestep_policy.auto_steps_per_contact",
+         "[10, inf]"),
+        ({"checked": 1}, "timestep_policy.checked", "true or false"),
+    ],
+)  # fmt: skip
+def test_a_loosened_policy_is_bounded(kw, field, allowed):
+    """A checked policy accepts at most one Rayleigh time and at least one step per
+    contact, and its automatic step is no longer than the accepted one."""
+    with pytest.raises(ConfigError) as info:
+        TimestepPolicy(**kw)
+    assert f"`{field}`" in str(info.value)
+    assert allowed in str(info.value)
+
+
+def test_an_unchecked_policy_lets_an_unstable_step_run():
+    """``checked=False`` is the one way past the guard; the limit is still reported."""
+    with pytest.raises(TimeStepError):
+        seed_mill(DT_SEED)
+    sim = seed_mill(DT_SEED, timestep_policy=TimestepPolicy(checked=False))
+    assert sim.dt == DT_SEED > sim.timestep.limit
 
 
 # ---------------------------------------------------------------- bad input
@@ -277,7 +308,7 @@ def test_particle_overlapping_wall_at_start():
 
 
 # ---------------------------------------------------------------- divergence
-NO_GUARD = TimestepPolicy(rayleigh_fraction=1e9, min_steps_per_contact=1e-9)
+NO_GUARD = TimestepPolicy(checked=False)
 
 
 def test_heavy_initial_overlap_diverges_at_step_zero():
