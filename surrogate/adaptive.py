@@ -25,8 +25,15 @@ Budget accounting (every DEM run counts):
   - the surrogate is sure over the posterior (90 % of the samples under
     ``sure_ratio``);
   - the posterior has stopped moving and the surrogate is sure at the best set;
-  - the best set is more likely than ``verify_probability`` to reproduce every
-    target (see :func:`surrogate.calibrate.reproduce_log_probability`);
+  - the best set is at least ``verify_fraction`` times as likely to reproduce
+    every target (see :func:`surrogate.calibrate.reproduce_log_probability`) as
+    a set known to hit the targets exactly, whose runs miss only by their seed
+    scatter (:func:`surrogate.calibrate.attainable_log_probability`). The bound
+    is relative because that ceiling falls with every target and with the
+    scatter: with three targets whose scatter is near σ, even the hidden
+    parameters pass less than half the time. A verification that misses costs
+    one run per kind, at the set the posterior favours, and its runs join the
+    data as an infill batch would;
 - verification runs at the best set: ``verify_runs`` in every kind (other
   seeds).
 
@@ -61,6 +68,7 @@ from .calibrate import (
     Requirement,
     SurrogateSet,
     Target,
+    attainable_log_probability,
     calibrate,
     predict_mean_of_runs,
     reproduce_log_probability,
@@ -184,7 +192,7 @@ class AdaptiveCampaign:
         n_particles: int = 1500,
         move_tol: float = 0.02,
         sure_ratio: float = 0.3,
-        verify_probability: float = 0.5,
+        verify_fraction: float = 0.5,
         requirements: Sequence[Requirement] = (),
         replicates: int | None = None,
         verify_runs: int = 1,
@@ -264,7 +272,11 @@ class AdaptiveCampaign:
         self.n_particles = n_particles
         self.move_tol = move_tol
         self.sure_ratio = sure_ratio
-        self.verify_probability = verify_probability
+        if not 0.0 < verify_fraction <= 1.0:
+            raise SpaceError(
+                f"`verify_fraction` must be in (0, 1]; got {verify_fraction!r}"
+            )
+        self.verify_fraction = verify_fraction
         self._kind = {k.name: k for k in self.kinds}
         self.runs: list[Run] = []
 
@@ -419,21 +431,27 @@ class AdaptiveCampaign:
                 _, s = sur.predict(tg, cal.samples_unit)
                 score = np.maximum(score, s / tg.sigma)
             doubt = float(np.quantile(score, 0.9))
+            attainable = float(np.exp(attainable_log_probability(
+                sur, self.targets, cal.best_unit[None, :], self.tolerance,
+                self.verify_runs,
+            )[0]))  # fmt: skip
             history.append({"iteration": iteration, "runs": len(self.runs), "best": cal.best,
                             "moved": moved, "max_std_over_sigma": ratio,
                             "posterior_doubt": doubt, "chi2": cal.chi2,
-                            "reproduce_probability": cal.reproduce_probability})  # fmt: skip
+                            "reproduce_probability": cal.reproduce_probability,
+                            "attainable_probability": attainable})  # fmt: skip
             if progress:
                 progress(history[-1])
             left = self.budget - len(self.runs)
             # settled: the surrogate is sure over the posterior (a ridge may keep the
             # posterior mean moving), or the posterior stopped moving and it is sure at the best
-            # or a set is more likely than not to pass its verification (a miss
-            # still adds runs where the solutions are)
+            # or the best set is nearly as likely to pass its verification as a
+            # set that hits the targets (a miss still adds runs where the
+            # solutions are)
             settled = (
                 doubt < self.sure_ratio
                 or (moved < self.move_tol and ratio < self.sure_ratio)
-                or cal.reproduce_probability >= self.verify_probability
+                or cal.reproduce_probability >= self.verify_fraction * attainable
             )
             # verify once another infill batch would leave no room for a second
             # verification after a miss

@@ -233,6 +233,29 @@ def reproduce_log_probability(
     return np.where(inside, lp, -np.inf)
 
 
+def attainable_log_probability(
+    surrogates: SurrogateSet,
+    targets: Sequence[Target],
+    theta_unit: np.ndarray,
+    tolerance: float = 1.0,
+    runs: int = 1,
+) -> np.ndarray:
+    """log P that the mean of ``runs`` runs lands within ``tolerance`` × σ of every
+    target at a set whose mean response hits every target exactly: the seed
+    scatter (at each row of ``theta_unit``) is all that remains. It bounds
+    :func:`reproduce_log_probability` from above; where the scatter is close to
+    σ, even the hidden parameters themselves miss often."""
+    t = np.atleast_2d(theta_unit)
+    lp = np.zeros(len(t))
+    for tg in targets:
+        _, s_one = surrogates.predict(tg, t, include_noise=True)
+        _, s_mean = surrogates.predict(tg, t)
+        scatter = np.sqrt(np.maximum(s_one**2 - s_mean**2, 0.0) / runs)
+        half = tolerance * tg.sigma / np.maximum(scatter, 1e-9 * tg.sigma)
+        lp += _log_normal_interval(-half, half)
+    return lp
+
+
 def _systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     n = weights.size
     cdf = np.cumsum(weights)

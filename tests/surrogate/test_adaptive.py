@@ -435,3 +435,37 @@ def test_posterior_checks_are_drawn_from_the_solution_space():
     assert np.mean(np.abs(u0 - 0.5) < 0.05) > 0.8
     # a uniform pick would land within the solution band (|u0 - 0.5| < 0.05) 10 % of the time
     assert min(p for _, p in picks) > 1e-3
+
+
+def test_the_attainable_probability_bounds_the_best_sets_and_is_the_scatters():
+    """At a set that hits every target, only the seed scatter is left: the
+    attainable probability is the product of P(|N(0, s_t)| < σ_t) over the targets,
+    never below what the surrogates give any set, and falls with every target."""
+    from scipy.stats import norm
+
+    from surrogate.calibrate import (
+        attainable_log_probability,
+        reproduce_log_probability,
+    )
+
+    evaluate, _ = make_evaluate(noise=0.8, seed=2)
+    camp = AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, seed=2, n_particles=800)
+    res = camp.run(evaluate)
+    sur = camp.fit()
+    u = np.random.default_rng(0).random((50, 3))
+    top = attainable_log_probability(sur, TARGETS, u)
+    assert np.all(reproduce_log_probability(sur, TARGETS, u) <= top + 1e-12)
+    expect = np.zeros(len(u))
+    for tg in TARGETS:
+        _, one = sur.predict(tg, u, include_noise=True)
+        _, mean = sur.predict(tg, u)
+        expect += np.log(2 * norm.cdf(tg.sigma / np.sqrt(one**2 - mean**2)) - 1)
+    assert np.allclose(top, expect, rtol=1e-9)
+    assert np.all(attainable_log_probability(sur, TARGETS[:2], u) >= top)
+    assert all(0 < h["attainable_probability"] <= 1 for h in res.history)
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1, 1.5])
+def test_a_verify_fraction_outside_0_1_is_refused(value):
+    with pytest.raises(SpaceError, match=r"`verify_fraction` must be in \(0, 1\]"):
+        AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, verify_fraction=value)
