@@ -1074,7 +1074,13 @@ paths:
 
         observable, every run''s value with its leave-one-out prediction and standard
 
-        deviation, Q², the LOO rms error and the fitted seed scatter.'
+        deviation, Q², the LOO rms error and the fitted seed scatter. An observable
+
+        proportional to a free parameter (a poured bulk density to the particle
+
+        density) is modelled as their ratio: `modelled_as` says so, and Q², the rms
+
+        error and the scatter are then the ratio''s, the points the observable''s.'
       operationId: set_surrogates_api_v1_parameter_sets__set_id__surrogates_get
       parameters:
       - name: set_id

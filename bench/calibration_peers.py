@@ -259,6 +259,8 @@ def run_millcal(counter: Counter, tg: dict[str, Target]) -> dict:
         batch=2, n_initial=counter.n_initial, requirements=riding,
         replicates=counter.replicates, verify_runs=counter.verify_runs,
         posterior_checks=counter.posterior_checks,
+        # the bulk density is the particle density times the solid fraction
+        proportional={"bulk": "particle_density"},
     )  # fmt: skip
     res = camp.run(evaluate)
     if counter.save:

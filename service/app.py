@@ -600,7 +600,10 @@ def create_app(
     def set_surrogates(set_id: SetId, q: Q) -> dict[str, Any]:
         """The campaign's kriging surrogates refitted from the set's stored runs: per
         observable, every run's value with its leave-one-out prediction and standard
-        deviation, Q², the LOO rms error and the fitted seed scatter."""
+        deviation, Q², the LOO rms error and the fitted seed scatter. An observable
+        proportional to a free parameter (a poured bulk density to the particle
+        density) is modelled as their ratio: `modelled_as` says so, and Q², the rms
+        error and the scatter are then the ratio's, the points the observable's."""
         return refit(set_id, q, insight.loo)
 
     @app.get(f"{API}/parameter-sets/{{set_id}}/response-surface", tags=["parameter-sets"],

@@ -326,6 +326,28 @@ def run_kinds(c: Campaign) -> list[RunKind]:
     return kinds
 
 
+#: (scenario, result field, scenario field): an observable of that scenario
+#: proportional to that field (a poured bulk density is the particle density
+#: times the solid fraction, which the particle density hardly changes)
+PROPORTIONAL = (("bulk_density", "bulk_density", "particle.material.density"),)
+
+
+def proportional_observables(c: Campaign) -> dict[str, str]:
+    """Observable -> the free parameter it is proportional to (see
+    :data:`PROPORTIONAL`): the campaign's surrogate then models their ratio."""
+    free = set(c.space.names)
+    out = {}
+    for name, test in c.tests.items():
+        for scenario, result, field_ in PROPORTIONAL:
+            if test.scenario.get("scenario") != scenario:
+                continue
+            owner = [p for p in c.space.names if field_ in c.fields.get(p, [])]
+            for o, f in test.observables.items():
+                if f == result and len(owner) == 1 and owner[0] in free:
+                    out[f"{name}:{o}"] = owner[0]
+    return out
+
+
 def scenario_for(
     c: Campaign, kind: RunKind, params: Mapping[str, float], replicate: int = 0
 ) -> dict[str, Any]:
@@ -423,7 +445,8 @@ def run_campaign(
                             tolerance=c.tolerance, batch=max(1, workers),
                             requirements=regime, replicates=c.replicates,
                             verify_runs=c.verify_runs,
-                            posterior_checks=c.posterior_checks)  # fmt: skip
+                            posterior_checks=c.posterior_checks,
+                            proportional=proportional_observables(c))  # fmt: skip
     by_name = {k.name: k for k in kinds}
     cache: dict[tuple, dict] = {}
     stored: dict[str, dict] = {}

@@ -66,7 +66,21 @@ def _campaign(doc: Mapping[str, Any]):
     return c, runs
 
 
-def _loop(c, runs):
+def _proportional(doc: Any) -> dict[str, str]:
+    """The observables the set's surrogates modelled as a ratio to a parameter
+    (their stored quality's ``modelled_as``), so that a refit is the same model;
+    none for a set calibrated before ratios were modelled."""
+    quality = doc.get("provenance", {}).get("surrogate_quality", {})
+    out = {}
+    for obs, q in quality.items():
+        label = q.get("modelled_as", "") if isinstance(q, dict) else ""
+        head, sep, name = label.partition(" / ")
+        if sep and head == obs:
+            out[obs] = name
+    return out
+
+
+def _loop(c, runs, proportional=None):
     """The campaign's adaptive loop holding ``runs`` (nothing is run)."""
     from surrogate.adaptive import AdaptiveCampaign
 
@@ -75,7 +89,8 @@ def _loop(c, runs):
     loop = AdaptiveCampaign(c.space, run_kinds(c), [t for _, t in c.targets], c.budget,
                             seed=c.seed, tolerance=c.tolerance,
                             replicates=c.replicates, verify_runs=c.verify_runs,
-                            posterior_checks=c.posterior_checks)  # fmt: skip
+                            posterior_checks=c.posterior_checks,
+                            proportional=proportional)  # fmt: skip
     loop.runs = list(runs)
     return loop
 
@@ -83,9 +98,10 @@ def _loop(c, runs):
 @lru_cache(maxsize=4)
 def _fitted(body: str):
     """(campaign, loop, surrogates fitted on every run) of a stored set's body."""
-    c, runs = _campaign(loads(body))
+    doc = loads(body)
+    c, runs = _campaign(doc)
     try:
-        loop = _loop(c, runs)
+        loop = _loop(c, runs, _proportional(doc))
         return c, loop, loop.fit()
     except (KeyError, TypeError, ValueError) as exc:
         raise NoProvenanceError(f"the set's runs cannot be refitted: {exc}") from None
@@ -112,18 +128,26 @@ def loo(body: str) -> dict[str, Any]:
         if len(rows) != len(mean):  # a run the model left out: no row mapping
             rows = [None] * len(mean)
         phys = space.from_unit(model.X)
+        # Q², RMSE and the noise are the model's own (of the ratio where the
+        # observable is modelled as one); the points are in the observable's units
         err = model.y - mean
         ss = float(np.sum((model.y - model.y.mean()) ** 2))
+        y = model.y
+        if obs in sur.factors:
+            f = phys[:, sur.factors[obs]]
+            y, mean, sd = y * f, mean * f, sd * f
         out[obs] = {
             "inputs": [p.name for p in space.inputs],
             "q2": 1.0 - float(np.sum(err**2)) / ss if ss > 0 else None,
             "rmse": float(np.sqrt(np.mean(err**2))),
             "noise_std": float(math.sqrt(model.noise_variance())),
+            "modelled_as": (f"{obs} / {space.names[sur.factors[obs]]}"
+                            if obs in sur.factors else obs),
             "points": [
                 {"kind": r.kind if r else None, "role": r.role if r else None,
                  "inputs": dict(zip(space.names + space.condition_names, map(float, x), strict=True)),
                  "observed": float(y), "loo_mean": float(m), "loo_sd": float(s)}
-                for r, x, y, m, s in zip(rows, phys, model.y, mean, sd, strict=True)
+                for r, x, y, m, s in zip(rows, phys, y, mean, sd, strict=True)
             ],
         }  # fmt: skip
     return {"observables": out}
@@ -245,7 +269,7 @@ def _replayed(body: str):
         raise NoProvenanceError("the set holds no calibration history to replay")
     try:
         last = history[-1]
-        loop = _loop(c, runs[: int(last["runs"])])
+        loop = _loop(c, runs[: int(last["runs"])], _proportional(doc))
         return c, calibrate(c.space, loop.fit(), loop.targets, n_particles=loop.n_particles,
                             seed=c.seed + int(last["iteration"]),
                             tolerance=loop.tolerance)  # fmt: skip

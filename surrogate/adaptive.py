@@ -197,6 +197,7 @@ class AdaptiveCampaign:
         replicates: int | None = None,
         verify_runs: int = 1,
         posterior_checks: int = 2,
+        proportional: Mapping[str, str] | None = None,
     ) -> None:
         self.space = space
         self.kinds = list(kinds)
@@ -217,6 +218,24 @@ class AdaptiveCampaign:
                     f"requirement observable {rq.observable!r} is produced by no run kind"
                 )
         self.spaces = observable_spaces(space, self.kinds)
+        self.factors: dict[str, int] = {}
+        for o, name in dict(proportional or {}).items():
+            if o not in obs:
+                raise SpaceError(
+                    f"`proportional`: observable {o!r} is produced by no run kind"
+                )
+            if name not in space.names:
+                raise SpaceError(
+                    f"`proportional`: {o!r} is proportional to {name!r}, which is not "
+                    f"a free parameter; free are {space.names}"
+                )
+            j = space.names.index(name)
+            if not space.parameters[j].lower > 0.0:
+                raise SpaceError(
+                    f"`proportional`: {name!r} must have a positive lower bound; got "
+                    f"{space.parameters[j].lower!r}"
+                )
+            self.factors[o] = j
         K = len(self.kinds)
         p = space.n_free
         for name, v, lo in (
@@ -381,13 +400,14 @@ class AdaptiveCampaign:
                 theta = [r.params[q.name] for q in self.space.parameters]
                 cond = [k.conditions[c.name] for c in sp.conditions]
                 X.append(theta + cond)
-                y.append(v)
+                j = self.factors.get(obs)
+                y.append(v if j is None else v / theta[j])
             X, y = sp.to_unit(np.array(X)), np.array(y)
             scatter = float(replicate_variance(X, y)[0])
             models[obs] = KrigingModel(
                 seed=self.seed, name=obs, min_noise_variance=scatter
             ).fit(X, y)
-        return SurrogateSet(models, self.spaces)
+        return SurrogateSet(models, self.spaces, dict(self.factors))
 
     # ------------------------------------------------------------------ loop
     def run(
@@ -498,6 +518,9 @@ class AdaptiveCampaign:
             checks, cal = self._check_posterior(cal, sur, iteration, evaluate, cache)
         sur = self.fit()
         quality = {o: m.quality.as_dict() for o, m in sur.models.items()}
+        for o, j in self.factors.items():
+            if o in quality:  # its figures are those of the ratio
+                quality[o]["modelled_as"] = f"{o} / {self.space.names[j]}"
         sensitivity = self.sensitivity(sur)
         disc, dmin = space_filling(design.unit)
         return CampaignResult(

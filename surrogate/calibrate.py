@@ -116,10 +116,34 @@ class SurrogateSet:
 
     ``spaces[obs]`` has the calibration's free parameters (same order for all)
     followed by the conditions that observable depends on.
+
+    ``factors[obs] = j`` says that the observable is proportional to free
+    parameter ``j`` (a poured bulk density to the particle density: their ratio
+    is the solid fraction). Its model is then one of the ratio, and predictions
+    are multiplied back by the parameter's physical value.
     """
 
     models: dict[str, KrigingModel]
     spaces: dict[str, ParameterSpace]
+    factors: dict[str, int] = field(default_factory=dict)
+
+    def factor(self, observable: str, theta_unit: np.ndarray) -> np.ndarray | float:
+        """The physical value of the parameter ``observable`` is proportional to,
+        at each row of ``theta_unit`` (1 where it is modelled as is)."""
+        j = self.factors.get(observable)
+        if j is None:
+            return 1.0
+        t = np.atleast_2d(theta_unit)
+        return np.asarray(
+            self.spaces[observable].parameters[j].from_unit(t[:, j]), float
+        )
+
+    def noise_variance(self, observable: str, theta_unit: np.ndarray):
+        """Seed-scatter variance of one run of ``observable`` [output units²]."""
+        return (
+            self.models[observable].noise_variance()
+            * self.factor(observable, theta_unit) ** 2
+        )
 
     def inputs(
         self, observable: str, theta_unit: np.ndarray, conditions: Mapping[str, float]
@@ -137,7 +161,11 @@ class SurrogateSet:
                 f"no surrogate for observable {target.observable!r}; have {sorted(self.models)}"
             )
         x = self.inputs(target.observable, theta_unit, target.conditions)
-        return self.models[target.observable].predict(x, include_noise=include_noise)
+        mean, sd = self.models[target.observable].predict(
+            x, include_noise=include_noise
+        )
+        f = self.factor(target.observable, theta_unit)
+        return mean * f, sd * f
 
 
 def requirement_log_probability(
@@ -171,7 +199,7 @@ def log_likelihood(
         mu, s = surrogates.predict(tg, t)
         var = tg.sigma**2 + s**2
         if include_scatter:
-            var = var + surrogates.models[tg.observable].noise_variance()
+            var = var + surrogates.noise_variance(tg.observable, t)
         ll += -0.5 * (tg.value - mu) ** 2 / var - 0.5 * np.log(2.0 * math.pi * var)
     inside = np.all((t >= 0.0) & (t <= 1.0), axis=1)
     return np.where(inside, ll, -np.inf)

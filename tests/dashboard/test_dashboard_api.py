@@ -92,6 +92,9 @@ def test_loo_predictions_reproduce_the_stored_surrogate_quality(
     got = r.json()["observables"]
     stored = calibrated["provenance"]["surrogate_quality"]
     assert set(got) == set(stored) == {"fill:bulk", "fill:packing"}
+    assert got["fill:bulk"]["modelled_as"] == "fill:bulk / particle_density"
+    assert stored["fill:bulk"]["modelled_as"] == "fill:bulk / particle_density"
+    assert got["fill:packing"]["modelled_as"] == "fill:packing"
     for obs, s in stored.items():
         g = got[obs]
         assert g["q2"] == pytest.approx(s["q2"], abs=1e-9)

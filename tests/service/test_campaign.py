@@ -278,3 +278,20 @@ def test_shipped_campaigns_load():
     ):
         c = load_campaign(json.loads(path.read_text()))
         assert len(run_kinds(c)) >= 2
+
+
+def test_a_poured_bulk_density_is_modelled_as_a_solid_fraction():
+    """Where a free parameter sets the particle density of a bulk-density test, its
+    surrogate models the ratio (the solid fraction); other observables stay as
+    they are."""
+    from pathlib import Path
+
+    from service.campaign import proportional_observables
+
+    path = Path(__file__).resolve().parents[2] / "examples/campaigns/seed_powder.json"
+    data = json.loads(path.read_text())
+    c = load_campaign(data)
+    assert proportional_observables(c) == {"fill:bulk_density": "particle_density"}
+    fixed = {**data, "parameters": [p for p in data["parameters"]
+                                    if p["name"] != "particle_density"]}  # fmt: skip
+    assert proportional_observables(load_campaign(fixed)) == {}

@@ -469,3 +469,43 @@ def test_the_attainable_probability_bounds_the_best_sets_and_is_the_scatters():
 def test_a_verify_fraction_outside_0_1_is_refused(value):
     with pytest.raises(SpaceError, match=r"`verify_fraction` must be in \(0, 1\]"):
         AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, verify_fraction=value)
+
+
+def test_an_observable_proportional_to_a_parameter_is_modelled_as_the_ratio():
+    """bulk = rho × (solid fraction of the frictions): modelled as bulk / rho, the
+    surrogate predicts it in its own units, far better than the plain model of the
+    same runs, and its quality says what was modelled."""
+    evaluate, _ = make_evaluate()
+    runs = {}
+    for prop in (None, {"bulk": "rho"}):
+        camp = AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=30, seed=3,
+                                n_particles=500, proportional=prop)  # fmt: skip
+        res = camp.run(evaluate)
+        runs[bool(prop)] = (camp, res)
+    u = np.random.default_rng(5).random((200, 3))
+    phys = {
+        n: SPACE.parameters[j].from_unit(u[:, j]) for j, n in enumerate(SPACE.names)
+    }
+    truth = bulk(phys["mu_s"], phys["mu_r"], phys["rho"])
+    err = {}
+    for prop, (camp, _res) in runs.items():
+        sur = camp.fit()
+        mu, sd = sur.predict(TARGETS[2], u)
+        err[prop] = float(np.sqrt(np.mean((mu - truth) ** 2)))
+        assert np.all(sd > 0)
+    assert err[True] < 0.2 * err[False]
+    assert err[True] < 5.0  # kg/m³, on bulk densities of 1 000–3 000
+    assert runs[True][1].surrogate_quality["bulk"]["modelled_as"] == "bulk / rho"
+    assert "modelled_as" not in runs[True][1].surrogate_quality["aor"]
+
+
+@pytest.mark.parametrize(
+    ("prop", "message"),
+    [
+        ({"density": "rho"}, "observable 'density' is produced by no run kind"),
+        ({"bulk": "E"}, "'E', which is not a free parameter"),
+    ],
+)
+def test_a_bad_proportionality_is_refused(prop, message):
+    with pytest.raises(SpaceError, match=message):
+        AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, proportional=prop)
