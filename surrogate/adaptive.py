@@ -37,6 +37,10 @@ Budget accounting (every DEM run counts):
 - verification runs at the best set: ``verify_runs`` in every kind (other
   seeds).
 
+An observable proportional to a free parameter (``proportional``, e.g. a poured
+bulk density to the particle density) is kriged as their ratio, and its
+predictions are multiplied back (:class:`surrogate.calibrate.SurrogateSet`).
+
 The best set passes when the mean of each kind's verification runs lies within
 ``tolerance`` × σ of its target (the lab's value is a mean of repeated
 measurements too; one run of a test whose seed scatter is close to σ misses
