@@ -441,12 +441,13 @@ def run_campaign(
     kinds = run_kinds(c)
     workers = c.workers or os.cpu_count() or 1
     regime = requirements(c, kinds)
+    proportional = proportional_observables(c)
     camp = AdaptiveCampaign(c.space, kinds, [t for _, t in c.targets], c.budget, seed=c.seed,
                             tolerance=c.tolerance, batch=max(1, workers),
                             requirements=regime, replicates=c.replicates,
                             verify_runs=c.verify_runs,
                             posterior_checks=c.posterior_checks,
-                            proportional=proportional_observables(c))  # fmt: skip
+                            proportional=proportional)  # fmt: skip
     by_name = {k.name: k for k in kinds}
     cache: dict[tuple, dict] = {}
     stored: dict[str, dict] = {}
@@ -539,6 +540,8 @@ def run_campaign(
             "design": res.design,
             "runs": [r.as_dict() for r in res.runs],
             "surrogate_quality": res.surrogate_quality,
+            # observables kriged as their ratio to a parameter (refits use the same)
+            "proportional": proportional,
             "history": res.history,
             "versions": versions(),
         },

@@ -68,16 +68,12 @@ def _campaign(doc: Mapping[str, Any]):
 
 def _proportional(doc: Any) -> dict[str, str]:
     """The observables the set's surrogates modelled as a ratio to a parameter
-    (their stored quality's ``modelled_as``), so that a refit is the same model;
-    none for a set calibrated before ratios were modelled."""
-    quality = doc.get("provenance", {}).get("surrogate_quality", {})
-    out = {}
-    for obs, q in quality.items():
-        label = q.get("modelled_as", "") if isinstance(q, dict) else ""
-        head, sep, name = label.partition(" / ")
-        if sep and head == obs:
-            out[obs] = name
-    return out
+    (as its provenance records them), so that a refit is the same model; none for
+    a set calibrated before ratios were modelled."""
+    stored = doc.get("provenance", {}).get("proportional") or {}
+    if not isinstance(stored, dict):
+        raise NoProvenanceError("the set's `provenance.proportional` is not an object")
+    return {str(k): str(v) for k, v in stored.items()}
 
 
 def _loop(c, runs, proportional=None):

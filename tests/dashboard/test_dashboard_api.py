@@ -95,6 +95,7 @@ def test_loo_predictions_reproduce_the_stored_surrogate_quality(
     assert got["fill:bulk"]["modelled_as"] == "fill:bulk / particle_density"
     assert stored["fill:bulk"]["modelled_as"] == "fill:bulk / particle_density"
     assert got["fill:packing"]["modelled_as"] == "fill:packing"
+    assert calibrated["provenance"]["proportional"] == {"fill:bulk": "particle_density"}
     for obs, s in stored.items():
         g = got[obs]
         assert g["q2"] == pytest.approx(s["q2"], abs=1e-9)
