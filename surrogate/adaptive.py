@@ -223,6 +223,11 @@ class AdaptiveCampaign:
                 )
         self.spaces = observable_spaces(space, self.kinds)
         self.factors: dict[str, int] = {}
+        if proportional is not None and not isinstance(proportional, Mapping):
+            raise SpaceError(
+                "`proportional` must map observables to free parameter names; got "
+                f"{proportional!r}"
+            )
         for o, name in dict(proportional or {}).items():
             if o not in obs:
                 raise SpaceError(
@@ -295,7 +300,11 @@ class AdaptiveCampaign:
         self.n_particles = n_particles
         self.move_tol = move_tol
         self.sure_ratio = sure_ratio
-        if not 0.0 < verify_fraction <= 1.0:
+        if (
+            isinstance(verify_fraction, bool)
+            or not isinstance(verify_fraction, int | float)
+            or not 0.0 < verify_fraction <= 1.0
+        ):
             raise SpaceError(
                 f"`verify_fraction` must be in (0, 1]; got {verify_fraction!r}"
             )

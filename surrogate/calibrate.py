@@ -276,9 +276,9 @@ def attainable_log_probability(
     t = np.atleast_2d(theta_unit)
     lp = np.zeros(len(t))
     for tg in targets:
-        _, s_one = surrogates.predict(tg, t, include_noise=True)
+        _, s_runs = predict_mean_of_runs(surrogates, tg, t, runs)
         _, s_mean = surrogates.predict(tg, t)
-        scatter = np.sqrt(np.maximum(s_one**2 - s_mean**2, 0.0) / runs)
+        scatter = np.sqrt(np.maximum(s_runs**2 - s_mean**2, 0.0))
         half = tolerance * tg.sigma / np.maximum(scatter, 1e-9 * tg.sigma)
         lp += _log_normal_interval(-half, half)
     return lp

@@ -465,7 +465,7 @@ def test_the_attainable_probability_bounds_the_best_sets_and_is_the_scatters():
     assert all(0 < h["attainable_probability"] <= 1 for h in res.history)
 
 
-@pytest.mark.parametrize("value", [0.0, -0.1, 1.5])
+@pytest.mark.parametrize("value", [0.0, -0.1, 1.5, "half", True, float("nan")])
 def test_a_verify_fraction_outside_0_1_is_refused(value):
     with pytest.raises(SpaceError, match=r"`verify_fraction` must be in \(0, 1\]"):
         AdaptiveCampaign(SPACE, KINDS, TARGETS, budget=40, verify_fraction=value)
@@ -504,6 +504,7 @@ def test_an_observable_proportional_to_a_parameter_is_modelled_as_the_ratio():
     [
         ({"density": "rho"}, "observable 'density' is produced by no run kind"),
         ({"bulk": "E"}, "'E', which is not a free parameter"),
+        ("bulk", "`proportional` must map observables to free parameter names"),
     ],
 )
 def test_a_bad_proportionality_is_refused(prop, message):
