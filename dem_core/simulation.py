@@ -546,9 +546,28 @@ class Simulation:
                     best, name = tau, f"{2 * r_min:.3g} m {mat.name!r}"
         return best, name
 
+    def _inside_another_cylinder(self, i: int, w: int) -> bool:
+        """Whether particle ``i`` lies wholly inside a cylinder other than wall ``w``
+        (in a mill with two bowls, each bowl's balls lie behind the other's walls)."""
+        for c, wall in enumerate(self.walls):
+            if c == w or not isinstance(wall, Cylinder):
+                continue
+            d, nx, ny, nz, inside = wall_distance(
+                self._walls.kind, self._walls.geom, self._frame, c, *self.pos[i]
+            )
+            if not inside and nx == ny == nz == 0.0:  # on the axis: no normal
+                h = float(
+                    np.dot(self.pos[i] - self._frame[c, 0:3], self._frame[c, 3:6])
+                )
+                inside = self._walls.geom[c, 7] <= h <= self._walls.geom[c, 8]
+            if inside and d >= self.radius[i]:
+                return True
+        return False
+
     def _check_wall_overlaps(self) -> None:
         wall_frames(0.0, self._walls.geom, self._walls.motion, self._frame)
         for w, wall in enumerate(self.walls):
+            bounded = isinstance(wall, Cylinder) or math.isfinite(wall.radius)
             for i in range(self.n):
                 d, _, _, _, inside = wall_distance(
                     self._walls.kind, self._walls.geom, self._frame, w, *self.pos[i]
@@ -559,7 +578,11 @@ class Simulation:
                         f"overlaps wall {wall.name!r} at start by {self.radius[i] - d:.3g} m; "
                         "move it inside the walls"
                     )
-                if inside and d <= -self.radius[i]:
+                if (
+                    inside
+                    and d <= -self.radius[i]
+                    and not (bounded and self._inside_another_cylinder(i, w))
+                ):
                     raise ConfigError(
                         f"particle {i} (radius {self.radius[i]:g} m at {self.pos[i].tolist()}) "
                         f"starts behind wall {wall.name!r}, which it would never touch; "

@@ -307,6 +307,25 @@ def test_particle_overlapping_wall_at_start():
         )
 
 
+def test_particle_outside_a_cylinder_is_refused_unless_inside_another():
+    """Outside a lone drum a particle never touches it: refused. In a mill with
+    two bowls each bowl's particles lie behind the other bowl's wall, which is
+    fine while they lie inside their own."""
+    left = Cylinder(
+        (-0.1, 0, 0), (0, 0, 1), 0.03, "m", z_range=(-0.05, 0.05), name="left"
+    )
+    right = Cylinder(
+        (0.1, 0, 0), (0, 0, 1), 0.03, "m", z_range=(-0.05, 0.05), name="right"
+    )
+    apart = two_grains(position=np.array([[-0.1, 0, 0.0], [0.1, 0, 0.0]]))
+    with pytest.raises(ConfigError, match=r"particle 1 .*starts behind wall 'left'"):
+        build(apart, walls=[left])
+    build(apart, walls=[left, right])
+    between = two_grains(position=np.array([[-0.1, 0, 0.0], [0.0, 0, 0.0]]))
+    with pytest.raises(ConfigError, match=r"particle 1 .*starts behind wall 'left'"):
+        build(between, walls=[left, right])
+
+
 # ---------------------------------------------------------------- divergence
 NO_GUARD = TimestepPolicy(checked=False)
 

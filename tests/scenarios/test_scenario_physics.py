@@ -89,6 +89,40 @@ def test_mill_power_rises_with_disk_speed_and_energy_balance_closes():
         assert r.dt_source == "auto"
 
 
+def test_mill_with_two_bowls_keeps_each_charge_in_its_own_bowl():
+    """Each bowl's balls start, and stay, inside their own bowl; the power of
+    the two is booked together and per bowl."""
+    from dem_core.scenarios.planetary_mill import build
+
+    cfg = load_config(
+        {"scenario": "planetary_mill", "bowls": 2, "n_balls": 3, "disk_rpm": 300.0,
+         "warmup_revolutions": 0.5, "measure_revolutions": 1.0, "seed": 3},
+    )  # fmt: skip
+    sim, _ = build(cfg)
+    bowls = [k for k, w in enumerate(sim.walls) if w.name in ("bowl0", "bowl1")]
+    r_bowl = 0.5 * cfg.bowl_diameter
+
+    def own_bowl_gap() -> tuple[np.ndarray, np.ndarray]:
+        axes = sim.wall_frame()[bowls, :2]
+        rho = np.linalg.norm(sim.pos[:, None, :2] - axes[None], axis=2)
+        return rho.argmin(axis=1), r_bowl - rho.min(axis=1) - sim.radius
+
+    home, gap = own_bowl_gap()
+    assert sorted(np.bincount(home).tolist()) == [3, 3]
+    assert np.all(gap > 0.0)
+    sim.run(duration=0.1)
+    now, gap = own_bowl_gap()
+    assert np.array_equal(now, home)
+    assert np.all(gap > -1e-4)  # overlaps of a Hertz contact at most
+    r = run_scenario(cfg)
+    assert r.n_balls == 6
+    assert r.bowls == 2
+    assert r.power_per_bowl_w == pytest.approx(0.5 * r.power_w)
+    assert r.power_w > 0.0
+    assert r.energy_balance["relative_residual"] < 0.01
+    assert r.impacts["ball-wall"]["count"] > 0
+
+
 def test_mill_with_the_seed_step_is_refused_or_runs_with_a_stated_stiffness_reduction():
     with pytest.raises(TimeStepError, match="Two honest ways out"):
         run_scenario(
