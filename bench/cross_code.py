@@ -38,7 +38,7 @@ Needs ``liggghts`` on the PATH (Debian: ``apt-get install liggghts``).
 
 Usage: python bench/cross_code.py [--only drum|fill|mill] [--rpm 30] [--drum-depth 0.012]
        [--set NAME=VALUE] [--fill-set NAME=VALUE] [--mill-seeds 3]
-       [--mill-wall-rolling-friction MU_R]
+       [--mill-wall-rolling-friction MU_R] [--mill-segments 180] [--mill-curvature DEG]
 """
 
 from __future__ import annotations
@@ -378,13 +378,20 @@ def cross_mill_once(args, seed: int) -> dict:
     # number of intervals (within one interval of millcal's)
     n_warm = gap * round(cfg.warmup_revolutions * T / dt / gap)
     own_axis = "0. 0. 1." if cfg.ratio > 0 else "0. 0. -1."
+    # LIGGGHTS copies a contact's tangential history to the next facet only
+    # where the facets meet at less than the mesh's curvature (default 0.256°)
+    curvature = (
+        ""
+        if args.mill_curvature is None
+        else f" curvature {args.mill_curvature} curvature_tolerant yes"
+    )
     # power the bowl delivers: -(F·v_axis + T·ω) with F, T on the bowl (torque
     # about its axis point f_bowl[7-9], which moves at Ω z × x)
     script = f"""
 {setup_block(sim.skin)}
 {material_block(cfg.ball_material, cfg.bowl_material, cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)}
 timestep {dt}
-fix bowl all mesh/surface/stress file bowl.stl type 2 reference_point {r_orb} 0. {0.5 * H}
+fix bowl all mesh/surface/stress file bowl.stl type 2{curvature} reference_point {r_orb} 0. {0.5 * H}
 fix walls all wall/gran {gran_model(cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)} mesh n_meshes 1 meshes bowl
 fix integr all nve/sphere
 fix grav all gravity 9.81 vector 0.0 0.0 -1.0
@@ -430,7 +437,7 @@ def cross_mill(args) -> dict:
     runs = [cross_mill_once(args, args.seed + k) for k in range(args.mill_seeds)]
     out = {"test": "planetary_mill", "seeds": len(runs), "dt": runs[0]["dt"],
            "wall_rolling_friction": args.mill_wall_rolling_friction,
-           "segments": args.mill_segments}  # fmt: skip
+           "segments": args.mill_segments, "curvature_deg": args.mill_curvature}  # fmt: skip
     for key in ("power_w", "ball_speed_m_s"):
         ours = np.array([r[f"millcal_{key}"] for r in runs])
         lig = np.array([r[f"liggghts_{key}"] for r in runs])
@@ -473,6 +480,11 @@ def main() -> None:
     )
     ap.add_argument("--mill-measure", type=float, default=5.0, help="revolutions")
     ap.add_argument(
+        "--mill-curvature", type=float, default=None, metavar="DEG",
+        help="LIGGGHTS mesh curvature: facets meeting at less than this share one "
+        "surface, and a contact's history passes from facet to facet",
+    )  # fmt: skip
+    ap.add_argument(
         "--mill-wall-rolling-friction", type=float, default=None, metavar="MU_R",
         help="ball-wall rolling friction instead of the seed's",
     )  # fmt: skip
@@ -480,6 +492,8 @@ def main() -> None:
     for name, lo in (("mill_segments", 3), ("mill_seeds", 1), ("seeds", 1)):
         if getattr(args, name) < lo:
             ap.error(f"--{name.replace('_', '-')} must be at least {lo}")
+    if args.mill_curvature is not None and not 0.0 < args.mill_curvature < 90.0:
+        ap.error("--mill-curvature must lie in (0, 90) degrees")
     if shutil.which("liggghts") is None:
         sys.exit("liggghts is not installed (apt-get install liggghts)")
     if args.only in (None, "fill"):
