@@ -552,15 +552,11 @@ class Simulation:
         for c, wall in enumerate(self.walls):
             if c == w or not isinstance(wall, Cylinder):
                 continue
-            d, nx, ny, nz, inside = wall_distance(
-                self._walls.kind, self._walls.geom, self._frame, c, *self.pos[i]
-            )
-            if not inside and nx == ny == nz == 0.0:  # on the axis: no normal
-                h = float(
-                    np.dot(self.pos[i] - self._frame[c, 0:3], self._frame[c, 3:6])
-                )
-                inside = self._walls.geom[c, 7] <= h <= self._walls.geom[c, 8]
-            if inside and d >= self.radius[i]:
+            geom = self._walls.geom[c]
+            rel = self.pos[i] - self._frame[c, 0:3]
+            h = float(np.dot(rel, self._frame[c, 3:6]))
+            rho = float(np.linalg.norm(rel - h * self._frame[c, 3:6]))
+            if geom[7] <= h <= geom[8] and rho <= geom[6] - self.radius[i]:
                 return True
         return False
 
