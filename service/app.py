@@ -135,6 +135,11 @@ class DiagnosisRequest(Strict):
         5, ge=2, le=100, description="baseline DEM runs per surrogate input"
     )
     seed: int = Field(1, ge=0, le=2**31 - 1)
+    refine_rounds: int = Field(
+        1, ge=0, le=5,
+        description="rounds of DEM runs at the fitted parameters, added to the "
+        "surrogates before the analysis is repeated, when a mismatch is detected",
+    )  # fmt: skip
     idempotency_key: str | None = Field(
         None, min_length=1, max_length=200,
         description="the same key again returns the first diagnosis (as the "
@@ -156,7 +161,7 @@ class DiagnosisRequest(Strict):
     def options(self) -> dict[str, Any]:
         """The options part of the job payload."""
         return {"effects": self.effects, "runs_per_dim": self.runs_per_dim,
-                "seed": self.seed}  # fmt: skip
+                "seed": self.seed, "refine_rounds": self.refine_rounds}  # fmt: skip
 
 
 class DiagnosisSummary(BaseModel):

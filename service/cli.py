@@ -225,7 +225,8 @@ def _diagnose(args: argparse.Namespace) -> int:
     effects = tuple(args.effects.split(",")) if args.effects else None
     opts = DiagnosisOptions(runs_per_dim=args.runs_per_dim, seed=args.seed,
                             workers=args.workers or 0, effects=effects,
-                            cache_dir=args.cache)  # fmt: skip
+                            cache_dir=args.cache,
+                            refine_rounds=args.refine_rounds)  # fmt: skip
 
     def progress(info: dict) -> None:
         if not args.quiet:
@@ -341,6 +342,11 @@ def main(argv: list[str] | None = None) -> int:
         "--runs-per-dim", type=int, default=5,
         help="DEM runs per surrogate input in each baseline design (2-100)",
     )  # fmt: skip
+    diag.add_argument(
+        "--refine-rounds", type=int, default=1,
+        help="rounds of DEM runs at the fitted parameters, added to the surrogates "
+        "before the analysis is repeated, when a mismatch is detected (0-5)",
+    )  # fmt: skip
     diag.add_argument("--seed", type=int, default=1)
     diag.add_argument(
         "--workers", type=int, help="parallel DEM runs (default: all cores)"
@@ -417,6 +423,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--workers must be in [1, 1024]; got {args.workers}")
         if not 2 <= args.runs_per_dim <= 100:
             parser.error(f"--runs-per-dim must be in [2, 100]; got {args.runs_per_dim}")
+        if not 0 <= args.refine_rounds <= 5:
+            parser.error(f"--refine-rounds must be in [0, 5]; got {args.refine_rounds}")
     if args.command == "serve":
         if not 1 <= args.port <= 65535:
             parser.error(f"--port must be in [1, 65535]; got {args.port}")

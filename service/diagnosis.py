@@ -62,10 +62,14 @@ class DiagnosisOptions:
     effects: tuple[str, ...] | None = None  # None: every applicable effect
     top: int = 3
     cache_dir: str | None = None
+    #: rounds of DEM runs at the fitted parameters, added to the designs before the
+    #: analysis is repeated (only when a mismatch is detected)
+    refine_rounds: int = 1
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("runs_per_dim", 2, 100), ("effect_runs_per_dim", 1, 100),
                              ("top", 1, 10), ("workers", 0, 1024),
+                             ("refine_rounds", 0, 5),
                              ("seed", 0, 2**31 - 1)):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
@@ -768,13 +772,135 @@ def replicate_rows(conds: Sequence[Mapping[str, float]], n_min: int) -> list[int
     return sorted(rows[j % len(rows)] for rows in by_cond.values() for j in range(per))
 
 
+#: seed offset of the runs at the fitted parameters (apart from the designs' seeds)
+REFINE_SEED = 1000
+#: two points closer than this in every unit coordinate are one run
+REFINE_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class RefinementPoint:
+    """A DEM run at a fit's parameters, at one measured condition of one experiment."""
+
+    fit: str  # "baseline" or the candidate effect whose refit it checks
+    theta: np.ndarray  # every free parameter, unit cube
+    cond: dict[str, float]
+    phi: float  # the effect's parameter (physical units); 0 for the baseline
+    index: int  # its place among its design's added runs (sets its seed)
+
+
+def refinement_points(
+    model: RecordingModel, diag: dsc.Diagnosis, top: int,
+    known: Mapping[tuple[int, str | None], Sequence[RefinementPoint]] | None = None,
+) -> dict[tuple[int, str | None], list[RefinementPoint]]:  # fmt: skip
+    """Where the surrogates must be right for the analysis' conclusions: the
+    baseline fit and the refits of the ``top`` leading candidates, at every
+    measured condition of every experiment.
+
+    A constitutive candidate's point goes to its own design where it changes
+    the experiment (its φ from the refit), and to the baseline's elsewhere; an
+    observation candidate's refit is the baseline DEM at its θ. A point within
+    ``REFINE_TOLERANCE`` (unit coordinates) of one in ``known`` or of one
+    chosen before is left out, and so is an effect's point at a φ too small
+    for its departure (``Emulator.S_MIN``)."""
+    fits = [("baseline", None, diag.base)] + [
+        (c.effect, c.effect, c.fit) for c in diag.candidates[:top]
+    ]
+    chosen: dict[tuple[int, str | None], list[RefinementPoint]] = {}
+
+    def close(a: RefinementPoint, b: RefinementPoint, emu: Emulator) -> bool:
+        if a.cond != b.cond or np.max(np.abs(a.theta - b.theta)) > REFINE_TOLERANCE:
+            return False
+        if emu.effect is None:
+            return True
+        return abs(emu.phi_unit(a.phi) - emu.phi_unit(b.phi)) <= REFINE_TOLERANCE
+
+    for label, name, f in fits:
+        for k, plan in enumerate(model.plans):
+            if plan.empty:
+                continue
+            key = (k, name) if name and (k, name) in model.emulators else (k, None)
+            emu = model.emulators[key]
+            if key[1] is None and plan.dim == 0:
+                continue  # a design without inputs: more runs are only replicates
+            phi = float(f.phi[0]) if key[1] else 0.0
+            if key[1] and abs(float(emu.phi_scale(emu.phi_unit(phi)))) < emu.S_MIN:
+                continue
+            theta = np.clip(np.asarray(f.theta, float), 0.0, 1.0)
+            for cond in _distinct_conditions(plan):
+                seen = [*(known or {}).get(key, ()), *chosen.get(key, ())]
+                pt = RefinementPoint(label, theta, cond, phi, len(seen))
+                if not any(close(pt, q, emu) for q in seen):
+                    chosen.setdefault(key, []).append(pt)
+    return chosen
+
+
+def refinement_checks(
+    model: RecordingModel,
+    points: Mapping[tuple[int, str | None], Sequence[RefinementPoint]],
+    cache: RunCache, opts: DiagnosisOptions, fields: Sequence[list[str]],
+) -> list[dict[str, Any]]:  # fmt: skip
+    """Each new run's DEM value against what ``model`` (the surrogates before the
+    run joined them) predicted there: z = (DEM − predicted) / predicted sd, the
+    sd holding the surrogate's error and one run's seed scatter (for a series,
+    the rms of z over its times)."""
+    out = []
+    for (k, name), pts in points.items():
+        plan = model.plans[k]
+        emu = model.emulators[(k, name)]
+        eff = LIBRARY[name] if name else None
+        for pt in pts:
+            cfg = _config(plan, model.free, pt.theta, pt.cond, eff, pt.phi,
+                          opts.seed + REFINE_SEED + pt.index, list(fields))  # fmt: skip
+            run = cache.runs.get(run_key(cfg, _observables(plan.kind)))
+            row = {"fit": pt.fit, "experiment": plan.exp.id, "conditions": pt.cond,
+                   "parameters": _params(model, pt.theta)}  # fmt: skip
+            if eff is not None:
+                row["phi"] = pt.phi
+            if run is None or "unmeasurable" in run:
+                out.append({**row, "measured": False})
+                continue
+            X = emu.inputs(pt.theta, [pt.cond], pt.phi if eff else None)
+            mean, var = emu.predict(X)
+            if plan.kind == "mill_power_series":
+                y = np.interp(plan.times, run["t"], run["value"])
+                z = (y - mean) / np.sqrt(np.maximum(var, 1e-300))
+                row.update(measured=True, dem_rms=float(np.sqrt(np.mean(y**2))),
+                           z=float(np.sqrt(np.mean(z**2))), series=True)  # fmt: skip
+            else:
+                sd = float(math.sqrt(max(float(var[0]), 1e-300)))
+                row.update(measured=True, dem=float(run["value"]),
+                           predicted=float(mean[0]), sd=sd,
+                           z=(float(run["value"]) - float(mean[0])) / sd)  # fmt: skip
+            out.append(row)
+    return out
+
+
+def refinement_summary(rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The report's ``refinement``: each round's runs at the fits, with the
+    surrogates' error there (rms z over the measured runs: about 1 when the
+    surrogates are right where the conclusions are drawn)."""
+    out = []
+    for r in rounds:
+        z = [c["z"] for c in r["checks"] if c.get("measured")]
+        out.append({**r, "runs": len(r["checks"]),
+                    "rms_z": float(np.sqrt(np.mean(np.square(z)))) if z else None,
+                    "max_abs_z": float(np.max(np.abs(z))) if z else None})  # fmt: skip
+    return {"rounds": out, "runs": sum(x["runs"] for x in out)}
+
+
 def build_model(
     rec: Recording, opts: DiagnosisOptions, effects: Sequence[str],
     execute: Executor, cache: RunCache,
     progress: Callable[[dict], None] | None = None,
     fixed_extra: Mapping[str, float] | None = None,
+    extra: Mapping[tuple[int, str | None], Sequence[RefinementPoint]] | None = None,
 ) -> tuple[RecordingModel, dict[str, Any]]:  # fmt: skip
-    """Plan, run (or reuse) and fit the DEM designs of every experiment."""
+    """Plan, run (or reuse) and fit the DEM designs of every experiment.
+
+    ``extra`` adds runs to the designs: per (experiment index, effect or None),
+    points at which to run the DEM besides the Latin hypercube (see
+    :func:`refinement_points`)."""
     plans = plan_experiments(rec, fixed_extra or {})
     free, fields = free_parameters(rec)
     check_run_configs(plans, free, fields, effects)
@@ -830,6 +956,10 @@ def build_model(
                         plan, free, theta, cond, None, 0.0, opts.seed + 1 + r, fields
                     )
                     rows.append((theta, cond, phi, cfg))
+            for pt in (extra or {}).get((k, eff.name if eff else None), ()):
+                cfg = _config(plan, free, pt.theta, pt.cond, eff, pt.phi,
+                              opts.seed + REFINE_SEED + pt.index, fields)  # fmt: skip
+                rows.append((pt.theta, pt.cond, pt.phi, cfg))
             designs[(k, eff.name if eff else None)] = rows
 
     # run what the cache does not have
@@ -1223,7 +1353,36 @@ def run_diagnosis(
     unreliable = unreliable_effects(build["quality"])
     diag = dsc.diagnose(model, data, names, [p.name for p in model.free], top=opts.top,
                         seed=opts.seed, base=start, unreliable=unreliable)  # fmt: skip
+    # the surrogates checked, and refined, where the conclusions are drawn
+    _, fields = free_parameters(rec)
+    extra: dict[tuple[int, str | None], list[RefinementPoint]] = {}
+    rounds: list[dict[str, Any]] = []
+    for _ in range(opts.refine_rounds):
+        if not diag.verdict["detected"]:
+            break
+        new = refinement_points(model, diag, opts.top, extra)
+        if not new:
+            break
+        if progress:
+            progress({"event": "refinement", "round": len(rounds) + 1,
+                      "runs": sum(len(v) for v in new.values())})  # fmt: skip
+        for key, pts in new.items():
+            extra.setdefault(key, []).extend(pts)
+        before = model
+        model, build = build_model(rec, opts, names, execute, cache, progress,
+                                   fixed_extra, extra)  # fmt: skip
+        checks = refinement_checks(before, new, cache, opts, fields)
+        rounds.append({"verdict_before": diag.verdict["effect"], "checks": checks})
+        data = _data(model)
+        if start is not None:
+            start = dsc.fit(model, data, starts=[start.theta], seed=opts.seed,
+                            n_random_starts=8)  # fmt: skip
+        unreliable = unreliable_effects(build["quality"])
+        diag = dsc.diagnose(model, data, names, [p.name for p in model.free],
+                            top=opts.top, seed=opts.seed, base=start,
+                            unreliable=unreliable)  # fmt: skip
     out = report(model, diag, rec, build, opts, baseline_set)
+    out["refinement"] = refinement_summary(rounds)
     out["provenance"]["effects_left_out"] = left_out
     return out
 

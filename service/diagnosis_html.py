@@ -287,6 +287,42 @@ def surrogates_table(report: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
+def refinement_table(report: Mapping[str, Any]) -> str:
+    """The DEM runs made at the fits, each against what the surrogates predicted
+    there before it ran."""
+    rounds = (report.get("refinement") or {}).get("rounds") or []
+    if not rounds:
+        return "<p>No runs at the fits: the baseline fits the recordings.</p>"
+    out = []
+    for n, r in enumerate(rounds, 1):
+        out.append(
+            f"<p>Round {n} (verdict before it: {_e(r['verdict_before'])}): {r['runs']} runs, "
+            f"rms z {_num(r.get('rms_z'))}, largest |z| {_num(r.get('max_abs_z'))}.</p>"
+            f"<table aria-label='refinement round {n}'><tr><th>fit</th><th>experiment</th>"
+            "<th>conditions</th><th>DEM</th><th>surrogate</th><th>z</th></tr>"
+        )  # fmt: skip
+        for c in r["checks"]:
+            cond = (
+                ", ".join(f"{k} = {_num(v)}" for k, v in c["conditions"].items()) or "–"
+            )
+            if not c.get("measured"):
+                dem, pred, z = "not measurable", "", ""
+            elif c.get("series"):
+                dem, pred, z = (
+                    f"trace, rms {_num(c['dem_rms'])}",
+                    "",
+                    f"{_num(c['z'])} (rms)",
+                )
+            else:
+                dem = _num(c["dem"])
+                pred = f"{_num(c['predicted'])} ± {_num(c['sd'])}"
+                z = _num(c["z"])
+            out.append(f"<tr><td>{_e(c['fit'])}</td><td>{_e(c['experiment'])}</td>"
+                       f"<td>{_e(cond)}</td><td>{dem}</td><td>{pred}</td><td>{z}</td></tr>")  # fmt: skip
+        out.append("</table>")
+    return "".join(out)
+
+
 def render_html(report: Mapping[str, Any]) -> str:
     """The whole report page."""
     v = report["verdict"]
@@ -320,6 +356,7 @@ caption{{text-align:left;font-weight:600}}</style></head><body>
 <h2>What the baseline had absorbed</h2>{absorbed_table(report)}
 <h2>Fit of every experiment</h2>{fit_plots(report)}
 <h2>Surrogates and the DEM's seed scatter</h2>{surrogates_table(report)}
+<h2>Surrogates checked by DEM runs at the fits</h2>{refinement_table(report)}
 <h2>Held-out conditions (leave one out)</h2>
 <table aria-label="held-out"><tr><th>model</th><th>ELPD</th><th>rms z</th></tr>{held_rows}</table>
 <h2>Thresholds (declared before the analysis)</h2><pre>{_e(report["thresholds"])}</pre>
