@@ -1357,6 +1357,14 @@ def run_diagnosis(
     _, fields = free_parameters(rec)
     extra: dict[tuple[int, str | None], list[RefinementPoint]] = {}
     rounds: list[dict[str, Any]] = []
+    executed = build["runs_executed"]
+
+    def refining(info: dict) -> None:  # the DEM runs of a refinement round
+        if progress:
+            ev = info.get("event")
+            progress({**info, "event": f"refinement {ev}"} if ev in ("dem", "run done")
+                     else info)  # fmt: skip
+
     for _ in range(opts.refine_rounds):
         if not diag.verdict["detected"]:
             break
@@ -1369,19 +1377,21 @@ def run_diagnosis(
         for key, pts in new.items():
             extra.setdefault(key, []).extend(pts)
         before = model
-        model, build = build_model(rec, opts, names, execute, cache, progress,
+        model, build = build_model(rec, opts, names, execute, cache, refining,
                                    fixed_extra, extra)  # fmt: skip
+        executed += build["runs_executed"]
         checks = refinement_checks(before, new, cache, opts, fields)
         rounds.append({"verdict_before": diag.verdict["effect"], "checks": checks})
         data = _data(model)
-        if start is not None:
-            start = dsc.fit(model, data, starts=[start.theta], seed=opts.seed,
-                            n_random_starts=8)  # fmt: skip
+        # the fits before the surrogates were refined are starting points
+        start = dsc.fit(model, data, starts=[diag.base.theta] + ([] if start is None
+                        else [start.theta]), seed=opts.seed, n_random_starts=8)  # fmt: skip
         unreliable = unreliable_effects(build["quality"])
         diag = dsc.diagnose(model, data, names, [p.name for p in model.free],
                             top=opts.top, seed=opts.seed, base=start,
-                            unreliable=unreliable)  # fmt: skip
+                            unreliable=unreliable, previous=diag)  # fmt: skip
     out = report(model, diag, rec, build, opts, baseline_set)
+    out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)
     out["provenance"]["effects_left_out"] = left_out
     return out

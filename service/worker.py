@@ -339,9 +339,19 @@ def stored_document(queue: JobQueue, table: str, row_id: int) -> dict[str, Any]:
 
 def diagnosis_progress(info: dict) -> tuple[float | None, dict[str, Any]]:
     """A diagnosis progress event as (job progress, progress info): the DEM runs
-    fill 0 to 0.9 of the bar, the analysis the rest."""
+    fill 0 to 0.9 of the bar, the analysis the rest, and the runs at the fits
+    (a refinement round, when a mismatch is detected) 0.9 to 0.99."""
     event = info.get("event")
     rest = {k: v for k, v in info.items() if k != "event"}
+    if event == "refinement run done":
+        frac = 0.9 + 0.09 * info["done"] / max(1, info["of"])
+        return frac, {
+            "phase": "refinement",
+            "runs_done": info["done"],
+            "of": info["of"],
+        }
+    if event in ("refinement", "refinement dem"):
+        return None, {"phase": "refinement", **rest}
     if event == "run done":
         frac = 0.9 * info["done"] / max(1, info["of"])
         return frac, {"phase": "dem", "runs_done": info["done"], "of": info["of"]}

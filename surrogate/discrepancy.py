@@ -504,11 +504,14 @@ def diagnose(
     seed: int = 0,
     base: Fit | None = None,
     unreliable: dict[str, str] | None = None,
+    previous: Diagnosis | None = None,
 ) -> Diagnosis:
     """Run the whole analysis: baseline, locate, name, model, decide.
 
     ``unreliable`` maps effects whose surrogates failed their own validation to
     the reason; such an effect is refitted and shown but never named.
+    ``previous`` is an earlier analysis of the same data (with surrogates
+    since refined): its fits are starting points of this one's.
     """
     if base is None:
         base = fit(model, data, seed=seed, n_random_starts=8)
@@ -527,6 +530,8 @@ def diagnose(
         ref = np.array([par.reference for par in eff.parameters]) / _phi_scale(eff)
         starts.append(np.concatenate([base.theta, ref]))
         starts.append(np.concatenate([base.theta, -ref]))
+        before = [c for c in (previous.candidates if previous else ()) if c.effect == e]
+        starts.extend(_start(c.fit) for c in before)
         f = fit(model, data, e, starts=starts, n_random_starts=2, seed=seed)
         d = max(base.deviance - f.deviance, 0.0)
         cands.append(Candidate(e, sc, f, d, float(stats.chi2.sf(d, eff.n_params))))

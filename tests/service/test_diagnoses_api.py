@@ -75,6 +75,8 @@ def test_unknown_recording_or_set_is_404_naming_the_field(client, recording_id):
         ({"effects": ["drive_losses"]}, "effects"),  # acts on no bulk density
         ({"runs_per_dim": 1}, "runs_per_dim"),
         ({"runs_per_dim": 101}, "runs_per_dim"),
+        ({"refine_rounds": -1}, "refine_rounds"),
+        ({"refine_rounds": 6}, "refine_rounds"),
         ({"seed": -1}, "seed"),
         ({"colour": "red"}, "colour"),
         ({"recording_id": 0}, "recording_id"),
@@ -192,7 +194,8 @@ def test_a_queued_diagnosis_has_no_report_and_can_be_cancelled(client, recording
     did = submit(client, {"recording_id": recording_id}).json()["id"]
     d = client.get(f"{API}/diagnoses/{did}").json()
     assert (d["state"], d["report"], d["verdict"]) == ("queued", None, None)
-    assert d["options"] == {"effects": None, "runs_per_dim": 5, "seed": 1}
+    assert d["options"] == {"effects": None, "runs_per_dim": 5, "seed": 1,
+                            "refine_rounds": 1}  # fmt: skip
     assert client.get(f"{API}/diagnoses/{did}/report.html").status_code == 409
     r = client.post(f"{API}/diagnoses/{did}/cancel", headers=AUTH)
     assert r.json()["state"] == "cancelled"
@@ -212,6 +215,14 @@ def test_diagnosis_progress_maps_the_events_to_a_fraction():
     assert (
         diagnosis_progress({"event": "analysis", "rows": 2})[1]["phase"] == "analysis"
     )
+    # the runs at the fits, after the first analysis, fill the bar on to 0.99
+    frac, info = diagnosis_progress(
+        {"event": "refinement run done", "done": 2, "of": 4}
+    )
+    assert frac == pytest.approx(0.945)
+    assert info == {"phase": "refinement", "runs_done": 2, "of": 4}
+    assert diagnosis_progress({"event": "refinement", "round": 1, "runs": 4}) == (
+        None, {"phase": "refinement", "round": 1, "runs": 4})  # fmt: skip
 
 
 def test_keep_alive_renews_the_lease_and_sees_a_cancel(db):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dem_core import ConfigError
@@ -58,6 +59,17 @@ def test_hidden_drive_losses_are_named(cache):
     assert rep["reach"]["drive_losses"]["visible"]
     blind = {b["effect"] for b in rep["verdict"]["blind_spots"]}
     assert blind == {n for n, r in rep["reach"].items() if not r["visible"]}
+    # a mismatch was detected: the DEM ran at the fits, and the surrogates were
+    # checked there before those runs joined them
+    (rnd,) = rep["refinement"]["rounds"]
+    assert rnd["runs"] == len(rnd["checks"]) > 0
+    assert rep["refinement"]["runs"] == rnd["runs"]
+    assert {c["fit"] for c in rnd["checks"]} >= {"baseline", "drive_losses", "cohesion"}
+    measured = [c for c in rnd["checks"] if c["measured"]]
+    assert measured
+    assert all(np.isfinite(c["z"]) for c in measured)
+    assert rnd["rms_z"] < 3.0  # the surrogates are right where the verdict is drawn
+    assert rep["provenance"]["dem_runs_executed"] == rnd["runs"]
 
 
 def test_null_recordings_name_nothing(cache):
@@ -67,7 +79,10 @@ def test_null_recordings_name_nothing(cache):
     for label in ("test-null", "test-null-2", "test-null-3"):
         rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed(label))
         rep = diagnose(rec, cache)
-        assert rep["provenance"]["dem_runs_executed"] == 0  # designs from the cache
+        # designs from the cache; only a flagged recording runs the DEM at its fits
+        runs = rep["refinement"]["runs"]
+        assert rep["provenance"]["dem_runs_executed"] == runs
+        assert (runs == 0) == (rep["verdict"]["effect"] == "none")
         verdicts.append(rep["verdict"])
     effects = [v["effect"] for v in verdicts]
     assert set(effects) <= {"none", "unexplained"}, verdicts
@@ -90,6 +105,7 @@ def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
     assert "aria-label='surrogates'" in text
     assert "aria-label='reach'" in text
     assert "disk_rpm: " in text  # the mill's seed scatter per disk speed
+    assert "Surrogates checked by DEM runs at the fits" in text
 
 
 def test_bad_recordings_name_the_field(tmp_path):
@@ -107,10 +123,18 @@ def test_bad_recordings_name_the_field(tmp_path):
         ConfigError, match=r"`seed` must be an integer in \[0, 2147483647\]"
     ):
         DiagnosisOptions(seed=-1)
+    with pytest.raises(
+        ConfigError, match=r"`refine_rounds` must be an integer in \[0, 5\]"
+    ):
+        DiagnosisOptions(refine_rounds=6)
     src = tmp_path / "r.json"
     src.write_text("{not json")
     with pytest.raises(SystemExit) as exc:
         main(["diagnose", str(src)])
+    assert exc.value.code == 2
+    src.write_text(json.dumps(TEMPLATE))
+    with pytest.raises(SystemExit) as exc:
+        main(["diagnose", str(src), "--refine-rounds", "9"])
     assert exc.value.code == 2
 
 
@@ -162,3 +186,50 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
         detectability(model, {**THETA, "sliding_friction": 2.0}, {"cohesion": [1e3]})
     with pytest.raises(ConfigError, match="`directions`: unknown effects"):
         detectability(model, THETA, {"static_electricity": [1.0]})
+
+
+def test_runs_at_the_fits_cover_each_fit_at_every_measured_condition_once(cache):
+    """Where the surrogates are checked and refined: the baseline fit and each
+    leading refit at every measured condition, a constitutive effect's in its own
+    design, an observation effect's in the baseline's; nothing twice."""
+    from service.campaign import local_executor
+    from service.diagnosis import (
+        REFINE_TOLERANCE,
+        RunCache,
+        _data,
+        _distinct_conditions,
+        build_model,
+        refinement_points,
+    )
+    from surrogate import discrepancy as dsc
+
+    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
+                            cache_dir=cache, workers=2)  # fmt: skip
+    model, _ = build_model(load_recording(TEMPLATE), opts, EFFECTS, local_executor(2),
+                           RunCache(cache))  # fmt: skip
+    diag = dsc.diagnose(model, _data(model), EFFECTS, [p.name for p in model.free],
+                        top=2, seed=1)  # fmt: skip
+    points = refinement_points(model, diag, top=2)
+    cohesion = next(c for c in diag.candidates if c.effect == "cohesion")
+    for k, plan in enumerate(model.plans):
+        conds = _distinct_conditions(plan)
+        base = [p for p in points.get((k, None), ()) if p.fit == "baseline"]
+        if plan.empty or plan.dim == 0:
+            assert not base
+            continue
+        assert [p.cond for p in base] == conds
+        assert all(np.array_equal(p.theta, diag.base.theta) for p in base)
+        own = points.get((k, "cohesion"), [])
+        assert all(p.fit == "cohesion" and p.phi == cohesion.fit.phi[0] for p in own)
+        if (k, "cohesion") not in model.emulators:  # cohesion does not change it
+            assert not own
+    for pts in points.values():
+        assert [p.index for p in pts] == list(range(len(pts)))
+        for i, a in enumerate(pts):
+            for b in pts[:i]:
+                assert a.cond != b.cond or (
+                    np.max(np.abs(a.theta - b.theta)) > REFINE_TOLERANCE
+                    or a.phi != b.phi
+                )
+    # the points already run are not asked for again
+    assert refinement_points(model, diag, top=2, known=points) == {}
