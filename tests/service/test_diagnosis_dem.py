@@ -64,12 +64,13 @@ def test_hidden_drive_losses_are_named(cache):
     (rnd,) = rep["refinement"]["rounds"]
     assert rnd["runs"] == len(rnd["checks"]) > 0
     assert rep["refinement"]["runs"] == rnd["runs"]
-    assert {c["fit"] for c in rnd["checks"]} >= {"baseline", "drive_losses", "cohesion"}
+    # (cohesion's refit is at φ ≈ 0, the baseline: no runs of its own)
+    assert {c["fit"] for c in rnd["checks"]} == {"baseline", "drive_losses"}
     measured = [c for c in rnd["checks"] if c["measured"]]
     assert measured
     assert all(np.isfinite(c["z"]) for c in measured)
     assert rnd["rms_z"] < 3.0  # the surrogates are right where the verdict is drawn
-    assert rep["provenance"]["dem_runs_executed"] == rnd["runs"]
+    assert rep["provenance"]["dem_runs_executed"] >= rnd["runs"]  # with the designs
 
 
 def test_null_recordings_name_nothing(cache):
@@ -79,10 +80,11 @@ def test_null_recordings_name_nothing(cache):
     for label in ("test-null", "test-null-2", "test-null-3"):
         rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed(label))
         rep = diagnose(rec, cache)
-        # designs from the cache; only a flagged recording runs the DEM at its fits
-        runs = rep["refinement"]["runs"]
-        assert rep["provenance"]["dem_runs_executed"] == runs
-        assert (runs == 0) == (rep["verdict"]["effect"] == "none")
+        # designs from the cache; the DEM runs only at the fits of a recording
+        # flagged at first (and that flag may then go)
+        rounds = rep["refinement"]["rounds"]
+        assert rep["provenance"]["dem_runs_executed"] == rep["refinement"]["runs"]
+        assert all(r["verdict_before"] != "none" for r in rounds)
         verdicts.append(rep["verdict"])
     effects = [v["effect"] for v in verdicts]
     assert set(effects) <= {"none", "unexplained"}, verdicts
