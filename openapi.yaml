@@ -2097,6 +2097,14 @@ components:
           minimum: 0.0
           title: Seed
           default: 1
+        refine_rounds:
+          type: integer
+          maximum: 5.0
+          minimum: 0.0
+          title: Refine Rounds
+          description: rounds of DEM runs at the fitted parameters, added to the surrogates before the
+            analysis is repeated, when a mismatch is detected
+          default: 1
         idempotency_key:
           anyOf:
           - type: string
