@@ -274,6 +274,11 @@ def test_a_diagnosis_shows_its_report(page, service):
     expect(page.locator("#blind-spots li")).to_have_count(
         len(rep["verdict"]["blind_spots"])
     )
+    rounds = rep["refinement"]["rounds"]
+    if rounds:
+        expect(page.locator("#refinement li")).to_have_count(len(rounds))
+    else:
+        expect(page.locator("#refinement")).to_contain_text("No runs at the fits")
     experiments = {r["experiment"] for r in rep["baseline"]["residuals"]}
     expect(page.locator("figure.fit")).to_have_count(len(experiments))
     crosses = page.locator("figure.fit g.pt path")  # the refit's predictions

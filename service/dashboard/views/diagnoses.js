@@ -139,6 +139,15 @@ export async function list(ctx, _args, query) {
   return { refresh: draw };
 }
 
+/** The DEM runs made at the fits, and how far the surrogates were from them there. */
+function refinementNote(ref) {
+  const rounds = (ref && ref.rounds) || [];
+  if (!rounds.length) return `<p id="refinement">No runs at the fits: the baseline fits the recordings.</p>`;
+  const items = rounds.map((r, i) => `<li>round ${i + 1} (verdict before it: ${esc(r.verdict_before)}): ${r.runs} runs,
+    surrogates against them rms z ${num(r.rms_z, 3)}, largest |z| ${num(r.max_abs_z, 3)}</li>`);
+  return `<p>Runs at the fits, joined to the surrogates before the analysis was repeated:</p><ul id="refinement">${items.join("")}</ul>`;
+}
+
 function reportView(d) {
   const rep = d.report;
   const v = rep.verdict;
@@ -171,6 +180,7 @@ function reportView(d) {
     <div class="row"><div><h3>Baseline parameters</h3>${table(["parameter", "value", "90 % interval"], base, { id: "baseline-parameters" })}</div>
       <div><h3>Held-out conditions</h3>${table(["model", "ELPD", "rms z"], held)}</div>
       <div><h3>Surrogates</h3>${table(["experiment", "model", "DEM runs", "inputs", "Q²"], sur)}</div></div>
+    ${refinementNote(rep.refinement)}
     <p>DEM runs: ${prov.dem_runs ?? "–"} (${prov.dem_runs_executed ?? "–"} run for this report). Report of ${esc(rep.created || "")}.</p>`;
 }
 
