@@ -823,7 +823,10 @@ def refinement_points(
             emu = model.emulators[key]
             if key[1] is None and plan.dim == 0:
                 continue  # a design without inputs: more runs are only replicates
-            phi = float(f.phi[0]) if key[1] else 0.0
+            phi = 0.0
+            if key[1]:  # a fit at a bound may come back a rounding error beyond it
+                lo, hi = emu.effect.bounds()
+                phi = float(np.clip(f.phi[0], lo[0], hi[0]))
             if key[1] and abs(float(emu.phi_scale(emu.phi_unit(phi)))) < emu.S_MIN:
                 continue
             theta = np.clip(np.asarray(f.theta, float), 0.0, 1.0)

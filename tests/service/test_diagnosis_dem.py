@@ -222,7 +222,8 @@ def test_runs_at_the_fits_cover_each_fit_at_every_measured_condition_once(cache)
         assert [p.cond for p in base] == conds
         assert all(np.array_equal(p.theta, diag.base.theta) for p in base)
         own = points.get((k, "cohesion"), [])
-        assert all(p.fit == "cohesion" and p.phi == cohesion.fit.phi[0] for p in own)
+        assert all(p.fit == "cohesion" for p in own)
+        assert all(p.phi == pytest.approx(cohesion.fit.phi[0], rel=1e-9) for p in own)
         if (k, "cohesion") not in model.emulators:  # cohesion does not change it
             assert not own
     for pts in points.values():
