@@ -46,6 +46,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
+#: the analyses' rounds of runs at the fits (``DiagnosisOptions.refine_rounds``)
+DEFAULT_REFINE_ROUNDS = 1
 TEMPLATES = {
     "full": ROOT / "examples/recordings/p7_twin_template.json",
     "fast": ROOT / "examples/recordings/p7_twin_template_fast.json",
@@ -212,13 +214,13 @@ def generate(
     (out / "answers" / "answers.json").write_text(json.dumps(answers, indent=1))
 
 
-def _analyse_one(args: tuple[str, str, bool]) -> str:
+def _analyse_one(args: tuple[str, str, bool, int]) -> str:
     from service.diagnosis import DiagnosisOptions, finite, run_diagnosis
 
-    path, cache, fast = args
+    path, cache, fast, refine_rounds = args
     rec = json.loads(Path(path).read_text())
     opts = DiagnosisOptions(runs_per_dim=4 if fast else 5, effect_runs_per_dim=4,
-                            workers=1, cache_dir=cache,
+                            workers=1, cache_dir=cache, refine_rounds=refine_rounds,
                             effects=EFFECTS_FAST if fast else None)  # fmt: skip
     t0 = time.time()
     rep = run_diagnosis(rec, options=opts)
@@ -226,7 +228,7 @@ def _analyse_one(args: tuple[str, str, bool]) -> str:
     return json.dumps(finite(rep))
 
 
-def analyse(out: Path, fast: bool, workers: int) -> None:
+def analyse(out: Path, fast: bool, workers: int, refine_rounds: int) -> None:
     from service.campaign import local_executor
     from service.diagnosis import (
         DiagnosisOptions,
@@ -256,7 +258,9 @@ def analyse(out: Path, fast: bool, workers: int) -> None:
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for r, text in zip(
             todo,
-            pool.map(_analyse_one, [(str(r), cache, fast) for r in todo]),
+            pool.map(
+                _analyse_one, [(str(r), cache, fast, refine_rounds) for r in todo]
+            ),
             strict=True,
         ):
             (out / "reports" / r.name).write_text(text)
@@ -403,8 +407,14 @@ def main() -> int:
         help="effect magnitudes: the fixed table, or 1x and 2x the minimum "
         "detectable effect from `plan` (answers/power.json)",
     )
+    ap.add_argument(
+        "--refine-rounds", type=int, default=DEFAULT_REFINE_ROUNDS,
+        help="rounds of DEM runs at the fits in each analysis (0-5)",
+    )  # fmt: skip
     a = ap.parse_args()
     out = Path(a.out)
+    if not 0 <= a.refine_rounds <= 5:
+        ap.error(f"--refine-rounds must be in [0, 5]; got {a.refine_rounds}")
     if a.template and not Path(a.template).is_file():
         ap.error(f"--template: no such file: {a.template}")
     if a.step == "plan" or (a.step == "all" and a.magnitudes == "mde"):
@@ -419,7 +429,7 @@ def main() -> int:
     if a.step in ("generate", "all"):
         generate(out, a.fast, a.nulls, a.large_only, a.only, a.template, power)
     if a.step in ("analyse", "all"):
-        analyse(out, a.fast, a.workers)
+        analyse(out, a.fast, a.workers, a.refine_rounds)
     if a.step in ("score", "all"):
         print(json.dumps(score(out), indent=1))
     return 0
