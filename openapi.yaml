@@ -2104,7 +2104,7 @@ components:
           title: Refine Rounds
           description: rounds of DEM runs at the fitted parameters, added to the surrogates before the
             analysis is repeated, when a mismatch is detected
-          default: 1
+          default: 2
         idempotency_key:
           anyOf:
           - type: string

@@ -136,7 +136,7 @@ class DiagnosisRequest(Strict):
     )
     seed: int = Field(1, ge=0, le=2**31 - 1)
     refine_rounds: int = Field(
-        1, ge=0, le=5,
+        2, ge=0, le=5,
         description="rounds of DEM runs at the fitted parameters, added to the "
         "surrogates before the analysis is repeated, when a mismatch is detected",
     )  # fmt: skip

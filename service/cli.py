@@ -343,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
         help="DEM runs per surrogate input in each baseline design (2-100)",
     )  # fmt: skip
     diag.add_argument(
-        "--refine-rounds", type=int, default=1,
+        "--refine-rounds", type=int, default=2,
         help="rounds of DEM runs at the fitted parameters, added to the surrogates "
         "before the analysis is repeated, when a mismatch is detected (0-5)",
     )  # fmt: skip

@@ -64,7 +64,7 @@ class DiagnosisOptions:
     cache_dir: str | None = None
     #: rounds of DEM runs at the fitted parameters, added to the designs before the
     #: analysis is repeated (only when a mismatch is detected)
-    refine_rounds: int = 1
+    refine_rounds: int = 2
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("runs_per_dim", 2, 100), ("effect_runs_per_dim", 1, 100),

@@ -47,7 +47,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the analyses' rounds of runs at the fits (``DiagnosisOptions.refine_rounds``)
-DEFAULT_REFINE_ROUNDS = 1
+DEFAULT_REFINE_ROUNDS = 2
 TEMPLATES = {
     "full": ROOT / "examples/recordings/p7_twin_template.json",
     "fast": ROOT / "examples/recordings/p7_twin_template_fast.json",

@@ -195,7 +195,7 @@ def test_a_queued_diagnosis_has_no_report_and_can_be_cancelled(client, recording
     d = client.get(f"{API}/diagnoses/{did}").json()
     assert (d["state"], d["report"], d["verdict"]) == ("queued", None, None)
     assert d["options"] == {"effects": None, "runs_per_dim": 5, "seed": 1,
-                            "refine_rounds": 1}  # fmt: skip
+                            "refine_rounds": 2}  # fmt: skip
     assert client.get(f"{API}/diagnoses/{did}/report.html").status_code == 409
     r = client.post(f"{API}/diagnoses/{did}/cancel", headers=AUTH)
     assert r.json()["state"] == "cancelled"

@@ -36,8 +36,9 @@ def cache(tmp_path_factory) -> str:
 
 
 def diagnose(rec: dict, cache: str) -> dict:
+    # one round of runs at the fits keeps the tests quick
     opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
-                            cache_dir=cache, workers=2)  # fmt: skip
+                            cache_dir=cache, workers=2, refine_rounds=1)  # fmt: skip
     return finite(run_diagnosis(rec, options=opts))
 
 
@@ -97,7 +98,8 @@ def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
     src.write_text(json.dumps(rec))
     out, page = tmp_path / "report.json", tmp_path / "report.html"
     rc = main(["diagnose", str(src), "-o", str(out), "--html", str(page), "--quiet",
-               "--effects", ",".join(EFFECTS), "--runs-per-dim", "3", "--cache", cache])  # fmt: skip
+               "--effects", ",".join(EFFECTS), "--runs-per-dim", "3", "--cache", cache,
+               "--refine-rounds", "1"])  # fmt: skip
     assert rc == 0
     rep = json.loads(out.read_text())
     assert rep["verdict"]["effect"] in VERDICTS
