@@ -42,6 +42,18 @@ def diagnose(rec: dict, cache: str) -> dict:
     return finite(run_diagnosis(rec, options=opts))
 
 
+def template_model(cache: str):
+    """The template's designs (from the module's cache) fitted, without recordings."""
+    from service.campaign import local_executor
+    from service.diagnosis import RunCache, build_model
+
+    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
+                            cache_dir=cache, workers=2)  # fmt: skip
+    model, _ = build_model(load_recording(TEMPLATE), opts, EFFECTS, local_executor(2),
+                           RunCache(cache))  # fmt: skip
+    return model
+
+
 def test_hidden_drive_losses_are_named(cache):
     rec, answer = make_recording(TEMPLATE, THETA, "drive_losses", [0.004, 1e-4],
                                  seed=case_seed("test-drive"))  # fmt: skip
@@ -146,20 +158,14 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     """The linearised power tool: drive losses stand out in the empty bowl; a
     trace of cohesion, which the powder parameters can absorb, is below the
     80 %-power threshold; and each family's own share is reported."""
-    from service.campaign import local_executor
     from service.diagnosis import (
         LAMBDA_80,
-        RunCache,
-        build_model,
         detectability,
         lambda_80,
         reach,
     )
 
-    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
-                            cache_dir=cache, workers=2)  # fmt: skip
-    model, _ = build_model(load_recording(TEMPLATE), opts, EFFECTS, local_executor(2),
-                           RunCache(cache))  # fmt: skip
+    model = template_model(cache)
     power = detectability(model, THETA, {"drive_losses": [0.004, 1e-4],
                                          "cohesion": [1e3]})  # fmt: skip
     losses = power["drive_losses"]
@@ -196,21 +202,15 @@ def test_runs_at_the_fits_cover_each_fit_at_every_measured_condition_once(cache)
     """Where the surrogates are checked and refined: the baseline fit and each
     leading refit at every measured condition, a constitutive effect's in its own
     design, an observation effect's in the baseline's; nothing twice."""
-    from service.campaign import local_executor
     from service.diagnosis import (
         REFINE_TOLERANCE,
-        RunCache,
         _data,
         _distinct_conditions,
-        build_model,
         refinement_points,
     )
     from surrogate import discrepancy as dsc
 
-    opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=EFFECTS,
-                            cache_dir=cache, workers=2)  # fmt: skip
-    model, _ = build_model(load_recording(TEMPLATE), opts, EFFECTS, local_executor(2),
-                           RunCache(cache))  # fmt: skip
+    model = template_model(cache)
     diag = dsc.diagnose(model, _data(model), EFFECTS, [p.name for p in model.free],
                         top=2, seed=1)  # fmt: skip
     points = refinement_points(model, diag, top=2)
