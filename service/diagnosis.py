@@ -827,8 +827,8 @@ def refinement_points(
             if key[1]:  # a fit at a bound may come back a rounding error beyond it
                 lo, hi = emu.effect.bounds()
                 phi = float(np.clip(f.phi[0], lo[0], hi[0]))
-            if key[1] and abs(float(emu.phi_scale(emu.phi_unit(phi)))) < emu.S_MIN:
-                continue
+                if abs(float(emu.phi_scale(emu.phi_unit(phi)))) < emu.S_MIN:
+                    continue
             theta = np.clip(np.asarray(f.theta, float), 0.0, 1.0)
             for cond in _distinct_conditions(plan):
                 seen = [*(known or {}).get(key, ()), *chosen.get(key, ())]
@@ -836,6 +836,14 @@ def refinement_points(
                 if not any(close(pt, q, emu) for q in seen):
                     chosen.setdefault(key, []).append(pt)
     return chosen
+
+
+def _refinement_config(plan: Plan, free: list[Parameter], pt: RefinementPoint,
+                       effect: Effect | None, opts: DiagnosisOptions,
+                       fields: list[list[str]]) -> dict[str, Any]:  # fmt: skip
+    """The scenario of a run at a fit, with its own seed."""
+    return _config(plan, free, pt.theta, pt.cond, effect, pt.phi,
+                   opts.seed + REFINE_SEED + pt.index, fields)  # fmt: skip
 
 
 def refinement_checks(
@@ -853,8 +861,7 @@ def refinement_checks(
         emu = model.emulators[(k, name)]
         eff = LIBRARY[name] if name else None
         for pt in pts:
-            cfg = _config(plan, model.free, pt.theta, pt.cond, eff, pt.phi,
-                          opts.seed + REFINE_SEED + pt.index, list(fields))  # fmt: skip
+            cfg = _refinement_config(plan, model.free, pt, eff, opts, list(fields))
             run = cache.runs.get(run_key(cfg, _observables(plan.kind)))
             row = {"fit": pt.fit, "experiment": plan.exp.id, "conditions": pt.cond,
                    "parameters": _params(model, pt.theta)}  # fmt: skip
@@ -960,8 +967,7 @@ def build_model(
                     )
                     rows.append((theta, cond, phi, cfg))
             for pt in (extra or {}).get((k, eff.name if eff else None), ()):
-                cfg = _config(plan, free, pt.theta, pt.cond, eff, pt.phi,
-                              opts.seed + REFINE_SEED + pt.index, fields)  # fmt: skip
+                cfg = _refinement_config(plan, free, pt, eff, opts, fields)
                 rows.append((pt.theta, pt.cond, pt.phi, cfg))
             designs[(k, eff.name if eff else None)] = rows
 

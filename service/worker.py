@@ -321,7 +321,9 @@ def diagnosis_options(options: dict[str, Any], cache_dir: str | None = None):
     effects = options.get("effects")
     return DiagnosisOptions(
         runs_per_dim=options.get("runs_per_dim", 5), seed=options.get("seed", 1),
-        refine_rounds=options.get("refine_rounds", 2), workers=1, effects=None if effects is None else tuple(effects), cache_dir=cache_dir,
+        refine_rounds=options.get("refine_rounds", DiagnosisOptions.refine_rounds),
+        workers=1, effects=None if effects is None else tuple(effects),
+        cache_dir=cache_dir,
     )  # fmt: skip
 
 
