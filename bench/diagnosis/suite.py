@@ -21,7 +21,10 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
   many cases were concealed (every experiment fitted alone within noise, the
   joint fit not), and how many hid an effect that the report itself lists
   among its blind spots (the recordings cannot see it at any magnitude the
-  library allows), with the top-1 accuracy over the others.
+  library allows), with the top-1 accuracy over the others; and the verdicts
+  on the confusable pair (a thin drum between glass windows at four speeds
+  from 20 to 35 rpm: cohesion or rougher windows), whose right answer is
+  ``indistinguishable`` naming both.
 
 ``--fast`` runs the small suite (bulk density and mill power only, a few cases).
 
@@ -51,10 +54,16 @@ DEFAULT_REFINE_ROUNDS = 2
 TEMPLATES = {
     "full": ROOT / "examples/recordings/p7_twin_template.json",
     "fast": ROOT / "examples/recordings/p7_twin_template_fast.json",
-    # poured density alone, particle density known: cohesion and a size spread
-    # both loosen the pour, and these data cannot tell them apart
-    "confusable": ROOT / "examples/recordings/pour_only_template.json",
+    # a drum slice three grains deep between glass windows, at four speeds from
+    # 20 to 35 rpm, the powder's friction known: cohesion and rougher windows
+    # both raise its angle, and these data cannot tell them apart (the pour, or
+    # drums of two depths, would)
+    "confusable": ROOT / "examples/recordings/drum_only_template.json",
 }
+#: the confusable pair: effect -> φ, each raising the drum's angle by about 5°
+CONFUSABLE = {"cohesion": [2.5e4], "wall_friction": [0.2]}
+#: the confusable cases' hidden baseline (the drum hardly sees the density)
+CONFUSABLE_THETA = {"particle_density": 3800.0}
 #: effect -> two magnitudes (φ), small and large
 MAGNITUDES = {
     "cohesion": ([4.0e4], [1.2e5]),
@@ -114,9 +123,9 @@ def cases(
     for e, phi in OUT_OF_LIBRARY.items():
         label = f"outside-{e}"
         out.append({"label": label, "effect": e, "phi": phi, "theta": theta(label)})
-    for e, phi in (("cohesion", [1.2e5]), ("size_distribution", [0.3])):
+    for e, phi in CONFUSABLE.items():
         out.append({"label": f"confusable-{e}", "effect": e, "phi": phi,
-                    "theta": {"sliding_friction": 0.5}, "template": "confusable"})  # fmt: skip
+                    "theta": dict(CONFUSABLE_THETA), "template": "confusable"})  # fmt: skip
     return out
 
 
@@ -313,9 +322,12 @@ def score(out: Path) -> dict:
             "detectable": _detectable(power.get(ans["label"]), ans["phi"]),
             # the analysis's own word: these recordings cannot see the hidden effect
             "blind_spot": truth in {b["effect"] for b in v.get("blind_spots", [])},
+            "confusable": "template" in ans,
         })  # fmt: skip
     null = [r for r in rows if r["truth"] == "none"]
     single = [r for r in rows if r["truth"] in LIBRARY]
+    library = [r for r in single if not r["confusable"]]
+    pair = [r for r in single if r["confusable"]]
     detectable = [r for r in single if r["detectable"]]
     outside = [r for r in rows if r["truth"] not in LIBRARY and r["truth"] != "none"]
     cover = [
@@ -342,6 +354,24 @@ def score(out: Path) -> dict:
         "correct_or_tied": (sum(r["correct"] for r in single) / len(single))
         if single
         else None,
+        # every library effect at two magnitudes on the template (the
+        # confusable pair apart)
+        "library_cases": len(library),
+        "top1_accuracy_library": (
+            sum(r["said"] == r["truth"] for r in library) / len(library)
+        )
+        if library
+        else None,
+        # the pair's right answer is `indistinguishable`, naming both
+        "confusable_pair": {
+            r["truth"]: {"said": r["said"], "tied": r["tied"]} for r in pair
+        },
+        "confusable_pair_tied": bool(pair)
+        and all(
+            r["said"] == "indistinguishable"
+            and {p["truth"] for p in pair} <= set(r["tied"] or [])
+            for r in pair
+        ),
         "detectable_single_effect_cases": len(detectable) if power else None,
         "top1_accuracy_detectable": (
             sum(r["said"] == r["truth"] for r in detectable) / len(detectable)
@@ -349,11 +379,12 @@ def score(out: Path) -> dict:
         if detectable
         else None,
         "single_effect_cases_in_blind_spots": sum(r["blind_spot"] for r in single),
+        # over the library cases (the confusable pair's answer is a tie)
         "top1_accuracy_outside_blind_spots": (
-            sum(r["said"] == r["truth"] for r in single if not r["blind_spot"])
-            / sum(not r["blind_spot"] for r in single)
+            sum(r["said"] == r["truth"] for r in library if not r["blind_spot"])
+            / sum(not r["blind_spot"] for r in library)
         )
-        if any(not r["blind_spot"] for r in single)
+        if any(not r["blind_spot"] for r in library)
         else None,
         "power_threshold_lambda": {n: lambda_80(e.n_params) for n, e in LIBRARY.items()}
         if power
