@@ -1168,16 +1168,18 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
     held = {("baseline" if k is None else k): v for k, v in d.held.items()}
     theta_fit = {p.name: float(p.from_unit(u)) for p, u in zip(model.free, base.theta, strict=True)}  # fmt: skip
     seen = reach(model, theta_fit, [c.effect for c in d.candidates])
+    # an effect the verdict names (or ties) was seen, whatever the reach says
+    named = {verdict["effect"], *verdict.get("candidates", [])}
     verdict["blind_spots"] = [
-        {"effect": n, "lambda_at_bound": r["lambda_at_bound"], "lambda_80": r["lambda_80"],
+        {"effect": n, "lambda_max": r["lambda_max"], "lambda_80": r["lambda_80"],
          "separating_experiments": LIBRARY[n].separating_experiments}
-        for n, r in seen.items() if not r["visible"]
+        for n, r in seen.items() if not r["visible"] and n not in named
     ]  # fmt: skip
     if verdict["blind_spots"] and verdict["effect"] == "none":
         blind = [b["effect"] for b in verdict["blind_spots"]]
         verdict["summary"] += (
-            f"; these recordings cannot see {' or '.join(blind)} even at the "
-            f"library's largest magnitude, so they do not rule "
+            f"; these recordings cannot see {' or '.join(blind)} at any "
+            f"magnitude the library allows, so they do not rule "
             f"{'it' if len(blind) == 1 else 'them'} out (see `blind_spots` for the "
             "experiments that would)"
         )
@@ -1513,24 +1515,33 @@ def detectability(
     return out
 
 
+#: magnitudes at which :func:`reach` looks, as fractions of the library's largest
+REACH_FRACTIONS = (0.125, 0.25, 0.5, 1.0)
+
+
 def reach(
     model: RecordingModel, theta: Mapping[str, float], names: Sequence[str]
 ) -> dict[str, dict[str, Any]]:
     """What the recorded experiments can see of each effect at all.
 
     The recordings are replaced by the model's noise-free predictions at
-    ``theta`` (physical values) with the effect at the library's largest
-    magnitude, every parameter at its bound (the larger of the two signs'
-    results where an effect may take either). The baseline, without the effect,
-    is then fitted to them within its bounds: the χ² it is left with is the
-    non-centrality ``lambda_at_bound`` that the effect would add to the data's
-    χ² (the effect model's own variance counts as noise, so a departure the DEM
-    runs leave uncertain counts for less). Unlike the linearised power tool
-    (:func:`detectability`) this holds where a shift of the baseline that would
-    absorb the effect lies beyond the parameters' bounds. An effect with
-    ``visible`` false (under its test's 80 %-power threshold) hides in these
-    data whatever its size within the library: a verdict of ``none`` does not
-    rule it out.
+    ``theta`` (physical values) with the effect at a magnitude ``φ``. The
+    baseline, without the effect, is then fitted to them within its bounds: the
+    χ² it is left with is the non-centrality that the effect would add to the
+    data's χ² (the effect model's own variance counts as noise, so a departure
+    the DEM runs leave uncertain counts for less). ``φ`` runs over
+    ``REACH_FRACTIONS`` of the library's largest magnitude, every parameter at
+    its bound, with either sign where the effect may take both:
+    ``lambda_at_bound`` is the non-centrality at the bound itself,
+    ``lambda_max`` and ``phi_at_max`` the largest over the magnitudes tried and
+    where it was. The largest magnitude is not always the most visible: where
+    the DEM runs at large φ scatter (a cohesive drum that slumps), the effect
+    model's variance there hides what a smaller φ shows. Unlike the linearised
+    power tool (:func:`detectability`) this holds where a shift of the baseline
+    that would absorb the effect lies beyond the parameters' bounds. An effect
+    with ``visible`` false (``lambda_max`` under its test's 80 %-power
+    threshold) hides in these data whatever its size within the library: a
+    verdict of ``none`` does not rule it out.
 
     ``theta`` is clipped to the parameters' bounds: a fit at a bound may come
     back a rounding error beyond it."""
@@ -1545,16 +1556,25 @@ def reach(
         lo, hi = eff.bounds()
         bounds = [hi] + ([lo] if np.any(lo < 0.0) else [])
         threshold = lambda_80(eff.n_params)
-        for phi in bounds:
-            if not np.any(phi != 0.0):
+        for bound in bounds:
+            if not np.any(bound != 0.0):
                 continue
-            mean, var = model.predict(unit, n, phi)
-            clean = dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment,
-                             data.group, data.conditions)  # fmt: skip
-            lam = float(dsc.fit(model, clean, starts=[unit], n_random_starts=2).chi2)
-            if n not in out or lam > out[n]["lambda_at_bound"]:
-                out[n] = {"lambda_at_bound": lam, "phi_at_bound": phi.tolist(),
-                          "lambda_80": threshold, "visible": bool(lam >= threshold)}  # fmt: skip
+            for frac in REACH_FRACTIONS:
+                phi = frac * bound
+                mean, var = model.predict(unit, n, phi)
+                clean = dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment,
+                                 data.group, data.conditions)  # fmt: skip
+                fit = dsc.fit(model, clean, starts=[unit], n_random_starts=2)
+                lam = float(fit.chi2)
+                row = out.setdefault(n, {"lambda_at_bound": -math.inf, "lambda_max": -math.inf,
+                                         "lambda_80": threshold})  # fmt: skip
+                if frac == 1.0 and lam > row["lambda_at_bound"]:
+                    row["lambda_at_bound"] = lam
+                    row["phi_at_bound"] = phi.tolist()
+                if lam > row["lambda_max"]:
+                    row["lambda_max"] = lam
+                    row["phi_at_max"] = phi.tolist()
+                row["visible"] = bool(row["lambda_max"] >= threshold)
     return out
 
 

@@ -223,23 +223,25 @@ def left_out_list(report: Mapping[str, Any]) -> str:
 
 
 def reach_table(report: Mapping[str, Any]) -> str:
-    """Per candidate: the rise of the baseline χ² it would cause at the library's
-    largest magnitude, against the 80 %-power threshold of its test."""
+    """Per candidate: the largest rise of the baseline χ² it would cause within
+    the library's magnitudes (and where), and the rise at the largest one,
+    against the 80 %-power threshold of its test."""
     reach = report.get("reach") or {}
     if not reach:
         return "<p>Not computed.</p>"
     titles = {c["effect"]: c["title"] for c in report["candidates"]}
     sep = {b["effect"]: b["separating_experiments"]
            for b in report["verdict"].get("blind_spots", [])}  # fmt: skip
-    out = ["<table aria-label='reach'><tr><th>effect</th><th>largest magnitude</th>"
-           "<th>λ there</th><th>λ for 80 % power</th><th>visible?</th></tr>"]  # fmt: skip
+    out = ["<table aria-label='reach'><tr><th>effect</th><th>most visible at</th>"
+           "<th>λ there</th><th>λ at the largest magnitude</th>"
+           "<th>λ for 80 % power</th><th>visible?</th></tr>"]  # fmt: skip
     for n, r in reach.items():
-        phi = ", ".join(_num(x) for x in r["phi_at_bound"])
+        phi = ", ".join(_num(x) for x in r["phi_at_max"])
         seen = "yes" if r["visible"] else "no: " + sep.get(n, "")
         out.append(
             f"<tr><td>{_e(titles.get(n, n))}</td><td>{_e(phi)}</td>"
-            f"<td>{_num(r['lambda_at_bound'])}</td><td>{_num(r['lambda_80'])}</td>"
-            f"<td>{_e(seen)}</td></tr>"
+            f"<td>{_num(r['lambda_max'])}</td><td>{_num(r['lambda_at_bound'])}</td>"
+            f"<td>{_num(r['lambda_80'])}</td><td>{_e(seen)}</td></tr>"
         )
     out.append("</table>")
     return "".join(out)

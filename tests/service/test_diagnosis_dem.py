@@ -72,6 +72,7 @@ def test_hidden_drive_losses_are_named(cache):
     assert rep["reach"]["drive_losses"]["visible"]
     blind = {b["effect"] for b in rep["verdict"]["blind_spots"]}
     assert blind == {n for n, r in rep["reach"].items() if not r["visible"]}
+    assert "drive_losses" not in blind  # named, so seen
     # a mismatch was detected: the DEM ran at the fits, and the surrogates were
     # checked there before those runs joined them
     (rnd,) = rep["refinement"]["rounds"]
@@ -160,6 +161,7 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     80 %-power threshold; and each family's own share is reported."""
     from service.diagnosis import (
         LAMBDA_80,
+        REACH_FRACTIONS,
         detectability,
         lambda_80,
         reach,
@@ -188,10 +190,14 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     seen = reach(model, THETA, EFFECTS)
     assert seen["drive_losses"]["phi_at_bound"] == [0.5, 0.02]
     for name in EFFECTS:
-        assert seen[name]["lambda_at_bound"] >= power[name]["lambda"]
-        assert seen[name]["visible"] == (
-            seen[name]["lambda_at_bound"] >= seen[name]["lambda_80"]
-        )
+        row = seen[name]
+        assert row["lambda_at_bound"] >= power[name]["lambda"]
+        # the largest over the magnitudes tried, the bound among them
+        assert row["lambda_max"] >= row["lambda_at_bound"]
+        fracs = [np.divide(a, b) for a, b in zip(row["phi_at_max"],
+                                                 row["phi_at_bound"], strict=True)]  # fmt: skip
+        assert any(np.allclose(fracs, f) for f in REACH_FRACTIONS)
+        assert row["visible"] == (row["lambda_max"] >= row["lambda_80"])
     with pytest.raises(ConfigError, match=r"`theta.sliding_friction`: a value in"):
         detectability(model, {**THETA, "sliding_friction": 2.0}, {"cohesion": [1e3]})
     with pytest.raises(ConfigError, match="`directions`: unknown effects"):

@@ -161,8 +161,8 @@ function reportView(d) {
     <td>${s.runs}</td><td>${s.inputs}</td><td>${(s.components || []).map((c) => num(c.q2, 3)).join(", ")}</td></tr>`));
   const prov = rep.provenance || {};
   const blind = v.blind_spots || [];
-  const reach = Object.entries(rep.reach || {}).map(([n, r]) => `<tr><td>${esc(n)}</td><td>${(r.phi_at_bound || []).map((x) => num(x, 3)).join(", ")}</td>
-    <td>${num(r.lambda_at_bound, 3)}</td><td>${num(r.lambda_80, 3)}</td><td>${r.visible ? "yes" : "no"}</td></tr>`);
+  const reach = Object.entries(rep.reach || {}).map(([n, r]) => `<tr><td>${esc(n)}</td><td>${(r.phi_at_max || []).map((x) => num(x, 3)).join(", ")}</td>
+    <td>${num(r.lambda_max, 3)}</td><td>${num(r.lambda_at_bound, 3)}</td><td>${num(r.lambda_80, 3)}</td><td>${r.visible ? "yes" : "no"}</td></tr>`);
   return `<p class="verdict" id="verdict"><strong>Verdict: ${esc(v.effect)}</strong>${v.candidates ? ` (${esc(v.candidates.join(", "))})` : ""}. ${esc(v.summary)}
       ${v.separate_by ? `<br>Separate them by: ${esc(typeof v.separate_by === "string" ? v.separate_by : JSON.stringify(v.separate_by))}` : ""}</p>
     <p>Baseline: χ² = ${num(rep.before.chi2, 4)} on ${rep.before.dof} dof, p = ${num(rep.before.p_value, 3)}.
@@ -174,7 +174,7 @@ function reportView(d) {
     <h3>Candidates, ranked by probability</h3>
     ${table(["rank", "effect", "parameters (90 %)", "probability", "Δχ²", "LR p", "χ² / dof after", "AIC / BIC", "2 ln B", "ΔELPD held out", "concealment", "named?"], candidateRows(rep), { id: "candidates", empty: "no candidate was tried" })}
     <h3>What these recordings can see at all</h3>
-    ${table(["effect", "largest magnitude", "λ there", "λ for 80 % power", "visible?"], reach, { id: "reach", empty: "not computed" })}
+    ${table(["effect", "most visible at", "λ there", "λ at the largest magnitude", "λ for 80 % power", "visible?"], reach, { id: "reach", empty: "not computed" })}
     ${blind.length ? `<ul id="blind-spots">${blind.map((b) => `<li><strong>${esc(b.effect)}</strong> hides in these recordings at any magnitude the library allows; to see it: ${esc(b.separating_experiments)}</li>`).join("")}</ul>` : ""}
     <h3>Fit of every experiment, before and after</h3><div class="row">${fitPlots(rep, compare)}</div>
     <div class="row"><div><h3>Baseline parameters</h3>${table(["parameter", "value", "90 % interval"], base, { id: "baseline-parameters" })}</div>
