@@ -1422,6 +1422,18 @@ def lambda_80(dof: int) -> float:
 LAMBDA_80 = lambda_80(1)
 
 
+def lambda_conceal(dof: int) -> float:
+    """Non-centrality below which one experiment fitted alone (``dof`` degrees of
+    freedom left) still passes the detection test (χ² at ALPHA_DETECT) more
+    often than not: the median of χ'²(dof, λ) is χ²_{1-α}(dof) at this λ."""
+    crit = float(chi2.isf(dsc.ALPHA_DETECT, dof))
+    return float(brentq(lambda lam: ncx2.sf(crit, dof, lam) - 0.5, 1e-6, 1e4))
+
+
+#: bisection steps of the concealment factor (in log f over three decades: 1.3 %)
+CONCEAL_BISECTIONS = 9
+
+
 def detectability(
     model: RecordingModel,
     theta: Mapping[str, float],
@@ -1447,7 +1459,20 @@ def detectability(
       ``f ← f sqrt(lambda_80 / lambda(f φ))`` (effects are not linear in φ),
       within the library's bounds (``inf`` if even the bound falls short);
     * ``lambda_alone``: per experiment, the non-centrality left when θ is
-      fitted to that experiment alone (a family that fits alone has a small one).
+      fitted to that experiment alone (a family that fits alone has a small one),
+      linearised: where an experiment has no more values than θ has
+      parameters it is 0 whatever the effect;
+    * ``lambda_alone_bounded``: the same by a fit of θ within its bounds to the
+      experiment's noise-free predictions with the effect at φ (the model's
+      variance there counts as noise): what the parameters' bounds leave;
+    * ``conceal_factor``: the largest multiple ``f`` of ``φ`` (within the
+      library's bounds) at which every experiment alone still passes the
+      detection test more often than not (each ``lambda_alone_bounded`` under
+      :func:`lambda_conceal` of its degrees of freedom), found by bisection;
+      0 when even a tenth of a per cent of φ shows in one alone;
+    * ``concealable``: whether ``mde_factor <= conceal_factor``, so that some
+      magnitude is detectable by all experiments together (80 % power) while
+      each alone fits: the effect can hide in the way the suite's cases hide it.
     """
     for p in model.free:
         if p.name not in theta or not p.lower <= float(theta[p.name]) <= p.upper:
@@ -1474,6 +1499,15 @@ def detectability(
         m1, v1 = model.predict(base.theta, name, phi)
         return (m1 - m0) / np.sqrt(data.sigma**2 + v1)
 
+    families = {
+        exp: np.array([i for i, e in enumerate(data.experiment) if e == exp])
+        for exp in dict.fromkeys(data.experiment)
+    }
+    # an experiment alone keeps max(n - p, 1) degrees of freedom (as a Fit does)
+    limit = {
+        exp: lambda_conceal(max(len(rows) - model.n_theta, 1))
+        for exp, rows in families.items()
+    }
     out: dict[str, dict[str, Any]] = {}
     for name, direction in directions.items():
         eff = LIBRARY[name]
@@ -1505,13 +1539,30 @@ def detectability(
         ):
             f = math.inf
         alone = {}
-        for exp in dict.fromkeys(data.experiment):
-            rows = np.array([i for i, e in enumerate(data.experiment) if e == exp])
+        for exp, rows in families.items():
             alone[exp] = _visible_power(
                 _rows_jacobian(model, clean, base, rows), sig[rows]
             )
+
+        def hidden(factor: float, name: str = name, phi: np.ndarray = phi) -> bool:
+            lams = _alone_bounded(model, data, base, families, name, factor * phi)
+            return all(lams[e] < limit[e] for e in lams)
+
+        alone_b = _alone_bounded(model, data, base, families, name, phi)
+        if hidden(f_max):
+            g = f_max
+        elif not hidden(1e-3 * f_max):
+            g = 0.0
+        else:
+            lo_f, hi_f = 1e-3 * f_max, f_max
+            for _ in range(CONCEAL_BISECTIONS):
+                mid = math.sqrt(lo_f * hi_f)
+                lo_f, hi_f = (mid, hi_f) if hidden(mid) else (lo_f, mid)
+            g = lo_f
         out[name] = {"lambda": lam, "lambda_80": threshold, "mde_factor": f,
-                     "lambda_alone": alone}  # fmt: skip
+                     "lambda_alone": alone, "lambda_alone_bounded": alone_b,
+                     "lambda_conceal": limit, "conceal_factor": g,
+                     "concealable": bool(f <= g)}  # fmt: skip
     return out
 
 
@@ -1575,6 +1626,29 @@ def reach(
                     row["lambda_max"] = lam
                     row["phi_at_max"] = phi.tolist()
                 row["visible"] = bool(row["lambda_max"] >= threshold)
+    return out
+
+
+def _alone_bounded(
+    model: RecordingModel,
+    data: dsc.Data,
+    base: dsc.Fit,
+    families: Mapping[str, np.ndarray],
+    name: str,
+    phi: np.ndarray,
+) -> dict[str, float]:
+    """Per experiment: the χ² left when θ, within its bounds, is fitted to that
+    experiment's noise-free predictions at ``base`` with ``name`` at ``phi``
+    (the effect model's variance counted as noise)."""
+    mean, var = model.predict(base.theta, name, phi)
+    with_effect = dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment,
+                           data.group, data.conditions)  # fmt: skip
+    out = {}
+    for exp, rows in families.items():
+        f = dsc.fit(
+            model, with_effect, rows=rows, starts=[base.theta], n_random_starts=1
+        )
+        out[exp] = float(f.chi2)
     return out
 
 

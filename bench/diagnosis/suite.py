@@ -8,7 +8,9 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
   analysis will share; writes ``DIR/answers/power.json``. With it,
   ``generate --magnitudes mde`` sets each effect's small and large magnitude
   to one and two times its minimum detectable effect (80 % power at the
-  naming level), clipped to the library's bounds;
+  naming level), clipped to the library's bounds, and ``--magnitudes
+  concealed`` keeps them where every experiment alone still fits (an effect
+  that cannot hide so keeps its ``mde`` magnitudes; ``power.json`` says which);
 * ``generate``: recordings made by the DEM at hidden baseline parameters with
   one hidden effect (or none), seeds of the generator's own, Gaussian noise of
   the recorded σ; writes ``DIR/recordings/*.json`` and, apart,
@@ -90,11 +92,14 @@ def cases(
     large_only: bool = False,
     template: str | None = None,
     power: dict | None = None,
+    concealed: bool = False,
 ) -> list[dict]:
     """The suite's cases. Each case's hidden parameters are drawn from its label
     alone, so a case is the same whatever else the suite holds. With ``power``
     (see :func:`plan`), an effect's magnitudes are one and two times its
-    minimum detectable effect at the case's parameters."""
+    minimum detectable effect at the case's parameters; with ``concealed`` too,
+    they are kept where every experiment alone still fits
+    (:func:`concealed_magnitude`)."""
     tpl = json.loads(template_path(fast, template).read_text())
     free = [p for p in tpl["parameters"] if "lower" in p]
 
@@ -118,7 +123,8 @@ def cases(
                 continue
             label = f"{e}-{size}"
             if power is not None:
-                phi = mde_magnitude(e, power[label], 1.0 if size == "small" else 2.0)
+                phi = (concealed_magnitude(e, power[label], size) if concealed
+                       else mde_magnitude(e, power[label], 1.0 if size == "small" else 2.0))  # fmt: skip
             out.append({"label": label, "effect": e, "phi": phi, "theta": theta(label)})
     for e, phi in OUT_OF_LIBRARY.items():
         label = f"outside-{e}"
@@ -138,6 +144,20 @@ def mde_magnitude(effect: str, power: dict, multiple: float) -> list[float]:
     f = multiple * power["mde_factor"]
     return [float(np.clip(f * v, a, b)) for v, a, b in
             zip(MAGNITUDES[effect][1], lo, hi, strict=True)]  # fmt: skip
+
+
+def concealed_magnitude(effect: str, power: dict, size: str) -> list[float]:
+    """A magnitude that all experiments together detect (80 % power) while each
+    alone still fits (``service.diagnosis.detectability``): the small case at the
+    minimum detectable effect, the large one at twice it or at the largest
+    concealed magnitude if that is less. An effect that cannot hide so (some
+    experiment alone sees it first, or nothing sees it) keeps the magnitudes of
+    :func:`mde_magnitude`."""
+    if not power.get("concealable"):
+        return mde_magnitude(effect, power, 1.0 if size == "small" else 2.0)
+    f = power["mde_factor"]
+    factor = 1.0 if size == "small" else min(2.0, power["conceal_factor"] / f)
+    return mde_magnitude(effect, power, factor)
 
 
 def plan(out: Path, fast: bool, n_null: int, large_only: bool, template: str | None,
@@ -193,6 +213,7 @@ def generate(
     only: str | None = None,
     template: str | None = None,
     power: dict | None = None,
+    concealed: bool = False,
 ) -> None:
     from service.twin import case_seed, make_recording
 
@@ -200,7 +221,7 @@ def generate(
     (out / "recordings").mkdir(parents=True, exist_ok=True)
     (out / "answers").mkdir(parents=True, exist_ok=True)
     answers = {}
-    for c in cases(fast, n_null, large_only, template, power):
+    for c in cases(fast, n_null, large_only, template, power, concealed):
         if only and c["label"] not in only.split(","):
             continue
         blind = blind_name(c["label"])
@@ -320,6 +341,8 @@ def score(out: Path) -> dict:
             "analysis_s": rep["provenance"].get("analysis_s"),
             "power_lambda_at_direction": (power.get(ans["label"]) or {}).get("lambda"),
             "detectable": _detectable(power.get(ans["label"]), ans["phi"]),
+            "concealed_by_design": _concealed_by_design(power.get(ans["label"]),
+                                                        ans["phi"]),
             # the analysis's own word: these recordings cannot see the hidden effect
             "blind_spot": truth in {b["effect"] for b in v.get("blind_spots", [])},
             "confusable": "template" in ans,
@@ -393,10 +416,32 @@ def score(out: Path) -> dict:
         "interval_coverage": (sum(cover) / len(cover)) if cover else None,
         "median_chi2_improvement": float(np.median(improve)) if improve else None,
         "concealed_cases": sum(r["concealed"] for r in single),
+        # the plan's word: detectable together, each experiment alone fitting
+        "concealed_by_design_cases": sum(
+            bool(r["concealed_by_design"]) for r in single
+        ),
         "confusion": {f"{t} -> {s}": n for (t, s), n in sorted(confusion.items())},
         "rows": rows,
     }
     return summary
+
+
+def _scale(power: dict, phi: list[float]) -> float:
+    """The case's magnitude as a multiple of the plan's direction."""
+    d = power["direction"]
+    return max(abs(p) / abs(v) for p, v in zip(phi, d, strict=True) if v != 0)
+
+
+def _concealed_by_design(power: dict | None, phi: list[float]) -> bool | None:
+    """Whether the plan puts the case's magnitude where the experiments together
+    detect it and each alone still fits (None without a plan, or with a plan
+    from before the concealment window)."""
+    if not power or "conceal_factor" not in power:
+        return None
+    if not power["concealable"]:
+        return False
+    f = _scale(power, phi)
+    return power["mde_factor"] * (1 - 1e-9) <= f <= power["conceal_factor"] * (1 + 1e-9)
 
 
 def _detectable(power: dict | None, phi: list[float]) -> bool | None:
@@ -405,11 +450,9 @@ def _detectable(power: dict | None, phi: list[float]) -> bool | None:
     if not power:
         return None
     f = power["mde_factor"]
-    d = power["direction"]
     if not math.isfinite(f):
         return False
-    scale = max(abs(p) / abs(v) for p, v in zip(phi, d, strict=True) if v != 0)
-    return scale >= f * (1 - 1e-9)
+    return _scale(power, phi) >= f * (1 - 1e-9)
 
 
 def main() -> int:
@@ -433,10 +476,11 @@ def main() -> int:
     )
     ap.add_argument(
         "--magnitudes",
-        choices=["fixed", "mde"],
+        choices=["fixed", "mde", "concealed"],
         default="fixed",
-        help="effect magnitudes: the fixed table, or 1x and 2x the minimum "
-        "detectable effect from `plan` (answers/power.json)",
+        help="effect magnitudes: the fixed table, 1x and 2x the minimum "
+        "detectable effect from `plan` (answers/power.json), or those kept "
+        "where every experiment alone still fits",
     )
     ap.add_argument(
         "--refine-rounds", type=int, default=DEFAULT_REFINE_ROUNDS,
@@ -448,17 +492,20 @@ def main() -> int:
         ap.error(f"--refine-rounds must be in [0, 5]; got {a.refine_rounds}")
     if a.template and not Path(a.template).is_file():
         ap.error(f"--template: no such file: {a.template}")
-    if a.step == "plan" or (a.step == "all" and a.magnitudes == "mde"):
+    if a.step == "plan" or (a.step == "all" and a.magnitudes != "fixed"):
         print(json.dumps(plan(out, a.fast, a.nulls, a.large_only, a.template,
                               a.workers), indent=1))  # fmt: skip
     power = None
-    if a.magnitudes == "mde" and a.step in ("generate", "all"):
+    if a.magnitudes != "fixed" and a.step in ("generate", "all"):
         path = out / "answers" / "power.json"
         if not path.exists():
-            ap.error("--magnitudes mde needs `plan` first (answers/power.json)")
+            ap.error(
+                f"--magnitudes {a.magnitudes} needs `plan` first (answers/power.json)"
+            )
         power = json.loads(path.read_text())
     if a.step in ("generate", "all"):
-        generate(out, a.fast, a.nulls, a.large_only, a.only, a.template, power)
+        generate(out, a.fast, a.nulls, a.large_only, a.only, a.template, power,
+                 concealed=a.magnitudes == "concealed")  # fmt: skip
     if a.step in ("analyse", "all"):
         analyse(out, a.fast, a.workers, a.refine_rounds)
     if a.step in ("score", "all"):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import chi2, ncx2
 
 from dem_core import ConfigError
 from service.cli import main
@@ -164,6 +165,7 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
         REACH_FRACTIONS,
         detectability,
         lambda_80,
+        lambda_conceal,
         reach,
     )
 
@@ -181,8 +183,20 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     alone = losses["lambda_alone"]
     assert max(alone, key=alone.get) == "mill-empty"
     assert alone["pour"] == pytest.approx(0.0, abs=1e-9)  # the pour draws no power
+    # by fits within the bounds too; and the empty bowl alone sees the losses
+    # before the experiments together detect them: they cannot hide
+    bounded = losses["lambda_alone_bounded"]
+    assert set(bounded) == set(alone)
+    assert max(bounded, key=bounded.get) == "mill-empty"
+    assert bounded["mill-empty"] > losses["lambda_conceal"]["mill-empty"]
+    assert losses["conceal_factor"] < losses["mde_factor"]
+    assert not losses["concealable"]
+    assert losses["lambda_conceal"]["pour"] == pytest.approx(lambda_conceal(1))
     assert power["cohesion"]["lambda"] < LAMBDA_80
     assert power["cohesion"]["mde_factor"] > 1.0
+    # one experiment alone (1 dof) passes the χ² test at 1 % half the time at
+    # this λ: the median of χ'²(1, λ) is the test's critical value
+    assert ncx2.median(1, lambda_conceal(1)) == pytest.approx(chi2.isf(0.01, 1))
     # at the library's largest magnitudes, both effects show more than at these
     # a fit at a bound may come back a rounding error beyond it
     seen = reach(model, {**THETA, "ball_restitution": 0.95 + 1e-12}, EFFECTS)
