@@ -1244,12 +1244,14 @@ def _discriminating(
 ) -> dict[str, Any]:
     """The recorded point where the tied candidates' fitted predictions differ most
     (in units of its σ): measure it again, more precisely, to separate them."""
-    fits = [c.fit for c in d.candidates if c.effect in names][:2]
-    diff = np.abs(fits[0].mean - fits[1].mean) / data.sigma
+    by_name = {c.effect: c.fit for c in d.candidates}
+    pair = [n for n in names if n in by_name][:2]
+    a, b = by_name[pair[0]], by_name[pair[1]]
+    diff = np.abs(a.mean - b.mean) / data.sigma
     i = int(np.argmax(diff))
     return {"experiment": data.experiment[i], "conditions": data.conditions[i],
             "difference_sigma": float(diff[i]),
-            "predictions": {n: float(f.mean[i]) for n, f in zip(names, fits, strict=False)}}  # fmt: skip
+            "predictions": {n: float(by_name[n].mean[i]) for n in pair}}  # fmt: skip
 
 
 #: a surrogate that explains less than this share of its runs' variance

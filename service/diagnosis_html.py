@@ -325,6 +325,28 @@ def refinement_table(report: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
+def separation_note(verdict: Mapping[str, Any]) -> str:
+    """For a tie: the experiments that would separate the candidates, and the
+    recorded point where their fits differ most."""
+    sep = verdict.get("separate_by") or {}
+    if not sep:
+        return ""
+    items = "".join(f"<li>{_e(n)}: {_e(text)}</li>" for n, text in sep.items())
+    out = (
+        f"<p>Experiments that would separate them:</p><ul id='separate-by'>{items}</ul>"
+    )
+    d = verdict.get("discriminating_point")
+    if d:
+        cond = ", ".join(f"{k} = {_num(x)}" for k, x in d["conditions"].items())
+        preds = "; ".join(f"{_e(n)} {_num(x)}" for n, x in d["predictions"].items())
+        out += (
+            f"<p>Among the recorded points their fits differ most at {_e(d['experiment'])}"
+            f" ({_e(cond)}): {preds}, {_num(d['difference_sigma'])} σ apart; measured "
+            "again more precisely, it would help to tell them apart.</p>"
+        )
+    return out
+
+
 def render_html(report: Mapping[str, Any]) -> str:
     """The whole report page."""
     v = report["verdict"]
@@ -345,6 +367,7 @@ figure{{display:inline-block;margin:.4em}}.verdict{{font-size:1.15em;padding:.6e
 caption{{text-align:left;font-weight:600}}</style></head><body>
 <h1>Diagnosis of {_e(report["recording"])}</h1>
 <p class="verdict"><strong>Verdict: {_e(v["effect"])}</strong>{" (" + _e(", ".join(v.get("candidates", []))) + ")" if v.get("candidates") else ""}. {_e(v["summary"])}</p>
+{separation_note(v)}
 <h2>Baseline fit</h2>
 <p>χ² = {_num(report["before"]["chi2"])} on {report["before"]["dof"]} dof, p = {_num(report["before"]["p_value"])}.
 {"After modelling " + _e(after["effect"]) + f": χ² = {_num(after['chi2'])} on {after['dof']} dof, p = {_num(after['p_value'])}." if after else ""}</p>

@@ -307,6 +307,24 @@ def test_the_report_page_lists_the_candidates_left_out():
     assert "at its upper bound" in page
 
 
+def test_the_report_page_says_how_to_separate_a_tie():
+    from service.diagnosis_html import separation_note
+
+    assert separation_note({"effect": "cohesion"}) == ""
+    note = separation_note({
+        "effect": "indistinguishable", "candidates": ["cohesion", "wall_friction"],
+        "separate_by": {"cohesion": "the pour at two heights",
+                        "wall_friction": "drums of two depths"},
+        "discriminating_point": {"experiment": "drum", "conditions": {"rpm": 20.0},
+                                 "difference_sigma": 1.5,
+                                 "predictions": {"cohesion": 42.9, "wall_friction": 41.8}},
+    })  # fmt: skip
+    assert "the pour at two heights" in note
+    assert "drums of two depths" in note
+    assert "drum (rpm = 20)" in note
+    assert "1.5 σ apart" in note
+
+
 @pytest.mark.parametrize(
     ("doc", "message"),
     [
