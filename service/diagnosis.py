@@ -62,8 +62,9 @@ class DiagnosisOptions:
     effects: tuple[str, ...] | None = None  # None: every applicable effect
     top: int = 3
     cache_dir: str | None = None
-    #: rounds of DEM runs at the fitted parameters, added to the designs before the
-    #: analysis is repeated (only when a mismatch is detected)
+    #: most rounds of DEM runs at the fitted parameters, added to the designs before
+    #: the analysis is repeated (only when a mismatch is detected; they end early
+    #: once a round's runs agree with the surrogates, see REFINE_AGREE_P)
     refine_rounds: int = 2
 
     def __post_init__(self) -> None:
@@ -886,6 +887,22 @@ def refinement_checks(
     return out
 
 
+#: the runs at the fits end when a round's checks agree with the surrogates: Σ z²
+#: over its measured runs against χ² with as many degrees of freedom, p at least this
+REFINE_AGREE_P = 0.05
+
+
+def checks_agreement(checks: Sequence[Mapping[str, Any]]) -> float | None:
+    """p-value of a round's checks under "the surrogates are right there": Σ z²
+    over the measured runs against χ² with as many degrees of freedom (a trace's
+    z is its rms over the times, which counts it once); None without a measured
+    run."""
+    z = [c["z"] for c in checks if c.get("measured")]
+    if not z:
+        return None
+    return float(chi2.sf(float(np.sum(np.square(z))), len(z)))
+
+
 def refinement_summary(rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The report's ``refinement``: each round's runs at the fits, with the
     surrogates' error there (rms z over the measured runs: about 1 when the
@@ -1394,7 +1411,9 @@ def run_diagnosis(
                                    fixed_extra, extra)  # fmt: skip
         executed += build["runs_executed"]
         checks = refinement_checks(before, new, cache, opts, fields)
-        rounds.append({"verdict_before": diag.verdict["effect"], "checks": checks})
+        agreement = checks_agreement(checks)
+        rounds.append({"verdict_before": diag.verdict["effect"], "checks": checks,
+                       "agreement_p": agreement})  # fmt: skip
         data = _data(model)
         # the fits before the surrogates were refined are starting points
         start = dsc.fit(model, data, starts=[diag.base.theta] + ([] if start is None
@@ -1403,6 +1422,8 @@ def run_diagnosis(
         diag = dsc.diagnose(model, data, names, [p.name for p in model.free],
                             top=opts.top, seed=opts.seed, base=start,
                             unreliable=unreliable, previous=diag)  # fmt: skip
+        if agreement is not None and agreement >= REFINE_AGREE_P:
+            break  # the surrogates were right at the fits: more runs would not move them
     out = report(model, diag, rec, build, opts, baseline_set)
     out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)

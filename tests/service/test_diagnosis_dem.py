@@ -258,3 +258,22 @@ def test_runs_at_the_fits_cover_each_fit_at_every_measured_condition_once(cache)
                 )
     # the points already run are not asked for again
     assert refinement_points(model, diag, top=2, known=points) == {}
+
+
+def test_the_runs_at_the_fits_end_when_the_surrogates_agree_with_them():
+    """A round whose runs sit within the surrogates' error (Σ z² against χ² on as
+    many degrees of freedom) ends the refinement; one that misses goes on."""
+    from service.diagnosis import REFINE_AGREE_P, checks_agreement
+
+    def checks(zs):
+        return [{"z": z, "measured": True} for z in zs]
+
+    assert checks_agreement([]) is None
+    assert checks_agreement([{"z": None, "measured": False}]) is None
+    rng = np.random.default_rng(3)
+    agree = checks_agreement(checks(rng.standard_normal(30)))
+    assert agree >= REFINE_AGREE_P
+    assert checks_agreement(checks(2.0 * rng.standard_normal(30))) < REFINE_AGREE_P
+    # an unmeasured run (a charge without a free surface) does not count
+    p = checks_agreement([*checks([0.5, -0.3]), {"z": None, "measured": False}])
+    assert p == pytest.approx(chi2.sf(0.34, 2))
