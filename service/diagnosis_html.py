@@ -299,7 +299,8 @@ def refinement_table(report: Mapping[str, Any]) -> str:
     for n, r in enumerate(rounds, 1):
         out.append(
             f"<p>Round {n} (verdict before it: {_e(r['verdict_before'])}): {r['runs']} runs, "
-            f"rms z {_num(r.get('rms_z'))}, largest |z| {_num(r.get('max_abs_z'))}.</p>"
+            f"rms z {_num(r.get('rms_z'))}, largest |z| {_num(r.get('max_abs_z'))}, "
+            f"agreement p {_num(r.get('agreement_p'))}.</p>"
             f"<table aria-label='refinement round {n}'><tr><th>fit</th><th>experiment</th>"
             "<th>conditions</th><th>DEM</th><th>surrogate</th><th>z</th></tr>"
         )  # fmt: skip

@@ -144,7 +144,7 @@ function refinementNote(ref) {
   const rounds = (ref && ref.rounds) || [];
   if (!rounds.length) return `<p id="refinement">No runs at the fits: the baseline fits the recordings.</p>`;
   const items = rounds.map((r, i) => `<li>round ${i + 1} (verdict before it: ${esc(r.verdict_before)}): ${r.runs} runs,
-    surrogates against them rms z ${num(r.rms_z, 3)}, largest |z| ${num(r.max_abs_z, 3)}</li>`);
+    surrogates against them rms z ${num(r.rms_z, 3)}, largest |z| ${num(r.max_abs_z, 3)}, agreement p ${num(r.agreement_p, 3)}</li>`);
   return `<p>Runs at the fits, joined to the surrogates before the analysis was repeated:</p><ul id="refinement">${items.join("")}</ul>`;
 }
 
