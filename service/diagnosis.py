@@ -1462,7 +1462,8 @@ def detectability(
     theta: Mapping[str, float],
     directions: Mapping[str, Sequence[float]],
 ) -> dict[str, dict[str, Any]]:
-    """Power of the recorded experiments against each effect, linearised in θ.
+    """Power of the recorded experiments against each effect, linearised in θ
+    (and, for each experiment alone, by fits within θ's bounds).
 
     At the baseline parameters ``theta`` (physical values) the model's noise-free
     predictions are taken as data with the recorded σ. For effect ``e`` at
@@ -1492,7 +1493,8 @@ def detectability(
       library's bounds) at which every experiment alone still passes the
       detection test more often than not (each ``lambda_alone_bounded`` under
       :func:`lambda_conceal` of its degrees of freedom), found by bisection;
-      0 when even a tenth of a per cent of φ shows in one alone;
+      0 when even a thousandth of the largest multiple the bounds allow shows in
+      one alone;
     * ``concealable``: whether ``mde_factor <= conceal_factor``, so that some
       magnitude is detectable by all experiments together (80 % power) while
       each alone fits: the effect can hide in the way the suite's cases hide it.
