@@ -21,7 +21,8 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
   matrix, the false-positive rate on null cases, top-1 attribution accuracy,
   the interval coverage of the extra parameter, the fit improvement, how
   many cases were concealed (every experiment fitted alone within noise, the
-  joint fit not), and how many hid an effect that the report itself lists
+  joint fit not; and, looser, every experiment alone fitting while the analysis
+  of all together detects the mismatch), and how many hid an effect that the report itself lists
   among its blind spots (the recordings cannot see it at any magnitude the
   library allows), with the top-1 accuracy over the others; and the verdicts
   on the confusable pair (a thin drum between glass windows at four speeds
@@ -327,8 +328,8 @@ def score(out: Path) -> dict:
                 for p, phi in zip(cand["parameters"], ans["phi"], strict=True)
             )
         alone = rep["located"]["experiments_alone"]
-        concealed = bool(alone) and all(a["p_value"] >= 0.01 for a in alone.values()) \
-            and rep["before"]["p_value"] < 0.01  # fmt: skip
+        fits_alone = bool(alone) and all(a["p_value"] >= 0.01 for a in alone.values())
+        concealed = fits_alone and rep["before"]["p_value"] < 0.01
         after = rep.get("after")
         rows.append({
             "case": blind, "label": ans["label"], "truth": truth, "said": said,
@@ -338,6 +339,9 @@ def score(out: Path) -> dict:
             "chi2_before": rep["before"]["chi2"], "dof": rep["before"]["dof"],
             "chi2_after": after["chi2"] if after else None,
             "interval_covers_truth": covered, "concealed": concealed,
+            # every experiment alone fits, and only the analysis of all together
+            # (the baseline's χ² or a candidate's likelihood-ratio test) sees it
+            "concealed_detected": fits_alone and bool(v.get("detected")),
             "analysis_s": rep["provenance"].get("analysis_s"),
             "power_lambda_at_direction": (power.get(ans["label"]) or {}).get("lambda"),
             "detectable": _detectable(power.get(ans["label"]), ans["phi"]),
@@ -416,6 +420,7 @@ def score(out: Path) -> dict:
         "interval_coverage": (sum(cover) / len(cover)) if cover else None,
         "median_chi2_improvement": float(np.median(improve)) if improve else None,
         "concealed_cases": sum(r["concealed"] for r in single),
+        "concealed_detected_cases": sum(r["concealed_detected"] for r in single),
         # the plan's word: detectable together, each experiment alone fitting
         "concealed_by_design_cases": sum(
             bool(r["concealed_by_design"]) for r in single
