@@ -913,7 +913,24 @@ def refinement_summary(rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         out.append({**r, "runs": len(r["checks"]),
                     "rms_z": float(np.sqrt(np.mean(np.square(z)))) if z else None,
                     "max_abs_z": float(np.max(np.abs(z))) if z else None})  # fmt: skip
-    return {"rounds": out, "runs": sum(x["runs"] for x in out)}
+    last = out[-1].get("agreement_p") if out else None
+    # settled: the last round's runs agreed with the surrogates (None: no round)
+    settled = None if last is None else bool(last >= REFINE_AGREE_P)
+    return {"rounds": out, "runs": sum(x["runs"] for x in out), "settled": settled}
+
+
+def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
+    """The verdict's caution when the last round of runs at the fits still
+    disagreed with the surrogates: the intervals carry the surrogates' error as
+    they state it, which those runs show too small."""
+    if refinement.get("settled") is not False:
+        return None
+    r = refinement["rounds"][-1]
+    return (
+        f"the DEM runs at the fits still differ from the surrogates (last round: rms z "
+        f"= {r['rms_z']:.2g} over {r['runs']} runs, p = {r['agreement_p']:.2g}), so "
+        "the intervals are narrower than the surrogates' error there allows"
+    )
 
 
 def build_model(
@@ -1427,6 +1444,9 @@ def run_diagnosis(
     out = report(model, diag, rec, build, opts, baseline_set)
     out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)
+    caution = unsettled_caution(out["refinement"])
+    if caution and out["verdict"]["effect"] in (*LIBRARY, "indistinguishable"):
+        out["verdict"]["summary"] += f"; {caution}"
     out["provenance"]["effects_left_out"] = left_out
     return out
 

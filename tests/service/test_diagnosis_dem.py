@@ -277,3 +277,28 @@ def test_the_runs_at_the_fits_end_when_the_surrogates_agree_with_them():
     # an unmeasured run (a charge without a free surface) does not count
     p = checks_agreement([*checks([0.5, -0.3]), {"z": None, "measured": False}])
     assert p == pytest.approx(chi2.sf(0.34, 2))
+
+
+def test_a_verdict_cautions_when_the_runs_at_the_fits_still_disagree():
+    from service.diagnosis import (
+        checks_agreement,
+        refinement_summary,
+        unsettled_caution,
+    )
+
+    def rnd(zs):
+        checks = [{"z": z, "measured": True} for z in zs]
+        return {"verdict_before": "cohesion", "checks": checks,
+                "agreement_p": checks_agreement(checks)}  # fmt: skip
+
+    none = refinement_summary([])
+    assert none["settled"] is None
+    assert unsettled_caution(none) is None
+    calm = refinement_summary([rnd([3.0, -3.0, 2.5]), rnd([0.2, -0.4, 0.1])])
+    assert calm["settled"] is True
+    assert unsettled_caution(calm) is None
+    off = refinement_summary([rnd([0.2, -0.4, 0.1]), rnd([3.0, -3.0, 2.5])])
+    assert off["settled"] is False
+    text = unsettled_caution(off)
+    assert "over 3 runs" in text
+    assert "intervals are narrower" in text
