@@ -21,10 +21,11 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
   matrix, the false-positive rate on null cases, top-1 attribution accuracy,
   the interval coverage of the extra parameter, the fit improvement, how
   many cases were concealed (every experiment fitted alone within noise, the
-  joint fit not; and, looser, every experiment alone fitting while the analysis
-  of all together detects the mismatch), and how many hid an effect that the report itself lists
-  among its blind spots (the recordings cannot see it at any magnitude the
-  library allows), with the top-1 accuracy over the others; and the verdicts
+  joint fit not; and, looser, every experiment alone fitting while the
+  analysis of all together detects the mismatch), and how many hid an effect
+  that the report itself lists among its blind spots (the recordings cannot
+  see it at any magnitude the library allows), with the top-1 accuracy over
+  the others; and the verdicts
   on the confusable pair (a thin drum between glass windows at four speeds
   from 20 to 35 rpm: cohesion or rougher windows), whose right answer is
   ``indistinguishable`` naming both.
