@@ -1657,9 +1657,7 @@ def reach(
                 continue
             for frac in REACH_FRACTIONS:
                 phi = frac * bound
-                mean, var = model.predict(unit, n, phi)
-                clean = dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment,
-                                 data.group, data.conditions)  # fmt: skip
+                clean = _effect_data(model, data, unit, n, phi)
                 fit = dsc.fit(model, clean, starts=[unit], n_random_starts=2)
                 lam = float(fit.chi2)
                 row = out.setdefault(n, {"lambda_at_bound": -math.inf, "lambda_max": -math.inf,
@@ -1670,8 +1668,19 @@ def reach(
                 if lam > row["lambda_max"]:
                     row["lambda_max"] = lam
                     row["phi_at_max"] = phi.tolist()
-                row["visible"] = bool(row["lambda_max"] >= threshold)
+        if n in out:
+            out[n]["visible"] = bool(out[n]["lambda_max"] >= threshold)
     return out
+
+
+def _effect_data(
+    model: RecordingModel, data: dsc.Data, theta: np.ndarray, name: str, phi: np.ndarray
+) -> dsc.Data:
+    """The model's noise-free predictions at ``theta`` (unit cube) with ``name`` at
+    ``phi``, as data with the recorded σ and the effect model's variance as noise."""
+    mean, var = model.predict(theta, name, phi)
+    return dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment, data.group,
+                    data.conditions)  # fmt: skip
 
 
 def _alone_bounded(
@@ -1685,9 +1694,7 @@ def _alone_bounded(
     """Per experiment: the χ² left when θ, within its bounds, is fitted to that
     experiment's noise-free predictions at ``base`` with ``name`` at ``phi``
     (the effect model's variance counted as noise)."""
-    mean, var = model.predict(base.theta, name, phi)
-    with_effect = dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment,
-                           data.group, data.conditions)  # fmt: skip
+    with_effect = _effect_data(model, data, base.theta, name, phi)
     out = {}
     for exp, rows in families.items():
         f = dsc.fit(
