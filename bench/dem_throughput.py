@@ -6,7 +6,8 @@ friction μ_r = 0.1 against particles and walls) in a square box about ten
 diameters deep, Hertz–Mindlin with tangential history, dt = 1.5e-5 s, skin 0.4 mm.
 Particles are inserted at random, settle for 0.3 s, are shaken horizontally
 (1 mm, 15 Hz, in the box frame) for an untimed 0.05 s, then K steps are timed.
-A mixed bed adds 15 mm balls to 2 mm powder.
+A mixed bed adds 15 mm balls to 2 mm powder; the P7 mill (14 balls) measures
+what a step costs where there are few contacts.
 
 Prints one JSON object per line: n, steps, particle_steps_per_s (wall),
 particle_steps_per_cpu_s (process CPU time), contacts_per_particle, and, where
@@ -17,7 +18,7 @@ figures run without the per-step dissipation books (LIGGGHTS keeps none);
 ``with_energy_books`` gives the same bed with them.
 
 Usage: python bench/dem_throughput.py [--n 2000 8000 32000] [--steps K]
-       [--rounds R] [--no-liggghts] [--no-mixed]
+       [--rounds R] [--no-liggghts] [--no-mixed] [--no-mill]
 """
 
 from __future__ import annotations
@@ -232,6 +233,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="turns of each code per N")
     ap.add_argument("--no-liggghts", action="store_true")
     ap.add_argument("--no-mixed", action="store_true")
+    ap.add_argument("--no-mill", action="store_true")
     args = ap.parse_args()
     for n in args.n:
         sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}", track_energy=True)
@@ -269,6 +271,36 @@ def main() -> None:
                 **measure(sim, args.steps),
             }
             print(json.dumps(row), flush=True)
+    if not args.no_mill:
+        print(json.dumps(mill_row(args.steps * 20)), flush=True)
+
+
+def mill_row(steps: int) -> dict:
+    """The P7 mill of the seed paper (two bowls of seven 15 mm steel balls, 350
+    rpm, the step from the time-step guard, energy books and impact statistics
+    on, as the mill scenario runs it): ``steps`` steps timed after one
+    untimed revolution. A charge this small costs per step, not per particle."""
+    from dem_core.scenarios import planetary_mill as pm
+
+    cfg = pm.PlanetaryMillConfig(bowls=2)
+    sim, _ = pm.build(cfg)
+    sim.run(60.0 / cfg.disk_rpm)
+    cpu0 = time.process_time()
+    wall0 = time.perf_counter()
+    sim.run(steps=steps)
+    cpu = time.process_time() - cpu0
+    wall = time.perf_counter() - wall0
+    return {
+        "bed": "P7 mill, 2 bowls x 7 balls of 15 mm, 350 rpm",
+        "n": sim.n,
+        "steps": steps,
+        "dt_s": sim.dt,
+        "energy_books": True,
+        "us_per_step_cpu": 1e6 * cpu / steps,
+        "particle_steps_per_s": sim.n * steps / wall,
+        "particle_steps_per_cpu_s": sim.n * steps / cpu,
+        "simulated_s_per_cpu_s": sim.dt * steps / cpu,
+    }
 
 
 if __name__ == "__main__":

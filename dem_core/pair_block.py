@@ -9,10 +9,12 @@ The near list is swept in three stages per block of up to ``BLOCK`` touching pai
    and reset their history here, and contacts that start are booked in the
    impact statistics.
 2. *law* (vector): :func:`contact.contact_law` runs over the buffer's columns.
-   The loop has a fixed trip count and reads and writes only the two buffers,
-   so the compiler evaluates several contacts per instruction (the law has no
-   data-dependent branches, and the kernel runs without reference counting,
-   whose calls would keep the loop scalar).
+   The loop reads and writes only the two buffers, so the compiler evaluates
+   several contacts per instruction (the law has no data-dependent branches,
+   and the kernel runs without reference counting, whose calls would keep the
+   loop scalar). A full block runs a loop of fixed trip count; a part-filled
+   one (a small charge's few contacts, a step's last block) only its filled
+   lanes, rounded up to whole vector iterations.
 3. *scatter* (scalar): forces and torques are added to both particles in pair
    order, history is written back and the dissipated energies are summed.
 
@@ -124,6 +126,9 @@ def renew_near_list(
 
 #: contacts per vector sweep (the two buffers, about 40 KiB, stay in the L1 cache)
 BLOCK = 64
+#: a block's sweep covers its filled lanes rounded up to a multiple of this
+#: (whole vector iterations of the widest SIMD register's doubles, unrolled twice)
+LANE_GROUP = 8
 
 # rows of the input buffer
 _DX = 0  # centre i minus centre j [m], 3 rows
@@ -297,6 +302,40 @@ def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
 
 
 @njit(inline="always")
+def _law_loop_part(inp, out, n, rolling_model, cohesion_model, flags, dt):
+    for c in range(n):
+        _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
+
+
+@njit(inline="always")
+def _law_loop_part_rolling(inp, out, n, rolling_model, cohesion_model, flags, dt):
+    if rolling_model == 1:
+        _law_loop_part(inp, out, n, 1, cohesion_model, flags, dt)
+    elif rolling_model == 2:
+        _law_loop_part(inp, out, n, 2, cohesion_model, flags, dt)
+    else:
+        _law_loop_part(inp, out, n, 0, cohesion_model, flags, dt)
+
+
+@njit(_nrt=False)
+def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
+    """Stage 2 over the first ``m`` < ``BLOCK`` lanes, rounded up to a multiple
+    of ``LANE_GROUP`` (vectorised as :func:`_law_sweep` is, with a trip count
+    known only at run time): a part-filled block (a small charge's few
+    contacts, a step's last block) costs only the lanes it fills."""
+    n = (m + LANE_GROUP - 1) // LANE_GROUP * LANE_GROUP
+    tangential_damping = flags & 1
+    if (flags & 2) != 0:
+        _law_loop_part_rolling(
+            inp, out, n, rolling_model, cohesion_model, tangential_damping | 2, dt
+        )
+    else:
+        _law_loop_part_rolling(
+            inp, out, n, rolling_model, cohesion_model, tangential_damping, dt
+        )
+
+
+@njit(inline="always")
 def _gather(
     inp, m, q, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, inv_mass,
     inv_inertia, near_hist, epsd, books,
@@ -438,7 +477,10 @@ def pair_forces_blocked(
                     inp[(_PAR + p) * BLOCK + c] = pp[ma, mb, p]
             held = False
         # --- stage 2: the contact law in SIMD lanes
-        _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt)
+        if m == BLOCK:
+            _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt)
+        else:
+            _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt)
         # --- stage 3: scatter in pair order
         for c in range(m):
             kk = np.uint64(lane[c, 0])

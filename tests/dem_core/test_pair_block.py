@@ -73,7 +73,8 @@ def _packed(rolling: str, cohesion: float, books: bool, periodic: bool, seed: in
     return sim
 
 
-def _run(sim, blocked: bool):
+def _run(sim, blocked: bool, limit: int | None = None):
+    """Both kernels over the near list (its first ``limit`` rows if given)."""
     b = sim._buf
     ax, _, plen = sim._periodic_args()
     near = np.zeros((sim.n_pairs, 3), dtype=np.int32)
@@ -81,6 +82,8 @@ def _run(sim, blocked: bool):
         sim.pos, sim.radius, b.pair_i, b.pair_j, sim.n_pairs, b.hist, sim.near_skin,
         ax, plen, near,
     )  # fmt: skip
+    if limit is not None:
+        n_near = min(n_near, limit)
     hist = b.hist.copy()
     force = np.zeros_like(sim.pos)
     torque = np.zeros_like(sim.pos)
@@ -140,6 +143,21 @@ def test_blocked_kernel_is_bit_identical_to_the_reference(
         np.testing.assert_array_equal(got[6], ref[6])
         assert np.count_nonzero(ref[6]) > 0
     np.testing.assert_array_equal(got[5], ref[5])  # impact statistics
+
+
+@pytest.mark.parametrize("books", [False, True])
+def test_part_filled_blocks_are_bit_identical_to_the_reference(books):
+    # a few contacts (a small charge) sweep only the lane groups they fill
+    sim = _packed("cdt", 0.0, books, False, seed=5)
+    for limit in (1, 3, 9, 17, 40, 70, 130):
+        ref = _run(sim, blocked=False, limit=limit)
+        got = _run(sim, blocked=True, limit=limit)
+        assert ref[0] == got[0]
+        assert np.count_nonzero(ref[2]) > 0
+        np.testing.assert_array_equal(got[2], ref[2])  # force
+        np.testing.assert_array_equal(got[3], ref[3])  # torque
+        if books:
+            np.testing.assert_array_equal(got[4], ref[4])
 
 
 def test_blocked_kernel_reports_a_too_large_overlap():
