@@ -4,13 +4,13 @@ The build machines are shared and their speed drifts by tens of percent within
 minutes, so two benchmarks run one after the other cannot resolve a 5-10 %
 change. This script exports ``dem_core`` of two revisions into a temporary
 folder (as packages ``dem_core_a`` and ``dem_core_b``), builds the same settled
-shaken bed in both, and alternates short timed runs of the two in one process.
-It prints one JSON object with the median particle-steps per CPU-second of each,
+shaken bed (or the same P7 mill, ``--bed mill``) in both, and alternates short
+timed runs of the two in one process. It prints one JSON object with the median particle-steps per CPU-second of each,
 the median of the per-round ratios b/a, and whether the two beds ended at the
 same positions (bit for bit) after the same steps.
 
 Usage: python bench/compare_revisions.py REV_A REV_B [--n 8000] [--rounds 12]
-       [--energy-books]
+       [--energy-books] [--bed shaken|mill]
        (REV may be a commit, a branch, or WORKTREE for the files on disk)
 """
 
@@ -43,14 +43,16 @@ def export(rev: str, dest: Path) -> None:
         return
     dest.mkdir(parents=True)
     names = subprocess.run(
-        ["git", "ls-tree", "--name-only", rev, "dem_core/"],
+        ["git", "ls-tree", "-r", "--name-only", rev, "dem_core/"],
         cwd=ROOT, check=True, capture_output=True, text=True,
     ).stdout.split()  # fmt: skip
     for name in names:
         blob = subprocess.run(
             ["git", "show", f"{rev}:{name}"], cwd=ROOT, check=True, capture_output=True
         ).stdout
-        (dest / Path(name).name).write_bytes(blob)
+        target = dest / Path(name).relative_to("dem_core")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(blob)
 
 
 def shaken_bed(m, n: int, seed: int = 32452843, energy_books: bool = False):
@@ -81,11 +83,28 @@ def shaken_bed(m, n: int, seed: int = 32452843, energy_books: bool = False):
     )  # fmt: skip
 
 
+def mill(tag: str):
+    """The P7 mill of bench/dem_throughput.py (two bowls of seven 15 mm balls, 350
+    rpm, energy books on) built with engine package ``dem_core_{tag}``, after one
+    revolution."""
+    pm = importlib.import_module(f"dem_core_{tag}.scenarios.planetary_mill")
+    cfg = pm.PlanetaryMillConfig(bowls=2)
+    sim, _ = pm.build(cfg)
+    sim.run(60.0 / cfg.disk_rpm)
+    return sim
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rev_a")
     ap.add_argument("rev_b")
     ap.add_argument("--n", type=int, default=8000)
+    ap.add_argument(
+        "--bed",
+        choices=("shaken", "mill"),
+        default="shaken",
+        help="the shaken bed of N grains, or the P7 mill (14 balls; --steps x 100)",
+    )
     ap.add_argument("--rounds", type=int, default=12)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument(
@@ -102,8 +121,12 @@ def main() -> None:
             export(rev, Path(tmp) / f"dem_core_{tag}")
         sys.path.insert(0, tmp)
         sims = {}
+        steps = args.steps * (100 if args.bed == "mill" else 1)
         for tag in ("a", "b"):
             m = importlib.import_module(f"dem_core_{tag}")
+            if args.bed == "mill":
+                sims[tag] = mill(tag)
+                continue
             sim = shaken_bed(m, args.n, energy_books=args.energy_books)
             sim.run(0.15)  # fall and settle (identical physics in both)
             sim.shake_with(m.Shake((0.001 * (2 * math.pi * 15) ** 2, 0.0, 0.0), 15.0))
@@ -113,8 +136,8 @@ def main() -> None:
         for _ in range(args.rounds):
             for tag, sim in sims.items():
                 cpu = time.process_time()
-                sim.run(steps=args.steps)
-                rates[tag].append(args.n * args.steps / (time.process_time() - cpu))
+                sim.run(steps=steps)
+                rates[tag].append(sim.n * steps / (time.process_time() - cpu))
         # both beds took the same steps: how far apart did the two engines take them?
         pa, pb = (sims[t].in_input_order(sims[t].pos) for t in ("a", "b"))
         gap = float(np.max(np.abs(pa - pb)))
@@ -122,8 +145,9 @@ def main() -> None:
     print(
         json.dumps(
             {
-                "n": args.n,
-                "energy_books": args.energy_books,
+                "bed": args.bed,
+                "n": sims["a"].n,
+                "energy_books": args.energy_books or args.bed == "mill",
                 "rev_a": args.rev_a,
                 "rev_b": args.rev_b,
                 "a_particle_steps_per_cpu_s": float(np.median(rates["a"])),

@@ -341,16 +341,22 @@ def geometry_is_static(wall: Plane | Cylinder) -> bool:
     return parallel and on_axis
 
 
-@njit
-def _rotate(vx, vy, vz, ox, oy, oz, t):
-    """Rotate vector v by the angle |ω| t about ω (Rodrigues)."""
+@njit(inline="always")
+def _turn_of(ox, oy, oz, t):
+    """The rotation by the angle |ω| t about ω: ``(kx, ky, kz, cos, sin, turns)``
+    with k the unit axis; ``turns`` is False for no rotation."""
     w = math.sqrt(ox * ox + oy * oy + oz * oz)
     if w == 0.0 or t == 0.0:
-        return vx, vy, vz
-    kx, ky, kz = ox / w, oy / w, oz / w
+        return 0.0, 0.0, 0.0, 1.0, 0.0, False
     th = w * t
-    c = math.cos(th)
-    s = math.sin(th)
+    return ox / w, oy / w, oz / w, math.cos(th), math.sin(th), True
+
+
+@njit(inline="always")
+def _turned(vx, vy, vz, kx, ky, kz, c, s, turns):
+    """Vector v rotated by the rotation of :func:`_turn_of` (Rodrigues)."""
+    if not turns:
+        return vx, vy, vz
     kv = kx * vx + ky * vy + kz * vz
     cx = ky * vz - kz * vy
     cy = kz * vx - kx * vz
@@ -360,6 +366,17 @@ def _rotate(vx, vy, vz, ox, oy, oz, t):
         vy * c + cy * s + ky * kv * (1.0 - c),
         vz * c + cz * s + kz * kv * (1.0 - c),
     )
+
+
+@njit(inline="always")
+def _same_motion(motion, w):
+    """Whether wall ``w`` moves exactly as wall ``w - 1`` (the walls of one bowl)."""
+    if w == 0:
+        return False
+    k = 0
+    while k < motion.shape[1] and motion[w, k] == motion[w - 1, k]:
+        k += 1
+    return k == motion.shape[1]
 
 
 @njit
@@ -378,16 +395,31 @@ def motion_clock(t, ramp_start, ramp_time):
 @njit
 def wall_frames(t, geom, motion, frame):
     """Write each wall's world-frame geometry and kinematics at time ``t`` (out: frame)."""
+    # the orbit's and the spin's rotation, computed once for consecutive walls
+    # that share a motion (the shell, floor and lid of one bowl)
+    scale = 0.0
+    gx = gy = gz = sx = sy = sz = 0.0
+    rx = ry = rz = cx = cy = cz = 0.0
+    kx = ky = kz = c = sn = 0.0
+    turns = False
     for w in range(geom.shape[0]):
-        o0x, o0y, o0z = motion[w, 0], motion[w, 1], motion[w, 2]
-        ocx, ocy, ocz = motion[w, 3], motion[w, 4], motion[w, 5]
-        tau, scale = motion_clock(t, motion[w, 12], motion[w, 13])
-        gx, gy, gz = motion[w, 6], motion[w, 7], motion[w, 8]
-        sx, sy, sz = motion[w, 9], motion[w, 10], motion[w, 11]
-        rx, ry, rz = _rotate(o0x - ocx, o0y - ocy, o0z - ocz, gx, gy, gz, tau)
-        cx, cy, cz = ocx + rx, ocy + ry, ocz + rz
-        px, py, pz = _rotate(geom[w, 0], geom[w, 1], geom[w, 2], sx, sy, sz, tau)
-        nx, ny, nz = _rotate(geom[w, 3], geom[w, 4], geom[w, 5], sx, sy, sz, tau)
+        if not _same_motion(motion, w):
+            o0x, o0y, o0z = motion[w, 0], motion[w, 1], motion[w, 2]
+            ocx, ocy, ocz = motion[w, 3], motion[w, 4], motion[w, 5]
+            tau, scale = motion_clock(t, motion[w, 12], motion[w, 13])
+            gx, gy, gz = motion[w, 6], motion[w, 7], motion[w, 8]
+            sx, sy, sz = motion[w, 9], motion[w, 10], motion[w, 11]
+            ox, oy, oz, oc, os_, oturns = _turn_of(gx, gy, gz, tau)
+            rx, ry, rz = _turned(o0x - ocx, o0y - ocy, o0z - ocz, ox, oy, oz, oc, os_,
+                                 oturns)  # fmt: skip
+            cx, cy, cz = ocx + rx, ocy + ry, ocz + rz
+            kx, ky, kz, c, sn, turns = _turn_of(sx, sy, sz, tau)
+        px, py, pz = _turned(
+            geom[w, 0], geom[w, 1], geom[w, 2], kx, ky, kz, c, sn, turns
+        )
+        nx, ny, nz = _turned(
+            geom[w, 3], geom[w, 4], geom[w, 5], kx, ky, kz, c, sn, turns
+        )
         frame[w, 0] = cx + px
         frame[w, 1] = cy + py
         frame[w, 2] = cz + pz
