@@ -235,6 +235,14 @@ def main() -> None:
     ap.add_argument("--no-mixed", action="store_true")
     ap.add_argument("--no-mill", action="store_true")
     args = ap.parse_args()
+    if args.steps < 5:
+        ap.error(f"--steps must be at least 5 (timed in five parts); got {args.steps}")
+    if args.rounds < 1:
+        ap.error(f"--rounds must be at least 1; got {args.rounds}")
+    if min(args.n) < 200:
+        ap.error(
+            f"--n must be at least 200 spheres (a bed ten diameters deep); got {min(args.n)}"
+        )
     for n in args.n:
         sim = settled_bed(np.full(n, 0.5 * D), f"mono{n}", track_energy=True)
         books = measure(sim, args.steps)

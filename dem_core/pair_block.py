@@ -322,7 +322,10 @@ def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
     """Stage 2 over the first ``m`` < ``BLOCK`` lanes, rounded up to a multiple
     of ``LANE_GROUP`` (vectorised as :func:`_law_sweep` is, with a trip count
     known only at run time): a part-filled block (a small charge's few
-    contacts, a step's last block) costs only the lanes it fills."""
+    contacts, a step's last block) costs only the lanes it fills. It is a
+    copy of :func:`_law_sweep` with the trip count as an argument, kept apart
+    so that the full blocks' loop compiles as before: one loop serving both
+    measured ×0.96–0.98 on the shaken bed."""
     n = (m + LANE_GROUP - 1) // LANE_GROUP * LANE_GROUP
     tangential_damping = flags & 1
     if (flags & 2) != 0:
