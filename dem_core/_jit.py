@@ -16,6 +16,13 @@ from numba import types
 from numba.extending import intrinsic
 
 #: Compile-once, cache-on-disk, IEEE-exact kernels (bit-reproducible runs).
+#:
+#: Small helpers and the contact law are marked ``forceinline=True`` (LLVM's
+#: ``alwaysinline``), not Numba's ``inline="always"``: LLVM then inlines them
+#: into the kernels, constant arguments fold, and the same loops vectorise.
+#: Numba's own inlining copied the law's intermediate code into every caller
+#: (about 300 copies for the two vector sweeps), and a cold compile of one
+#: simulation took 7–8 minutes, almost all of it in those copies.
 njit = partial(numba.njit, cache=True, fastmath=False, error_model="numpy")
 
 
@@ -53,7 +60,7 @@ def _llvm_sqrt(typingctx, x):
     return sig, codegen
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def sqrt(x: float) -> float:
     """IEEE square root as the LLVM intrinsic (``math.sqrt`` compiles to a libm call
     that may set errno, which keeps a loop from running in SIMD lanes); same value."""

@@ -68,7 +68,7 @@ def sjkr_area_wall(dist: float, r_i: float) -> float:
     return math.pi * a if a > 0.0 else 0.0
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_area,
                 rolling_model, flags, dt):  # fmt: skip
     """The Hertz–Mindlin contact law as a pure function of scalars.
@@ -223,7 +223,7 @@ def contact_law(geo, vel, ang, vel_full, ang_full, inertia, par, hist_row, coh_a
     )  # fmt: skip
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def hertz_mindlin(
     delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, ex, ey, ez, qx, qy, qz,
     R_eff, inv_m_sum, inv_I_sum, pp, ma, mb, coh_area, hist, k,
@@ -324,7 +324,7 @@ SPIN_TD, SPIN_SL, SPIN_REL, SPIN_RL = 0, 3, 6, 9
 SPIN_COLS = 12
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def spin_torque_parts(
     c, nx, ny, nz, ftx, fty, ftz, mx, my, mz, gx, gy, gz, slide, msx, msy, msz
 ):  # fmt: skip
@@ -354,7 +354,7 @@ def spin_torque_parts(
     )  # fmt: skip
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def add_spin_parts(books, i, parts, lever, sign):
     """Add a contact's torques (:func:`spin_torque_parts`) to row ``i`` of the
     spin books (out: books).
@@ -380,7 +380,7 @@ def add_spin_parts(books, i, parts, lever, sign):
     books[i, SPIN_RL + 2] += sign * rl2
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _dot_row(a, i, col, x, y, z):
     """``(x, y, z) · a[i, col:col + 3]``."""
     return x * a[i, col] + y * a[i, col + 1] + z * a[i, col + 2]

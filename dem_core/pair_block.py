@@ -12,9 +12,9 @@ The near list is swept in three stages per block of up to ``BLOCK`` touching pai
    The loop reads and writes only the two buffers, so the compiler evaluates
    several contacts per instruction (the law has no data-dependent branches,
    and the kernel runs without reference counting, whose calls would keep the
-   loop scalar). A full block runs a loop of fixed trip count; a part-filled
-   one (a small charge's few contacts, a step's last block) only its filled
-   lanes, rounded up to whole vector iterations.
+   loop scalar). A full block runs a loop of 64 lanes; a part-filled one (a
+   small charge's few contacts, a step's last block) a loop of 16 or 32 lanes,
+   the fewest that hold its filled lanes.
 3. *scatter* (scalar): forces and torques are added to both particles in pair
    order, history is written back and the dissipated energies are summed.
 
@@ -47,7 +47,7 @@ def near_history_width(rolling_model: int, books: bool) -> int:
     return 7 if rolling_model == 2 else 4
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _hist_column(c):
     """The pair-history column (``hist``) of near-history column ``c``."""
     if c < NH_LIVE:
@@ -126,9 +126,9 @@ def renew_near_list(
 
 #: contacts per vector sweep (the two buffers, about 40 KiB, stay in the L1 cache)
 BLOCK = 64
-#: a block's sweep covers its filled lanes rounded up to a multiple of this
-#: (whole vector iterations of the widest SIMD register's doubles, unrolled twice)
-LANE_GROUP = 8
+#: the shorter sweeps of a part-filled block (whole vector iterations of 4 or 8
+#: doubles; every trip count is a constant, which is what the compiler vectorises)
+PART_LANES = (16, 32)
 
 # rows of the input buffer
 _DX = 0  # centre i minus centre j [m], 3 rows
@@ -172,29 +172,29 @@ def block_buffers() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return inp, np.zeros(N_OUT * BLOCK), np.zeros((BLOCK, 3), dtype=np.int64)
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _get(buf, row, c):
     return buf[row * BLOCK + c]
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _get3(buf, row, c):
     return buf[row * BLOCK + c], buf[(row + 1) * BLOCK + c], buf[(row + 2) * BLOCK + c]
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _put(buf, row, c, a):
     buf[row * BLOCK + c] = a
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _put3(buf, row, c, a, b, d):
     buf[row * BLOCK + c] = a
     buf[(row + 1) * BLOCK + c] = b
     buf[(row + 2) * BLOCK + c] = d
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
     """Stage 2 for lane ``c``: the contact law on the buffered inputs."""
     dx, dy, dz = _get3(inp, _DX, c)
@@ -266,13 +266,13 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
         _put(out, _LEVER, c, cj / ci)
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _law_loop(inp, out, rolling_model, cohesion_model, flags, dt):
     for c in range(BLOCK):
         _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _law_loop_rolling(inp, out, rolling_model, cohesion_model, flags, dt):
     if rolling_model == 1:
         _law_loop(inp, out, 1, cohesion_model, flags, dt)
@@ -301,13 +301,13 @@ def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
         )
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _law_loop_part(inp, out, n, rolling_model, cohesion_model, flags, dt):
     for c in range(n):
         _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _law_loop_part_rolling(inp, out, n, rolling_model, cohesion_model, flags, dt):
     if rolling_model == 1:
         _law_loop_part(inp, out, n, 1, cohesion_model, flags, dt)
@@ -317,28 +317,44 @@ def _law_loop_part_rolling(inp, out, n, rolling_model, cohesion_model, flags, dt
         _law_loop_part(inp, out, n, 0, cohesion_model, flags, dt)
 
 
-@njit(_nrt=False)
-def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
-    """Stage 2 over the first ``m`` < ``BLOCK`` lanes, rounded up to a multiple
-    of ``LANE_GROUP`` (vectorised as :func:`_law_sweep` is, with a trip count
-    known only at run time): a part-filled block (a small charge's few
-    contacts, a step's last block) costs only the lanes it fills. It is a
-    copy of :func:`_law_sweep` with the trip count as an argument, kept apart
-    so that the full blocks' loop compiles as before: one loop serving both
-    measured ×0.96–0.98 on the shaken bed."""
-    n = (m + LANE_GROUP - 1) // LANE_GROUP * LANE_GROUP
-    tangential_damping = flags & 1
-    if (flags & 2) != 0:
+@njit(forceinline=True)
+def _law_sweep_sized(inp, out, m, rolling_model, cohesion_model, flags, dt):
+    """The lanes' loop for ``m`` filled lanes, with a trip count of 16, 32 or
+    ``BLOCK``, a constant once inlined: the compiler vectorises a constant
+    trip count, while one known only at run time stays scalar (the law is
+    inlined by LLVM, see ``_jit``), and one of 8 is unrolled scalar."""
+    if m <= PART_LANES[0]:
         _law_loop_part_rolling(
-            inp, out, n, rolling_model, cohesion_model, tangential_damping | 2, dt
+            inp, out, PART_LANES[0], rolling_model, cohesion_model, flags, dt
+        )
+    elif m <= PART_LANES[1]:
+        _law_loop_part_rolling(
+            inp, out, PART_LANES[1], rolling_model, cohesion_model, flags, dt
         )
     else:
         _law_loop_part_rolling(
-            inp, out, n, rolling_model, cohesion_model, tangential_damping, dt
+            inp, out, BLOCK, rolling_model, cohesion_model, flags, dt
         )
 
 
-@njit(inline="always")
+@njit(_nrt=False)
+def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
+    """Stage 2 over the first ``m`` < ``BLOCK`` lanes, rounded up to 16 or 32
+    lanes: a part-filled block (a small charge's few contacts, a step's last
+    block) costs about the lanes it fills. Kept apart from :func:`_law_sweep`
+    so that the full blocks' loop compiles as before."""
+    tangential_damping = flags & 1
+    if (flags & 2) != 0:
+        _law_sweep_sized(
+            inp, out, m, rolling_model, cohesion_model, tangential_damping | 2, dt
+        )
+    else:
+        _law_sweep_sized(
+            inp, out, m, rolling_model, cohesion_model, tangential_damping, dt
+        )
+
+
+@njit(forceinline=True)
 def _gather(
     inp, m, q, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, inv_mass,
     inv_inertia, near_hist, epsd, books,
@@ -369,7 +385,7 @@ def _gather(
         )  # fmt: skip
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _book_impact(impact_stats, cls, dx, dy, dz, r2, i, j, vel_est, inv_mass):
     """Book a contact that starts, with the full-step approach speed (the spins
     do not move the contact points along the normal)."""
