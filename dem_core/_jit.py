@@ -17,12 +17,15 @@ from numba.extending import intrinsic
 
 #: Compile-once, cache-on-disk, IEEE-exact kernels (bit-reproducible runs).
 #:
-#: Small helpers and the contact law are marked ``forceinline=True`` (LLVM's
-#: ``alwaysinline``), not Numba's ``inline="always"``: LLVM then inlines them
-#: into the kernels, constant arguments fold, and the same loops vectorise.
-#: Numba's own inlining copied the law's intermediate code into every caller
-#: (about 300 copies for the two vector sweeps), and a cold compile of one
-#: simulation took 7–8 minutes, almost all of it in those copies.
+#: The contact law and the helpers of its vector sweeps are marked
+#: ``forceinline=True`` (LLVM's ``alwaysinline``), not Numba's
+#: ``inline="always"``: LLVM inlines them into the sweeps, constant arguments
+#: fold, and the loops of constant trip count vectorise as before. Numba's own
+#: inlining copied the law's intermediate code into every caller (about 300
+#: copies for the two vector sweeps), and a cold compile of one simulation took
+#: 8.5 minutes, almost all of it in those copies; it is now under a minute. The
+#: other small helpers (gather, scatter, walls, integration) stay inlined by
+#: Numba, which costs little there.
 njit = partial(numba.njit, cache=True, fastmath=False, error_model="numpy")
 
 

@@ -354,7 +354,7 @@ def spin_torque_parts(
     )  # fmt: skip
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def add_spin_parts(books, i, parts, lever, sign):
     """Add a contact's torques (:func:`spin_torque_parts`) to row ``i`` of the
     spin books (out: books).
@@ -380,7 +380,7 @@ def add_spin_parts(books, i, parts, lever, sign):
     books[i, SPIN_RL + 2] += sign * rl2
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _dot_row(a, i, col, x, y, z):
     """``(x, y, z) · a[i, col:col + 3]``."""
     return x * a[i, col] + y * a[i, col + 1] + z * a[i, col + 2]

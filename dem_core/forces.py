@@ -54,7 +54,7 @@ def _min_image(dx, dy, dz, periodic_axis, period_len):
     return dx, dy, dz
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def log_impact(stats, c, approach, m_eff):
     """Book the start of a contact of class ``c`` (approach speed [m/s], m* [kg])."""
     if approach < 0.0:
@@ -71,7 +71,7 @@ def log_impact(stats, c, approach, m_eff):
     stats[c, 3 + b] += 1.0
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def separation(pos, i, j, periodic_axis, period_len):
     """Centre of ``i`` minus centre of ``j`` [m], the nearest periodic image."""
     return _min_image(
@@ -83,7 +83,7 @@ def separation(pos, i, j, periodic_axis, period_len):
     )
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def within_reach(pos, radius, pair_i, pair_j, k, reach, periodic_axis, period_len):
     """Particles ``(i, j)`` of pair ``k`` (uint64) and whether their gap is under
     ``reach`` [m]."""
@@ -124,7 +124,7 @@ def near_pairs(
     return m
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _relative_velocity(vel, omega, i, j, ci, cj, nx, ny, nz):
     """Velocity of i's contact point minus j's [m/s] and ``ω_i - ω_j`` [rad/s];
     ``c`` are the lever arms [m] and ``n`` the unit normal from j to i."""
@@ -284,7 +284,7 @@ def pair_forces(
     return status, bad
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _wall_contact(
     i, w, pos, vel, omega, vel_est, spin_books, radius, mass, inv_inertia, mat_id, wall_kind, wall_geom,
     wall_frame, wall_mat, wall_hist, k, pp, rolling_model, cohesion_model,

@@ -33,7 +33,7 @@ _NONFINITE = 2
 _ESCAPED = 4
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _moved2(ref, i, x, y, z):
     """Squared distance [m²] of (x, y, z) from row ``i`` of ``ref``."""
     ex = x - ref[i, 0]
@@ -115,7 +115,7 @@ def compute_forces(
     return st2, bad2
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _kick_drift_pass(
     dt, kick_pending, estimates, pos, vel, omega, vel_est, force, torque, inv_mass,
     inv_inertia,
@@ -136,7 +136,7 @@ def _kick_drift_pass(
             )
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _half_kicks(x, f, inv, half, kick_pending):
     """``x`` after the pending half kick (if any) and this step's one."""
     if kick_pending:
@@ -144,7 +144,7 @@ def _half_kicks(x, f, inv, half, kick_pending):
     return x + half * f * inv
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _moved2_flat(ref, b, x, y, z):
     ex = x - ref[b]
     ey = y - ref[b + 1]
@@ -325,7 +325,7 @@ def _make_near_list(
     _copy_positions(pos, pos_near)
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _copy_positions(pos, dst):
     for i in range(pos.shape[0]):
         dst[i, 0] = pos[i, 0]
@@ -333,7 +333,7 @@ def _copy_positions(pos, dst):
         dst[i, 2] = pos[i, 2]
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _copy_pairs(n_pairs, pair_i, pair_j, hist, dst_i, dst_j, dst_hist):
     for k in range(n_pairs):
         dst_i[k] = pair_i[k]
@@ -342,7 +342,7 @@ def _copy_pairs(n_pairs, pair_i, pair_j, hist, dst_i, dst_j, dst_hist):
             dst_hist[k, c] = hist[k, c]
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _copy_home(swapped, n_near, near, near_hist, home, home_hist, pairs_swapped,
                n_pairs, pair_i, pair_j, hist, home_i, home_j, home_pair_hist):  # fmt: skip
     """Copy the near list and the pair list in use into their home buffers
@@ -352,7 +352,7 @@ def _copy_home(swapped, n_near, near, near_hist, home, home_hist, pairs_swapped,
         _copy_pairs(n_pairs, pair_i, pair_j, hist, home_i, home_j, home_pair_hist)
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _copy_near_home(swapped, n_near, near, near_hist, home, home_hist):
     """Copy the near list in use into its home buffers when it is the spare."""
     if swapped:

@@ -112,7 +112,7 @@ def _cell_coord(meta, lv, d, x):
     return c
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _neighbour_cells(meta, lv, d, x, periodic_axis, offs):
     """Write the cell coordinates along ``d`` next to (and of) coordinate ``x``
     at level ``lv`` into ``offs[d]``, in increasing order without repeats where

@@ -47,7 +47,7 @@ def near_history_width(rolling_model: int, books: bool) -> int:
     return 7 if rolling_model == 2 else 4
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _hist_column(c):
     """The pair-history column (``hist``) of near-history column ``c``."""
     if c < NH_LIVE:
@@ -354,7 +354,7 @@ def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
         )
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _gather(
     inp, m, q, i, j, dx, dy, dz, ri, rj, vel, omega, vel_est, inv_mass,
     inv_inertia, near_hist, epsd, books,
@@ -385,7 +385,7 @@ def _gather(
         )  # fmt: skip
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _book_impact(impact_stats, cls, dx, dy, dz, r2, i, j, vel_est, inv_mass):
     """Book a contact that starts, with the full-step approach speed (the spins
     do not move the contact points along the normal)."""

@@ -341,7 +341,7 @@ def geometry_is_static(wall: Plane | Cylinder) -> bool:
     return parallel and on_axis
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _turn_of(ox, oy, oz, t):
     """The rotation by the angle |ω| t about ω: ``(kx, ky, kz, cos, sin, turns)``
     with k the unit axis; ``turns`` is False for no rotation."""
@@ -352,7 +352,7 @@ def _turn_of(ox, oy, oz, t):
     return ox / w, oy / w, oz / w, math.cos(th), math.sin(th), True
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _turned(vx, vy, vz, kx, ky, kz, c, s, turns):
     """Vector v rotated by the rotation of :func:`_turn_of` (Rodrigues)."""
     if not turns:
@@ -368,7 +368,7 @@ def _turned(vx, vy, vz, kx, ky, kz, c, s, turns):
     )
 
 
-@njit(forceinline=True)
+@njit(inline="always")
 def _same_motion(motion, w):
     """Whether wall ``w`` moves exactly as wall ``w - 1`` (the walls of one bowl)."""
     if w == 0:
