@@ -266,22 +266,6 @@ def _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt):
         _put(out, _LEVER, c, cj / ci)
 
 
-@njit(forceinline=True)
-def _law_loop(inp, out, rolling_model, cohesion_model, flags, dt):
-    for c in range(BLOCK):
-        _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
-
-
-@njit(forceinline=True)
-def _law_loop_rolling(inp, out, rolling_model, cohesion_model, flags, dt):
-    if rolling_model == 1:
-        _law_loop(inp, out, 1, cohesion_model, flags, dt)
-    elif rolling_model == 2:
-        _law_loop(inp, out, 2, cohesion_model, flags, dt)
-    else:
-        _law_loop(inp, out, 0, cohesion_model, flags, dt)
-
-
 @njit(_nrt=False)
 def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
     """Stage 2 over all ``BLOCK`` lanes (a fixed trip count: vectorised).
@@ -293,28 +277,28 @@ def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
     tangential_damping = flags & 1
     if (flags & 2) != 0:
         _law_loop_rolling(
-            inp, out, rolling_model, cohesion_model, tangential_damping | 2, dt
+            inp, out, BLOCK, rolling_model, cohesion_model, tangential_damping | 2, dt
         )
     else:
         _law_loop_rolling(
-            inp, out, rolling_model, cohesion_model, tangential_damping, dt
+            inp, out, BLOCK, rolling_model, cohesion_model, tangential_damping, dt
         )
 
 
 @njit(forceinline=True)
-def _law_loop_part(inp, out, n, rolling_model, cohesion_model, flags, dt):
+def _law_loop(inp, out, n, rolling_model, cohesion_model, flags, dt):
     for c in range(n):
         _law_lane(inp, out, c, rolling_model, cohesion_model, flags, dt)
 
 
 @njit(forceinline=True)
-def _law_loop_part_rolling(inp, out, n, rolling_model, cohesion_model, flags, dt):
+def _law_loop_rolling(inp, out, n, rolling_model, cohesion_model, flags, dt):
     if rolling_model == 1:
-        _law_loop_part(inp, out, n, 1, cohesion_model, flags, dt)
+        _law_loop(inp, out, n, 1, cohesion_model, flags, dt)
     elif rolling_model == 2:
-        _law_loop_part(inp, out, n, 2, cohesion_model, flags, dt)
+        _law_loop(inp, out, n, 2, cohesion_model, flags, dt)
     else:
-        _law_loop_part(inp, out, n, 0, cohesion_model, flags, dt)
+        _law_loop(inp, out, n, 0, cohesion_model, flags, dt)
 
 
 @njit(forceinline=True)
@@ -324,17 +308,15 @@ def _law_sweep_sized(inp, out, m, rolling_model, cohesion_model, flags, dt):
     trip count, while one known only at run time stays scalar (the law is
     inlined by LLVM, see ``_jit``), and one of 8 is unrolled scalar."""
     if m <= PART_LANES[0]:
-        _law_loop_part_rolling(
+        _law_loop_rolling(
             inp, out, PART_LANES[0], rolling_model, cohesion_model, flags, dt
         )
     elif m <= PART_LANES[1]:
-        _law_loop_part_rolling(
+        _law_loop_rolling(
             inp, out, PART_LANES[1], rolling_model, cohesion_model, flags, dt
         )
     else:
-        _law_loop_part_rolling(
-            inp, out, BLOCK, rolling_model, cohesion_model, flags, dt
-        )
+        _law_loop_rolling(inp, out, BLOCK, rolling_model, cohesion_model, flags, dt)
 
 
 @njit(_nrt=False)
