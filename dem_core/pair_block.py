@@ -274,15 +274,7 @@ def _law_sweep(inp, out, rolling_model, cohesion_model, flags, dt):
     compiled once per rolling model and energy-books setting, each copy free
     of the others' work.
     """
-    tangential_damping = flags & 1
-    if (flags & 2) != 0:
-        _law_loop_rolling(
-            inp, out, BLOCK, rolling_model, cohesion_model, tangential_damping | 2, dt
-        )
-    else:
-        _law_loop_rolling(
-            inp, out, BLOCK, rolling_model, cohesion_model, tangential_damping, dt
-        )
+    _law_books(inp, out, BLOCK, rolling_model, cohesion_model, flags, dt)
 
 
 @njit(forceinline=True)
@@ -319,12 +311,10 @@ def _law_sweep_sized(inp, out, m, rolling_model, cohesion_model, flags, dt):
         _law_loop_rolling(inp, out, BLOCK, rolling_model, cohesion_model, flags, dt)
 
 
-@njit(_nrt=False)
-def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
-    """Stage 2 over the first ``m`` < ``BLOCK`` lanes, rounded up to 16 or 32
-    lanes: a part-filled block (a small charge's few contacts, a step's last
-    block) costs about the lanes it fills. Kept apart from :func:`_law_sweep`
-    so that the full blocks' loop compiles as before."""
+@njit(forceinline=True)
+def _law_books(inp, out, m, rolling_model, cohesion_model, flags, dt):
+    """The sweep for ``m`` filled lanes, with the energy books on or off and
+    the tangential damping bit as the only other flag."""
     tangential_damping = flags & 1
     if (flags & 2) != 0:
         _law_sweep_sized(
@@ -334,6 +324,15 @@ def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
         _law_sweep_sized(
             inp, out, m, rolling_model, cohesion_model, tangential_damping, dt
         )
+
+
+@njit(_nrt=False)
+def _law_sweep_part(inp, out, m, rolling_model, cohesion_model, flags, dt):
+    """Stage 2 over the first ``m`` < ``BLOCK`` lanes, rounded up to 16 or 32
+    lanes: a part-filled block (a small charge's few contacts, a step's last
+    block) costs about the lanes it fills. Kept apart from :func:`_law_sweep`,
+    whose constant ``m`` leaves only the 64-lane loop in it."""
+    _law_books(inp, out, m, rolling_model, cohesion_model, flags, dt)
 
 
 @njit(inline="always")
