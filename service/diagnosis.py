@@ -66,6 +66,9 @@ class DiagnosisOptions:
     #: the analysis is repeated (only when a mismatch is detected; they end early
     #: once a round's runs agree with the surrogates, see REFINE_AGREE_P)
     refine_rounds: int = 2
+    #: runs also at the ends of the leading candidates' intervals (a ridge's
+    #: profile, not only its current point)
+    refine_edges: bool = False
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("runs_per_dim", 2, 100), ("effect_runs_per_dim", 1, 100),
@@ -77,6 +80,10 @@ class DiagnosisOptions:
                 raise ConfigError(
                     f"`{name}` must be an integer in [{lo}, {hi}]; got {v!r}"
                 )
+        if not isinstance(self.refine_edges, bool):
+            raise ConfigError(
+                f"`refine_edges` must be true or false; got {self.refine_edges!r}"
+            )
         if self.effects is not None:
             bad = [e for e in self.effects if e not in LIBRARY]
             if bad:
@@ -790,13 +797,34 @@ class RefinementPoint:
     index: int  # its place among its design's added runs (sets its seed)
 
 
+def interval_edge_fits(
+    model: RecordingModel, diag: dsc.Diagnosis, top: int
+) -> list[tuple[str, str, dsc.Fit]]:
+    """The profile fits at the two ends of each leading constitutive candidate's
+    90 % interval (θ refitted with φ held there): where the interval's ends are
+    drawn, along a ridge on which φ trades against the baseline parameters."""
+    data = _data(model)
+    out = []
+    for c in diag.candidates[:top]:
+        eff = LIBRARY[c.effect]
+        if eff.sort != "constitutive" or eff.n_params != 1 or not c.interval90:
+            continue
+        for end, v in zip(("lower", "upper"), c.interval90[0], strict=True):
+            g = dsc.fit(model, data, c.effect, starts=[dsc.start_point(c.fit)],
+                        fixed_phi={0: float(v)}, n_random_starts=0)  # fmt: skip
+            out.append((f"{c.effect} at its interval's {end} end", c.effect, g))
+    return out
+
+
 def refinement_points(
     model: RecordingModel, diag: dsc.Diagnosis, top: int,
     known: Mapping[tuple[int, str | None], Sequence[RefinementPoint]] | None = None,
+    edges: bool = False,
 ) -> dict[tuple[int, str | None], list[RefinementPoint]]:  # fmt: skip
     """Where the surrogates must be right for the analysis' conclusions: the
     baseline fit and the refits of the ``top`` leading candidates, at every
-    measured condition of every experiment.
+    measured condition of every experiment; with ``edges``, also the profile
+    fits at the ends of their intervals (:func:`interval_edge_fits`).
 
     A constitutive candidate's point goes to its own design where it changes
     the experiment (its φ from the refit), and to the baseline's elsewhere; an
@@ -807,6 +835,8 @@ def refinement_points(
     fits = [("baseline", None, diag.base)] + [
         (c.effect, c.effect, c.fit) for c in diag.candidates[:top]
     ]
+    if edges:
+        fits += interval_edge_fits(model, diag, top)
     chosen: dict[tuple[int, str | None], list[RefinementPoint]] = {}
 
     def close(a: RefinementPoint, b: RefinementPoint, emu: Emulator) -> bool:
@@ -919,17 +949,53 @@ def refinement_summary(rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return {"rounds": out, "runs": sum(x["runs"] for x in out), "settled": settled}
 
 
+def check_inflation(
+    model: RecordingModel, checks: Sequence[Mapping[str, Any]]
+) -> dict[str, float]:
+    """Per experiment, how much larger the surrogates' error at the fits is than
+    they state: the mean z² of that experiment's measured runs at the fits (at
+    least 1; an experiment without such a run keeps 1)."""
+    out = {}
+    for p in model.plans:
+        z = [
+            c["z"] for c in checks if c.get("measured") and c["experiment"] == p.exp.id
+        ]
+        out[p.exp.id] = max(1.0, float(np.mean(np.square(z)))) if z else 1.0
+    return out
+
+
+def inflated_model(
+    model: RecordingModel, factors: Mapping[str, float]
+) -> dsc.InflatedModel:
+    """``model`` with each experiment's surrogate variance times its factor."""
+    row = np.ones(sum(len(p.row_conditions) for p in model.plans))
+    for p, sl in zip(model.plans, model.slices, strict=True):
+        row[sl] = factors.get(p.exp.id, 1.0)
+    return dsc.InflatedModel(model, row)
+
+
 def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
     """The verdict's caution when the last round of runs at the fits still
-    disagreed with the surrogates: the intervals carry the surrogates' error as
-    they state it, which those runs show too small."""
+    disagreed with the surrogates: the surrogates' error there is larger than
+    they state, and the effect's intervals carry the larger error
+    (``interval_inflation``)."""
     if refinement.get("settled") is not False:
         return None
     r = refinement["rounds"][-1]
-    return (
+    text = (
         f"the DEM runs at the fits still differ from the surrogates (last round: rms z "
-        f"= {r['rms_z']:.2g} over {r['runs']} runs, p = {r['agreement_p']:.2g}), so "
-        "the intervals are narrower than the surrogates' error there allows"
+        f"= {r['rms_z']:.2g} over {r['runs']} runs, p = {r['agreement_p']:.2g})"
+    )
+    grown = {k: v for k, v in (refinement.get("interval_inflation") or {}).items()
+             if v > 1.0}  # fmt: skip
+    if not grown:
+        return (
+            text + ", so the intervals are narrower than the surrogates' error allows"
+        )
+    return text + (
+        "; the effect's intervals carry that error (the surrogates' variance times "
+        + ", ".join(f"{v:.2g} for {k}" for k, v in grown.items())
+        + ")"
     )
 
 
@@ -1415,7 +1481,7 @@ def run_diagnosis(
     for _ in range(opts.refine_rounds):
         if not diag.verdict["detected"]:
             break
-        new = refinement_points(model, diag, opts.top, extra)
+        new = refinement_points(model, diag, opts.top, extra, opts.refine_edges)
         if not new:
             break
         if progress:
@@ -1441,9 +1507,19 @@ def run_diagnosis(
                             unreliable=unreliable, previous=diag)  # fmt: skip
         if agreement is not None and agreement >= REFINE_AGREE_P:
             break  # the surrogates were right at the fits: more runs would not move them
+    inflation = None
+    if rounds and diag.verdict["detected"]:
+        last = rounds[-1]
+        if last["agreement_p"] is not None and last["agreement_p"] < REFINE_AGREE_P:
+            # the surrogates are off at the fits by more than they say: the
+            # intervals take the error those runs measured
+            inflation = check_inflation(model, last["checks"])
+            dsc.widen_intervals(inflated_model(model, inflation), data, diag,
+                                opts.top, unreliable)  # fmt: skip
     out = report(model, diag, rec, build, opts, baseline_set)
     out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)
+    out["refinement"]["interval_inflation"] = inflation
     caution = unsettled_caution(out["refinement"])
     if caution and out["verdict"]["effect"] in (*LIBRARY, "indistinguishable"):
         out["verdict"]["summary"] += f"; {caution}"

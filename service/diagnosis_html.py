@@ -323,6 +323,20 @@ def refinement_table(report: Mapping[str, Any]) -> str:
             out.append(f"<tr><td>{_e(c['fit'])}</td><td>{_e(c['experiment'])}</td>"
                        f"<td>{_e(cond)}</td><td>{dem}</td><td>{pred}</td><td>{z}</td></tr>")  # fmt: skip
         out.append("</table>")
+    grown = {
+        k: v
+        for k, v in (
+            (report.get("refinement") or {}).get("interval_inflation") or {}
+        ).items()
+        if v > 1.0
+    }
+    if grown:
+        items = ", ".join(f"{_e(k)} × {_num(v)}" for k, v in grown.items())
+        out.append(
+            "<p id='interval-inflation'>The last round's runs show the surrogates' "
+            "error larger than they state, so the leading candidates' intervals "
+            f"take their variance times the mean z² there: {items}.</p>"
+        )
     return "".join(out)
 
 

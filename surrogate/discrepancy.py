@@ -238,7 +238,8 @@ def fit(
                sd, z, J, cov, scale)  # fmt: skip
 
 
-def _start(f: Fit) -> np.ndarray:
+def start_point(f: Fit) -> np.ndarray:
+    """``f``'s parameters as a starting point of :func:`fit` (scaled coordinates)."""
     scale = f.phi_scale if len(f.phi_scale) else np.ones(0)
     return np.concatenate([f.theta, f.phi / np.where(scale > 0, scale, 1.0)])
 
@@ -401,7 +402,7 @@ def profile_interval(
     lo, hi = eff.bounds()
 
     def deviance_at(v: float) -> float:
-        g = fit(model, data, f.effect, starts=[_start(f)], fixed_phi={j: v},
+        g = fit(model, data, f.effect, starts=[start_point(f)], fixed_phi={j: v},
                 n_random_starts=0)  # fmt: skip
         return g.deviance
 
@@ -424,6 +425,26 @@ def profile_interval(
         return float(end)
 
     return edge(-1), edge(+1)
+
+
+class InflatedModel:
+    """``model`` with its own variance multiplied, row by row, by ``factor`` (≥ 1):
+    the surrogates' error as runs of the simulator at the fits measured it,
+    where that is larger than the error the surrogates state."""
+
+    def __init__(self, model: Model, factor: np.ndarray) -> None:
+        self.model = model
+        self.factor = np.asarray(factor, float)
+        self.n_theta = model.n_theta
+
+    def predict(
+        self,
+        theta: np.ndarray,
+        effect: str | None = None,
+        phi: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        mean, var = self.model.predict(theta, effect, phi)
+        return mean, var * self.factor
 
 
 def excludes_absent(lr_stat: float, n_params: int) -> bool:
@@ -452,7 +473,12 @@ def held_out(
             test = np.array([i for i, x in enumerate(data.group) if x == g])
             train = np.array([i for i, x in enumerate(data.group) if x != g])
             h = fit(
-                model, data, name, rows=train, starts=[_start(f)], n_random_starts=0
+                model,
+                data,
+                name,
+                rows=train,
+                starts=[start_point(f)],
+                n_random_starts=0,
             )
             z = h.z[test]
             s = h.sd[test]
@@ -531,7 +557,7 @@ def diagnose(
         starts.append(np.concatenate([base.theta, ref]))
         starts.append(np.concatenate([base.theta, -ref]))
         before = [c for c in (previous.candidates if previous else ()) if c.effect == e]
-        starts.extend(_start(c.fit) for c in before)
+        starts.extend(start_point(c.fit) for c in before)
         f = fit(model, data, e, starts=starts, n_random_starts=2, seed=seed)
         d = max(base.deviance - f.deviance, 0.0)
         cands.append(Candidate(e, sc, f, d, float(stats.chi2.sf(d, eff.n_params))))
@@ -657,3 +683,32 @@ def decide(
             f"χ² after = {best.fit.chi2:.1f} on {best.fit.dof} dof; "
             f"ΔELPD held-out = {best.delta_elpd:.1f} ± {best.delta_elpd_se:.1f}; "
             f"2 ln B ≈ {base.bic - best.fit.bic:.1f}"}  # fmt: skip
+
+
+def widen_intervals(
+    model: Model, data: Data, d: Diagnosis, top: int,
+    unreliable: dict[str, str] | None = None,
+) -> None:  # fmt: skip
+    """Give the leading candidates of ``d`` the profile intervals of ``model``
+    (an :class:`InflatedModel` of the one ``d`` was drawn from) where those are
+    wider: each candidate is refitted under ``model`` from its fit, profiled,
+    and its interval becomes the hull of the two. The fits, tests and the
+    verdict stay those of ``d`` (the verdict's summary quotes the new
+    intervals)."""
+    for c in d.candidates[:top]:
+        g = fit(model, data, c.effect, starts=[start_point(c.fit)], n_random_starts=0)
+        wide = [profile_interval(model, data, g, j)
+                for j in range(LIBRARY[c.effect].n_params)]  # fmt: skip
+        c.interval90 = [
+            (min(a[0], b[0]), max(a[1], b[1]))
+            for a, b in zip(c.interval90, wide, strict=True)
+        ]
+    # the same decision (an interval enters it only by being there), new summary
+    d.verdict = decide(
+        d.base, d.candidates, max(len(d.candidates), 1), unreliable or {}
+    )
+    for c in d.candidates[:top]:
+        c.passes = (
+            c.effect in d.verdict.get("candidates", [])
+            or c.effect == d.verdict["effect"]
+        )

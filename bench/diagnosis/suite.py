@@ -246,13 +246,14 @@ def generate(
     (out / "answers" / "answers.json").write_text(json.dumps(answers, indent=1))
 
 
-def _analyse_one(args: tuple[str, str, bool, int]) -> str:
+def _analyse_one(args: tuple[str, str, bool, int, bool]) -> str:
     from service.diagnosis import DiagnosisOptions, finite, run_diagnosis
 
-    path, cache, fast, refine_rounds = args
+    path, cache, fast, refine_rounds, refine_edges = args
     rec = json.loads(Path(path).read_text())
     opts = DiagnosisOptions(runs_per_dim=4 if fast else 5, effect_runs_per_dim=4,
                             workers=1, cache_dir=cache, refine_rounds=refine_rounds,
+                            refine_edges=refine_edges,
                             effects=EFFECTS_FAST if fast else None)  # fmt: skip
     t0 = time.time()
     rep = run_diagnosis(rec, options=opts)
@@ -260,7 +261,8 @@ def _analyse_one(args: tuple[str, str, bool, int]) -> str:
     return json.dumps(finite(rep))
 
 
-def analyse(out: Path, fast: bool, workers: int, refine_rounds: int) -> None:
+def analyse(out: Path, fast: bool, workers: int, refine_rounds: int,
+            refine_edges: bool = False) -> None:  # fmt: skip
     from service.campaign import local_executor
     from service.diagnosis import (
         DiagnosisOptions,
@@ -291,7 +293,8 @@ def analyse(out: Path, fast: bool, workers: int, refine_rounds: int) -> None:
         for r, text in zip(
             todo,
             pool.map(
-                _analyse_one, [(str(r), cache, fast, refine_rounds) for r in todo]
+                _analyse_one,
+                [(str(r), cache, fast, refine_rounds, refine_edges) for r in todo],
             ),
             strict=True,
         ):
@@ -492,6 +495,10 @@ def main() -> int:
         "--refine-rounds", type=int, default=DEFAULT_REFINE_ROUNDS,
         help="rounds of DEM runs at the fits in each analysis (0-5)",
     )  # fmt: skip
+    ap.add_argument(
+        "--refine-edges", action="store_true",
+        help="runs at the fits also at the ends of the leading candidates' intervals",
+    )  # fmt: skip
     a = ap.parse_args()
     out = Path(a.out)
     if not 0 <= a.refine_rounds <= 5:
@@ -513,7 +520,7 @@ def main() -> int:
         generate(out, a.fast, a.nulls, a.large_only, a.only, a.template, power,
                  concealed=a.magnitudes == "concealed")  # fmt: skip
     if a.step in ("analyse", "all"):
-        analyse(out, a.fast, a.workers, a.refine_rounds)
+        analyse(out, a.fast, a.workers, a.refine_rounds, a.refine_edges)
     if a.step in ("score", "all"):
         print(json.dumps(score(out), indent=1))
     return 0

@@ -279,6 +279,9 @@ def test_a_diagnosis_shows_its_report(page, service):
         expect(page.locator("#refinement li")).to_have_count(len(rounds))
     else:
         expect(page.locator("#refinement")).to_contain_text("No runs at the fits")
+    grown = [k for k, v in (rep["refinement"].get("interval_inflation") or {}).items()
+             if v > 1]  # fmt: skip
+    expect(page.locator("#interval-inflation")).to_have_count(1 if grown else 0)
     experiments = {r["experiment"] for r in rep["baseline"]["residuals"]}
     expect(page.locator("figure.fit")).to_have_count(len(experiments))
     crosses = page.locator("figure.fit g.pt path")  # the refit's predictions

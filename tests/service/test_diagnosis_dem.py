@@ -258,6 +258,20 @@ def test_runs_at_the_fits_cover_each_fit_at_every_measured_condition_once(cache)
                 )
     # the points already run are not asked for again
     assert refinement_points(model, diag, top=2, known=points) == {}
+    # along the ridge: the profile fits at both ends of cohesion's interval too
+    more = refinement_points(model, diag, top=2, known=points, edges=True)
+    ends = [(key, p) for key, pts in more.items() for p in pts]
+    assert "cohesion at its interval's upper end" in {p.fit for _, p in ends}
+    assert {p.fit for _, p in ends} <= {
+        "cohesion at its interval's lower end",
+        "cohesion at its interval's upper end",
+    }
+    lo, hi = cohesion.interval90[0]
+    for (_, name), p in ends:
+        if name == "cohesion":  # in its own design, at the end's φ
+            assert p.phi == pytest.approx(lo if "lower" in p.fit else hi, rel=1e-9)
+        else:
+            assert p.phi == 0.0
 
 
 def test_the_runs_at_the_fits_end_when_the_surrogates_agree_with_them():
@@ -302,3 +316,58 @@ def test_a_verdict_cautions_when_the_runs_at_the_fits_still_disagree():
     text = unsettled_caution(off)
     assert "over 3 runs" in text
     assert "intervals are narrower" in text
+    off["interval_inflation"] = {"drum": 5.1, "pour": 1.0}
+    text = unsettled_caution(off)
+    assert "intervals carry that error" in text
+    assert "5.1 for drum" in text
+    assert "pour" not in text
+    from service.diagnosis_html import refinement_table
+
+    run = {
+        "fit": "cohesion",
+        "experiment": "drum",
+        "conditions": {"rpm": 30.0},
+        "measured": True,
+        "dem": 40.0,
+        "predicted": 37.0,
+        "sd": 1.0,
+        "z": 3.0,
+    }
+    shown = refinement_summary([{"verdict_before": "cohesion", "checks": [run],
+                                 "agreement_p": checks_agreement([run])}])  # fmt: skip
+    assert "interval-inflation" not in refinement_table({"refinement": shown})
+    shown["interval_inflation"] = {"drum": 9.0, "pour": 1.0}
+    html = refinement_table({"refinement": shown})
+    assert "id='interval-inflation'" in html
+    assert "drum × 9" in html
+    assert "pour" not in html
+
+
+def test_each_experiment_takes_the_error_its_runs_at_the_fits_measured():
+    from types import SimpleNamespace
+
+    from service.diagnosis import check_inflation, inflated_model
+
+    def plan(name, rows):
+        return SimpleNamespace(exp=SimpleNamespace(id=name), row_conditions=[{}] * rows)
+
+    class Model:
+        n_theta = 1
+
+        def __init__(self) -> None:
+            self.plans = [plan("drum", 3), plan("pour", 2), plan("mill", 2)]
+            self.slices = [slice(0, 3), slice(3, 5), slice(5, 7)]
+
+        def predict(self, theta, effect=None, phi=None):
+            return np.zeros(7), np.full(7, 0.5)
+
+    checks = [
+        {"experiment": "drum", "measured": True, "z": 3.0},
+        {"experiment": "drum", "measured": True, "z": -1.0},
+        {"experiment": "drum", "measured": False},
+        {"experiment": "pour", "measured": True, "z": 0.5},
+    ]
+    f = check_inflation(Model(), checks)
+    assert f == {"drum": pytest.approx(5.0), "pour": 1.0, "mill": 1.0}
+    _, var = inflated_model(Model(), f).predict(np.zeros(1))
+    assert var.tolist() == [2.5, 2.5, 2.5, 0.5, 0.5, 0.5, 0.5]

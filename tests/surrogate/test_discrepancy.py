@@ -255,3 +255,56 @@ def test_absent_is_judged_by_the_joint_region_of_all_parameters():
     # one parameter: the profile interval's own test
     assert excludes_absent(stats.chi2.ppf(0.9, 1) + 1e-9, 1)
     assert not excludes_absent(stats.chi2.ppf(0.9, 1) - 1e-9, 1)
+
+
+class BiasedSurrogate(ToyModel):
+    """The toy simulator's surrogate as an analysis meets it: cohesion's effect
+    on the drum angle a third too small, and too sure of itself (its stated sd
+    a tenth of the recorded σ)."""
+
+    def charge(self, theta, cohesion: float) -> np.ndarray:
+        out = super().charge(theta, cohesion)
+        c = cohesion / 5.0e4
+        for i, (exp, cond) in enumerate(self.rows):
+            if exp == "drum":
+                out[i] -= 0.35 * 2.5 * c * (1.4 - cond["rpm"] / 35.0)
+        return out
+
+    def predict(self, theta, effect=None, phi=None):
+        mean, _ = super().predict(theta, effect, phi)
+        sd = np.array([0.1 * SIGMA[e] * (mean[i] if e == "mill" else 1.0)
+                       for i, (e, _) in enumerate(self.rows)])  # fmt: skip
+        return mean, np.maximum(sd, 1e-3) ** 2
+
+
+def test_intervals_widen_by_the_error_that_runs_at_the_fit_measure():
+    """A surrogate biased along cohesion misplaces its interval; runs of the
+    simulator at the refit measure its error (z, per experiment), and the
+    intervals of the model whose variance carries that error hold the truth
+    about as often as a 90 % interval should. Twelve noise draws."""
+    truth, sim, emu = 1.0e5, ToyModel(), BiasedSurrogate()
+    raw = wide = 0
+    for seed in range(12):
+        data = toy_data(sim, sim.charge(THETA, truth), seed)
+        d = dsc.diagnose(emu, data, EFFECTS, ["t0", "t1"], top=2, seed=seed)
+        c = next(c for c in d.candidates if c.effect == "cohesion")
+        (lo, hi), verdict = c.interval90[0], dict(d.verdict)
+        # the checks: the simulator against the surrogate at the refit, row by row
+        mean, var = emu.predict(c.fit.theta, "cohesion", c.fit.phi)
+        z = (sim.charge(c.fit.theta, float(c.fit.phi[0])) - mean) / np.sqrt(var)
+        exp = np.array(data.experiment)
+        factor = np.ones(data.n)
+        for e in set(data.experiment):
+            factor[exp == e] = max(1.0, float(np.mean(z[exp == e] ** 2)))
+        assert factor[exp == "drum"].min() > 10
+        assert factor[exp == "pour"].max() == 1
+        dsc.widen_intervals(dsc.InflatedModel(emu, factor), data, d, top=2)
+        wlo, whi = c.interval90[0]
+        assert wlo <= lo  # a hull: never narrower
+        assert whi >= hi
+        assert d.verdict["effect"] == verdict["effect"]
+        assert c.passes == (verdict["effect"] == "cohesion")
+        raw += lo <= truth <= hi
+        wide += wlo <= truth <= whi
+    assert raw <= 6, raw  # the bias the surrogate does not state
+    assert wide >= 9, (raw, wide)

@@ -145,7 +145,11 @@ function refinementNote(ref) {
   if (!rounds.length) return `<p id="refinement">No runs at the fits: the baseline fits the recordings.</p>`;
   const items = rounds.map((r, i) => `<li>round ${i + 1} (verdict before it: ${esc(r.verdict_before)}): ${r.runs} runs,
     surrogates against them rms z ${num(r.rms_z, 3)}, largest |z| ${num(r.max_abs_z, 3)}, agreement p ${num(r.agreement_p, 3)}</li>`);
-  return `<p>Runs at the fits, joined to the surrogates before the analysis was repeated:</p><ul id="refinement">${items.join("")}</ul>`;
+  const grown = Object.entries(ref.interval_inflation || {}).filter(([, v]) => v > 1);
+  const widened = grown.length
+    ? `<p id="interval-inflation">The last round's runs show the surrogates' error larger than they state, so the leading candidates' intervals take their variance times the mean z² there: ${grown.map(([k, v]) => `${esc(k)} × ${num(v, 3)}`).join(", ")}.</p>`
+    : "";
+  return `<p>Runs at the fits, joined to the surrogates before the analysis was repeated:</p><ul id="refinement">${items.join("")}</ul>${widened}`;
 }
 
 function reportView(d) {
