@@ -2105,6 +2105,13 @@ components:
           description: rounds of DEM runs at the fitted parameters, added to the surrogates before the
             analysis is repeated, when a mismatch is detected
           default: 2
+        refine_edges:
+          type: boolean
+          title: Refine Edges
+          description: 'runs also at the ends of the leading candidates'' 90 % intervals (profile fits),
+            not only at the fits: the surrogates are then checked where an effect trades against the baseline
+            parameters'
+          default: false
         idempotency_key:
           anyOf:
           - type: string

@@ -140,6 +140,12 @@ class DiagnosisRequest(Strict):
         description="rounds of DEM runs at the fitted parameters, added to the "
         "surrogates before the analysis is repeated, when a mismatch is detected",
     )  # fmt: skip
+    refine_edges: bool = Field(
+        False,
+        description="runs also at the ends of the leading candidates' 90 % "
+        "intervals (profile fits), not only at the fits: the surrogates are then "
+        "checked where an effect trades against the baseline parameters",
+    )
     idempotency_key: str | None = Field(
         None, min_length=1, max_length=200,
         description="the same key again returns the first diagnosis (as the "
@@ -161,7 +167,8 @@ class DiagnosisRequest(Strict):
     def options(self) -> dict[str, Any]:
         """The options part of the job payload."""
         return {"effects": self.effects, "runs_per_dim": self.runs_per_dim,
-                "seed": self.seed, "refine_rounds": self.refine_rounds}  # fmt: skip
+                "seed": self.seed, "refine_rounds": self.refine_rounds,
+                "refine_edges": self.refine_edges}  # fmt: skip
 
 
 class DiagnosisSummary(BaseModel):

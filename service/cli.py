@@ -226,7 +226,8 @@ def _diagnose(args: argparse.Namespace) -> int:
     opts = DiagnosisOptions(runs_per_dim=args.runs_per_dim, seed=args.seed,
                             workers=args.workers or 0, effects=effects,
                             cache_dir=args.cache,
-                            refine_rounds=args.refine_rounds)  # fmt: skip
+                            refine_rounds=args.refine_rounds,
+                            refine_edges=args.refine_edges)  # fmt: skip
 
     def progress(info: dict) -> None:
         if not args.quiet:
@@ -346,6 +347,10 @@ def main(argv: list[str] | None = None) -> int:
         "--refine-rounds", type=int, default=2,
         help="rounds of DEM runs at the fitted parameters, added to the surrogates "
         "before the analysis is repeated, when a mismatch is detected (0-5)",
+    )  # fmt: skip
+    diag.add_argument(
+        "--refine-edges", action="store_true",
+        help="runs also at the ends of the leading candidates' intervals",
     )  # fmt: skip
     diag.add_argument("--seed", type=int, default=1)
     diag.add_argument(

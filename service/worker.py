@@ -322,6 +322,7 @@ def diagnosis_options(options: dict[str, Any], cache_dir: str | None = None):
     return DiagnosisOptions(
         runs_per_dim=options.get("runs_per_dim", 5), seed=options.get("seed", 1),
         refine_rounds=options.get("refine_rounds", DiagnosisOptions.refine_rounds),
+        refine_edges=bool(options.get("refine_edges", DiagnosisOptions.refine_edges)),
         workers=1, effects=None if effects is None else tuple(effects),
         cache_dir=cache_dir,
     )  # fmt: skip

@@ -357,7 +357,7 @@ def test_actions_need_the_token_and_reach_the_queue(page, service):
     did = int(diag.locator(".msg.ok a").inner_text().split()[-1])
     d = service.api.get(f"/diagnoses/{did}").json()
     assert d["options"] == {"effects": ["cohesion"], "runs_per_dim": 2, "seed": 1,
-                            "refine_rounds": 2}  # fmt: skip
+                            "refine_rounds": 2, "refine_edges": False}  # fmt: skip
     assert d["recording_id"] == recs["items"][0]["id"]
     shoot(page, "actions")
     # both are cancelled from their pages

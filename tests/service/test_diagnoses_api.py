@@ -77,6 +77,7 @@ def test_unknown_recording_or_set_is_404_naming_the_field(client, recording_id):
         ({"runs_per_dim": 101}, "runs_per_dim"),
         ({"refine_rounds": -1}, "refine_rounds"),
         ({"refine_rounds": 6}, "refine_rounds"),
+        ({"refine_edges": "maybe"}, "refine_edges"),
         ({"seed": -1}, "seed"),
         ({"colour": "red"}, "colour"),
         ({"recording_id": 0}, "recording_id"),
@@ -195,7 +196,7 @@ def test_a_queued_diagnosis_has_no_report_and_can_be_cancelled(client, recording
     d = client.get(f"{API}/diagnoses/{did}").json()
     assert (d["state"], d["report"], d["verdict"]) == ("queued", None, None)
     assert d["options"] == {"effects": None, "runs_per_dim": 5, "seed": 1,
-                            "refine_rounds": 2}  # fmt: skip
+                            "refine_rounds": 2, "refine_edges": False}  # fmt: skip
     assert client.get(f"{API}/diagnoses/{did}/report.html").status_code == 409
     r = client.post(f"{API}/diagnoses/{did}/cancel", headers=AUTH)
     assert r.json()["state"] == "cancelled"
@@ -351,3 +352,14 @@ def test_bad_baseline_sets_name_the_parameter(doc, message):
     assert baseline_values({"parameters": {"e": {"value": 0.3}, "mu": 2}}) == {
         "e": 0.3, "mu": 2.0,
     }  # fmt: skip
+
+
+def test_a_job_payload_gives_the_analysis_its_options():
+    from service.worker import diagnosis_options
+
+    opts = diagnosis_options({"effects": ["cohesion"], "refine_edges": True}, "/c")
+    assert opts.effects == ("cohesion",)
+    assert opts.refine_edges is True
+    assert opts.cache_dir == "/c"
+    old = diagnosis_options({"runs_per_dim": 3})  # a job stored before the option
+    assert (old.runs_per_dim, old.refine_rounds, old.refine_edges) == (3, 2, False)

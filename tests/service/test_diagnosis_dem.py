@@ -145,6 +145,8 @@ def test_bad_recordings_name_the_field(tmp_path):
         ConfigError, match=r"`refine_rounds` must be an integer in \[0, 5\]"
     ):
         DiagnosisOptions(refine_rounds=6)
+    with pytest.raises(ConfigError, match="`refine_edges` must be true or false"):
+        DiagnosisOptions(refine_edges=1)
     src = tmp_path / "r.json"
     src.write_text("{not json")
     with pytest.raises(SystemExit) as exc:
