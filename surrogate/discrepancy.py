@@ -437,12 +437,7 @@ class InflatedModel:
         self.factor = np.asarray(factor, float)
         self.n_theta = model.n_theta
 
-    def predict(
-        self,
-        theta: np.ndarray,
-        effect: str | None = None,
-        phi: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, theta, effect=None, phi=None):  # see Model.predict
         mean, var = self.model.predict(theta, effect, phi)
         return mean, var * self.factor
 
