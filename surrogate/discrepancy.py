@@ -25,7 +25,7 @@ every step of which is kept in the report:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -156,6 +156,7 @@ def fit(
     fixed_phi: dict[int, float] | None = None,
     seed: int = 0,
     n_random_starts: int = 6,
+    fixed_theta: dict[int, float] | None = None,
 ) -> Fit:
     """Fit θ (and φ of ``effect``) to ``rows`` of ``data`` by maximum likelihood
     (see :class:`Fit`), as a least-squares problem in the terms ``z_i`` and
@@ -163,7 +164,8 @@ def fit(
 
     ``starts`` are initial points in the scaled coordinates ``[θ, φ / scale]``;
     random starts are added. ``prior`` = (θ₀, sd) adds a Gaussian prior in the
-    unit cube; ``fixed_phi`` holds some φ components at given physical values.
+    unit cube; ``fixed_phi`` holds some φ components at given physical values,
+    ``fixed_theta`` some θ components at given unit-cube values.
     """
     eff = LIBRARY[effect] if effect else None
     p = model.n_theta
@@ -171,21 +173,37 @@ def fit(
     q = len(scale)
     rows = np.arange(data.n) if rows is None else np.asarray(rows)
     fixed = dict(fixed_phi or {})
+    held = dict(fixed_theta or {})
     free_phi = [j for j in range(q) if j not in fixed]
-    lo = np.zeros(p + len(free_phi))
-    hi = np.ones(p + len(free_phi))
+    free_theta = [i for i in range(p) if i not in held]
+    m = len(free_theta)
+    # the free coordinates' places in the full scaled vector [θ, φ / scale]
+    idx = free_theta + [p + j for j in free_phi]
+    lo = np.zeros(len(idx))
+    hi = np.ones(len(idx))
     if eff is not None:
         elo, ehi = eff.bounds()
         for i, j in enumerate(free_phi):
-            lo[p + i], hi[p + i] = elo[j] / scale[j], ehi[j] / scale[j]
+            lo[m + i], hi[m + i] = elo[j] / scale[j], ehi[j] / scale[j]
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        theta = np.empty(p)
+        for i, v in held.items():
+            theta[i] = v
+        theta[free_theta] = x[:m]
         phi = np.zeros(q)
         for j, v in fixed.items():
             phi[j] = v
         for i, j in enumerate(free_phi):
-            phi[j] = x[p + i] * scale[j]
-        return x[:p], phi
+            phi[j] = x[m + i] * scale[j]
+        return theta, phi
+
+    def free_part(start: np.ndarray) -> np.ndarray:
+        """A start in the full scaled coordinates, or in the free ones."""
+        start = np.asarray(start, float)
+        if len(start) == p + q:
+            return start[idx]
+        return start[: len(lo)]
 
     def predict(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         theta, phi = unpack(x)
@@ -199,13 +217,13 @@ def fit(
         r = (data.y[rows] - mean[rows]) / np.sqrt(v)
         r = np.concatenate([r, np.sqrt(np.log(v / sig2) + 1.0)])
         if prior is not None:
-            r = np.concatenate([r, (x[:p] - prior[0]) / prior[1]])
+            r = np.concatenate([r, (unpack(x)[0] - prior[0]) / prior[1]])
         return r
 
     rng = np.random.default_rng(seed)
-    x0s = [np.clip(np.asarray(s, float)[: len(lo)], lo, hi) for s in starts]
+    x0s = [np.clip(free_part(s), lo, hi) for s in starts]
     if prior is not None:
-        x0s.append(np.concatenate([prior[0], np.zeros(len(free_phi))]))
+        x0s.append(np.concatenate([prior[0][free_theta], np.zeros(len(free_phi))]))
     for _ in range(n_random_starts if not x0s or prior is None else 0):
         x0s.append(rng.uniform(lo, hi))
     if not x0s:
@@ -229,12 +247,11 @@ def fit(
         cov_free = np.full((len(x), len(x)), np.nan)
     # covariance in (θ, all φ) with held components at 0 variance
     cov = np.zeros((p + q, p + q))
-    idx = list(range(p)) + [p + j for j in free_phi]
     cov[np.ix_(idx, idx)] = cov_free
     theta, phi = unpack(x)
     chi2 = float(np.sum(z[rows] ** 2))
     log_var = float(np.sum(np.log(sd[rows] ** 2 / sig2)))
-    return Fit(effect, theta, phi, chi2, log_var, len(rows), p + len(free_phi), mean,
+    return Fit(effect, theta, phi, chi2, log_var, len(rows), len(idx), mean,
                sd, z, J, cov, scale)  # fmt: skip
 
 
@@ -398,25 +415,55 @@ def profile_interval(
     points: int = 15,
 ) -> tuple[float, float]:  # fmt: skip
     """Profile-likelihood interval of component ``j`` of φ (physical units)."""
-    eff = LIBRARY[f.effect]
-    lo, hi = eff.bounds()
+    lo, hi = LIBRARY[f.effect].bounds()
 
     def deviance_at(v: float) -> float:
         g = fit(model, data, f.effect, starts=[start_point(f)], fixed_phi={j: v},
                 n_random_starts=0)  # fmt: skip
         return g.deviance
 
-    def edge(direction: int) -> float:
-        end = hi[j] if direction > 0 else lo[j]
-        grid = np.linspace(f.phi[j], end, points)[1:]
-        prev = f.phi[j]
+    return _profile_edges(deviance_at, f.deviance, float(f.phi[j]), float(lo[j]),
+                          float(hi[j]), level_delta, points)  # fmt: skip
+
+
+def theta_profile_interval(
+    model: Model, data: Data, f: Fit, i: int, level_delta: float = PROFILE_90,
+    points: int = 8,
+) -> tuple[float, float]:  # fmt: skip
+    """Profile-likelihood interval of baseline parameter ``i`` (unit cube) with
+    ``f``'s effect in the model: every other θ and every φ refitted at each
+    value. Where the effect trades against ``i`` along a ridge, the interval
+    spans the ridge (the point value alone would hide that)."""
+
+    def deviance_at(v: float) -> float:
+        g = fit(model, data, f.effect, starts=[start_point(f)], fixed_theta={i: v},
+                n_random_starts=0)  # fmt: skip
+        return g.deviance
+
+    return _profile_edges(deviance_at, f.deviance, float(f.theta[i]), 0.0, 1.0,
+                          level_delta, points)  # fmt: skip
+
+
+def _profile_edges(
+    deviance_at: Callable[[float], float], best: float, center: float, lo: float, hi: float,
+    level_delta: float, points: int,
+) -> tuple[float, float]:  # fmt: skip
+    """Where the profile deviance ``deviance_at`` first rises ``level_delta``
+    above ``best`` on each side of ``center``, within [lo, hi]: a grid of
+    ``points`` from the centre to each bound, then four bisections."""
+
+    def edge(end: float) -> float:
+        if abs(end - center) < 1e-12:  # at the bound already
+            return float(end)
+        grid = np.linspace(center, end, points)[1:]
+        prev = center
         for v in grid:
-            if deviance_at(v) - f.deviance > level_delta:
+            if deviance_at(v) - best > level_delta:
                 # the crossing lies between prev and v: bisect a little
                 a, b = prev, v
                 for _ in range(4):
                     m = 0.5 * (a + b)
-                    if deviance_at(m) - f.deviance > level_delta:
+                    if deviance_at(m) - best > level_delta:
                         b = m
                     else:
                         a = m
@@ -424,7 +471,7 @@ def profile_interval(
             prev = v
         return float(end)
 
-    return edge(-1), edge(+1)
+    return edge(lo), edge(hi)
 
 
 class InflatedModel:
@@ -495,6 +542,9 @@ class Candidate:
     delta_chi2: float
     lr_p_value: float
     interval90: list[tuple[float, float]] = field(default_factory=list)
+    #: profile intervals of θ (unit cube) with the effect in; only for the
+    #: candidates the verdict names or ties (see :func:`baseline_intervals`)
+    theta_interval90: list[tuple[float, float]] = field(default_factory=list)
     delta_elpd: float = float("nan")
     delta_elpd_se: float = float("nan")
     excludes_zero: bool = False
@@ -707,3 +757,27 @@ def widen_intervals(
             c.effect in d.verdict.get("candidates", [])
             or c.effect == d.verdict["effect"]
         )
+
+
+def baseline_intervals(
+    model: Model, data: Data, d: Diagnosis, top: int, wide: Model | None = None
+) -> None:
+    """Give each leading candidate that the verdict of ``d`` names or ties the
+    profile intervals of the baseline parameters with its effect in
+    (``theta_interval90``, unit cube): what the recordings still fix of each
+    corrected parameter. With ``wide`` (an :class:`InflatedModel`) each
+    interval is the hull of the two models' intervals, as in
+    :func:`widen_intervals`."""
+    for c in d.candidates[:top]:
+        if not c.passes:
+            continue
+        iv = [theta_profile_interval(model, data, c.fit, i)
+              for i in range(model.n_theta)]  # fmt: skip
+        if wide is not None:
+            g = fit(wide, data, c.effect, starts=[start_point(c.fit)],
+                    n_random_starts=0)  # fmt: skip
+            wider = [theta_profile_interval(wide, data, g, i)
+                     for i in range(model.n_theta)]  # fmt: skip
+            iv = [(min(a[0], b[0]), max(a[1], b[1]))
+                  for a, b in zip(iv, wider, strict=True)]  # fmt: skip
+        c.theta_interval90 = iv

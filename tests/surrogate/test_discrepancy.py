@@ -308,3 +308,63 @@ def test_intervals_widen_by_the_error_that_runs_at_the_fit_measure():
         wide += wlo <= truth <= whi
     assert raw <= 6, raw  # the bias the surrogate does not state
     assert wide >= 9, (raw, wide)
+
+
+def test_a_held_baseline_parameter_stays_where_it_is_held():
+    model = ToyModel()
+    data = toy_data(model, model.charge(THETA, 1.0e5), 3)
+    free = dsc.fit(model, data, "cohesion", seed=3)
+    held = dsc.fit(model, data, "cohesion", starts=[dsc.start_point(free)],
+                   fixed_theta={0: 0.9}, n_random_starts=0)  # fmt: skip
+    assert held.theta[0] == 0.9
+    assert held.k == free.k - 1
+    assert held.deviance >= free.deviance - 1e-6  # the optimum is free's
+
+
+class RidgeModel(ToyModel):
+    """Cohesion acts on the drum and the pour exactly as friction does, through
+    s = t0 + c / 1e5, so once cohesion is in, t0 and c trade along a ridge;
+    the mill fixes t1 alone. The baseline cannot reach s > 1."""
+
+    def charge(self, theta, cohesion: float) -> np.ndarray:
+        t0, t1 = theta
+        s = t0 + cohesion / 1.0e5
+        out = []
+        for exp, cond in self.rows:
+            if exp == "drum":
+                out.append(28 + 0.08 * cond["rpm"] + 10 * s)
+            elif exp == "pour":
+                out.append(1900 + 500 * t1 - 150 * s)
+            elif exp == "mill":
+                out.append((0.25 + 0.05 * t1) * (cond["disk_rpm"] / 200) ** 3.2)
+            else:
+                out.append(0.0)
+        return np.array(out)
+
+
+def test_a_baseline_parameter_the_effect_trades_against_spans_the_ridge():
+    model = RidgeModel()
+    data = toy_data(model, model.charge(THETA, 1.0e5), 4)
+    d = dsc.diagnose(model, data, EFFECTS, ["t0", "t1"], top=2, seed=4)
+    assert d.verdict["effect"] == "cohesion", d.verdict
+    dsc.baseline_intervals(model, data, d, top=2)
+    c = next(c for c in d.candidates if c.effect == "cohesion")
+    (lo0, hi0), (lo1, hi1) = c.theta_interval90
+    assert lo0 < 0.1  # t0 anywhere on the ridge
+    assert hi0 > 0.9
+    assert lo1 <= THETA[1] <= hi1
+    assert hi1 - lo1 < 0.2  # the mill fixes t1
+    lo, hi = c.interval90[0]  # and cohesion's own interval spans the ridge too
+    assert lo < 0.6e5
+    assert hi > 1.4e5
+    assert all(not k.theta_interval90 for k in d.candidates if not k.passes)
+
+
+def test_corrected_baseline_parameters_get_intervals_that_hold_the_truth():
+    model = ToyModel()
+    d = run(model.charge(THETA, 1.0e5), 7)
+    dsc.baseline_intervals(model, d.data, d, top=2)
+    c = next(c for c in d.candidates if c.effect == "cohesion")
+    for (lo, hi), truth in zip(c.theta_interval90, THETA, strict=True):
+        assert lo <= truth <= hi
+        assert hi - lo < 0.5  # determined: no ridge here
