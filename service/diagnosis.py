@@ -1196,6 +1196,39 @@ def _fit_dict(model: RecordingModel, data: dsc.Data, f: dsc.Fit) -> dict[str, An
             "residuals": dsc.residual_map(data, f)}  # fmt: skip
 
 
+#: a corrected baseline parameter whose 90 % profile interval spans at least this
+#: share of its declared range (in its own scale: the unit cube) is not
+#: determined by the recordings once the effect is in
+UNDETERMINED_SPAN = 0.5
+
+
+def undetermined(model: RecordingModel, c: dsc.Candidate | None) -> list[str]:
+    """The baseline parameters that ``c``'s profile intervals leave undetermined."""
+    if c is None or not c.theta_interval90:
+        return []
+    return [p.name for p, (lo, hi) in zip(model.free, c.theta_interval90, strict=True)
+            if hi - lo >= UNDETERMINED_SPAN]  # fmt: skip
+
+
+def undetermined_caution(
+    model: RecordingModel, c: dsc.Candidate, names: Sequence[str]
+) -> str:
+    """The verdict's words for baseline parameters the effect trades against."""
+    parts = []
+    for j, p in enumerate(model.free):
+        if p.name in names:
+            lo, hi = c.theta_interval90[j]
+            parts.append(
+                f"{p.name} {p.from_unit(c.fit.theta[j]):.3g} [{p.from_unit(lo):.3g}, "
+                f"{p.from_unit(hi):.3g}] of [{p.lower:.3g}, {p.upper:.3g}]"
+            )
+    return (
+        f"with {c.effect} in, the recordings leave {' and '.join(names)} undetermined "
+        f"({'; '.join(parts)}, 90 % profile intervals): the effect trades against "
+        f"{'it' if len(names) == 1 else 'them'}, so the corrected set is not unique"
+    )
+
+
 def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
            build: dict[str, Any], opts: DiagnosisOptions,
            baseline_set: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
@@ -1230,6 +1263,11 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             p = model.free[j]
             b, a = float(p.from_unit(base.theta[j])), float(p.from_unit(c.fit.theta[j]))
             corrected[n] = {"baseline": b, "with_effect": a, "absorbed": b - a}
+            if c.theta_interval90:
+                lo, hi = c.theta_interval90[j]
+                corrected[n]["interval90"] = [float(p.from_unit(lo)),
+                                              float(p.from_unit(hi))]  # fmt: skip
+                corrected[n]["determined"] = bool(hi - lo < UNDETERMINED_SPAN)
         sc = {k: v for k, v in c.screen.items() if k != "visible"}
         cands.append({
             "effect": c.effect, "title": eff.title, "sort": eff.sort,
@@ -1275,6 +1313,12 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
          "separating_experiments": LIBRARY[n].separating_experiments}
         for n, r in seen.items() if not r["visible"] and n not in named
     ]  # fmt: skip
+    named_fit = after if verdict["effect"] in LIBRARY else None
+    verdict["undetermined"] = undetermined(model, named_fit)
+    if verdict["undetermined"]:
+        verdict["summary"] += "; " + undetermined_caution(
+            model, after, verdict["undetermined"]
+        )
     if verdict["blind_spots"] and verdict["effect"] == "none":
         blind = [b["effect"] for b in verdict["blind_spots"]]
         verdict["summary"] += (
@@ -1508,14 +1552,17 @@ def run_diagnosis(
         if agreement is not None and agreement >= REFINE_AGREE_P:
             break  # the surrogates were right at the fits: more runs would not move them
     inflation = None
+    wide: dsc.InflatedModel | None = None
     if rounds and diag.verdict["detected"]:
         last = rounds[-1]
         if last["agreement_p"] is not None and last["agreement_p"] < REFINE_AGREE_P:
             # the surrogates are off at the fits by more than they say: the
             # intervals take the error those runs measured
             inflation = check_inflation(model, last["checks"])
-            dsc.widen_intervals(inflated_model(model, inflation), data, diag,
-                                opts.top, unreliable)  # fmt: skip
+            wide = inflated_model(model, inflation)
+            dsc.widen_intervals(wide, data, diag, opts.top, unreliable)
+    # what the recordings still fix of the corrected baseline parameters
+    dsc.baseline_intervals(model, data, diag, opts.top, wide)
     out = report(model, diag, rec, build, opts, baseline_set)
     out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)

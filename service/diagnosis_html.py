@@ -254,11 +254,17 @@ def absorbed_table(report: Mapping[str, Any]) -> str:
     c = next(c for c in report["candidates"] if c["effect"] == after["effect"])
     out = [f"<table aria-label='absorbed'><caption>baseline parameters without and with "
            f"{_e(c['title'])}</caption><tr><th>parameter</th><th>baseline</th>"
-           "<th>with effect</th><th>absorbed</th></tr>"]  # fmt: skip
+           "<th>with effect</th><th>90 % interval with effect</th>"
+           "<th>absorbed</th></tr>"]  # fmt: skip
     for n, v in c["corrected_baseline"].items():
+        iv = v.get("interval90")
+        span = "–" if iv is None else f"[{_num(iv[0], 3)}, {_num(iv[1], 3)}]"
+        if iv is not None and not v.get("determined", True):
+            span += " (undetermined)"
         out.append(
             f"<tr><td>{_e(n)}</td><td>{_num(v['baseline'], 4)}</td>"
-            f"<td>{_num(v['with_effect'], 4)}</td><td>{_num(v['absorbed'], 3)}</td></tr>"
+            f"<td>{_num(v['with_effect'], 4)}</td><td>{_e(span)}</td>"
+            f"<td>{_num(v['absorbed'], 3)}</td></tr>"
         )
     out.append("</table>")
     return "".join(out)

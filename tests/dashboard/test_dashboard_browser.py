@@ -282,6 +282,16 @@ def test_a_diagnosis_shows_its_report(page, service):
     grown = [k for k, v in (rep["refinement"].get("interval_inflation") or {}).items()
              if v > 1]  # fmt: skip
     expect(page.locator("#interval-inflation")).to_have_count(1 if grown else 0)
+    corrected = page.locator("#corrected-parameters tbody tr")
+    if rep["after"]:
+        name = rep["after"]["effect"]
+        named = next(c for c in rep["candidates"] if c["effect"] == name)
+        expect(corrected).to_have_count(len(named["corrected_baseline"]))
+        expect(page.locator("#corrected-parameters .undetermined")).to_have_count(
+            len(rep["verdict"]["undetermined"])
+        )
+    else:
+        expect(corrected).to_have_count(0)
     experiments = {r["experiment"] for r in rep["baseline"]["residuals"]}
     expect(page.locator("figure.fit")).to_have_count(len(experiments))
     crosses = page.locator("figure.fit g.pt path")  # the refit's predictions

@@ -68,6 +68,17 @@ def test_hidden_drive_losses_are_named(cache):
     assert min(r["z"] for r in empty) > 2  # located: the empty bowl draws power
     best = next(c for c in rep["candidates"] if c["effect"] == "drive_losses")
     assert best["held_out"]["delta_elpd"] > 0
+    # what the recordings still fix of each corrected baseline parameter
+    for name, v in best["corrected_baseline"].items():
+        lo, hi = v["interval90"]
+        assert lo <= v["with_effect"] <= hi, name
+    undetermined = [n for n, v in best["corrected_baseline"].items()
+                    if not v["determined"]]  # fmt: skip
+    assert rep["verdict"]["undetermined"] == undetermined
+    assert ("undetermined" in rep["verdict"]["summary"]) == bool(undetermined)
+    others = [c for c in rep["candidates"] if not c["passes"]]
+    assert all("interval90" not in v for c in others
+               for v in c["corrected_baseline"].values())  # fmt: skip
     # what these experiments can see at all: drive losses, at the library's bound
     assert set(rep["reach"]) == {c["effect"] for c in rep["candidates"]}
     assert rep["reach"]["drive_losses"]["visible"]
@@ -373,3 +384,36 @@ def test_each_experiment_takes_the_error_its_runs_at_the_fits_measured():
     assert f == {"drum": pytest.approx(5.0), "pour": 1.0, "mill": 1.0}
     _, var = inflated_model(Model(), f).predict(np.zeros(1))
     assert var.tolist() == [2.5, 2.5, 2.5, 0.5, 0.5, 0.5, 0.5]
+
+
+def test_a_baseline_parameter_the_effect_trades_against_is_called_undetermined():
+    from types import SimpleNamespace
+
+    from service.diagnosis import undetermined, undetermined_caution
+    from service.diagnosis_html import absorbed_table
+    from surrogate import discrepancy as dsc
+    from surrogate.space import Parameter
+
+    model = SimpleNamespace(free=[Parameter("sliding_friction", 0.2, 0.9),
+                                  Parameter("rolling_friction", 0.02, 0.3, "log")])  # fmt: skip
+    fit = SimpleNamespace(theta=np.array([0.0, 0.5]))
+    c = dsc.Candidate("cohesion", {}, fit, 10.0, 1e-3)
+    assert undetermined(model, c) == []  # no profile: nothing claimed
+    assert undetermined(model, None) == []
+    c.theta_interval90 = [(0.0, 0.6), (0.4, 0.6)]  # 60 % and 20 % of the ranges
+    assert undetermined(model, c) == ["sliding_friction"]
+    text = undetermined_caution(model, c, ["sliding_friction"])
+    assert "leave sliding_friction undetermined" in text
+    assert "sliding_friction 0.2 [0.2, 0.62] of [0.2, 0.9]" in text
+    assert "not unique" in text
+    report = {"after": {"effect": "cohesion"}, "candidates": [{
+        "effect": "cohesion", "title": "dry cohesion", "corrected_baseline": {
+            "sliding_friction": {"baseline": 0.9, "with_effect": 0.2, "absorbed": 0.7,
+                                 "interval90": [0.2, 0.62], "determined": False},
+            "rolling_friction": {"baseline": 0.1, "with_effect": 0.08,
+                                 "absorbed": 0.02},
+        }}]}  # fmt: skip
+    html = absorbed_table(report)
+    assert "[0.2, 0.62] (undetermined)" in html
+    assert html.count("undetermined") == 1
+    assert "<td>–</td>" in html  # no interval computed for the other

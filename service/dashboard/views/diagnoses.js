@@ -93,6 +93,18 @@ function candidateRows(report) {
   });
 }
 
+/** The named effect's corrected baseline: each parameter without and with the
+ * effect, and its 90 % profile interval with the effect in (undetermined where the
+ * effect trades against it). */
+function correctedRows(report) {
+  const named = report.after && (report.candidates || []).find((c) => c.effect === report.after.effect);
+  if (!named) return [];
+  return Object.entries(named.corrected_baseline || {}).map(([n, v]) => `<tr data-parameter="${esc(n)}"><th scope="row">${esc(n)}</th>
+    <td>${num(v.baseline)}</td><td>${num(v.with_effect)}</td>
+    <td>${v.interval90 ? `${num(v.interval90[0])} – ${num(v.interval90[1])}${v.determined === false ? " <strong class=\"undetermined\">undetermined</strong>" : ""}` : "–"}</td>
+    <td>${num(v.absorbed)}</td></tr>`);
+}
+
 /** What the "after" side shows: the named effect's refit, else the leading candidate's. */
 export function comparison(report) {
   if (report.after) return { effect: report.after.effect, residuals: report.after.residuals, label: `with ${report.after.effect}` };
@@ -182,6 +194,7 @@ function reportView(d) {
     ${blind.length ? `<ul id="blind-spots">${blind.map((b) => `<li><strong>${esc(b.effect)}</strong> hides in these recordings at any magnitude the library allows; to see it: ${esc(b.separating_experiments)}</li>`).join("")}</ul>` : ""}
     <h3>Fit of every experiment, before and after</h3><div class="row">${fitPlots(rep, compare)}</div>
     <div class="row"><div><h3>Baseline parameters</h3>${table(["parameter", "value", "90 % interval"], base, { id: "baseline-parameters" })}</div>
+      ${after ? `<div><h3>Corrected by ${esc(after.effect)}</h3>${table(["parameter", "baseline", "with the effect", "90 % interval with it", "absorbed"], correctedRows(rep), { id: "corrected-parameters" })}</div>` : ""}
       <div><h3>Held-out conditions</h3>${table(["model", "ELPD", "rms z"], held)}</div>
       <div><h3>Surrogates</h3>${table(["experiment", "model", "DEM runs", "inputs", "Q²"], sur)}</div></div>
     ${refinementNote(rep.refinement)}
