@@ -282,7 +282,10 @@ class Emulator:
 
     A series is reduced to its principal components (over the recorded times)
     and each component's score is kriged; a design whose outputs do not vary
-    (an empty bowl) is a constant with the replicates' scatter.
+    (an empty bowl) is a constant with the replicates' scatter. A component
+    that fails leave-one-out validation (Q² < ``Q2_ATTRIBUTION``) is the runs'
+    scatter, not a function of θ (:class:`ScatterOnly`): the start-up trace of
+    a few balls changes more from seed to seed than with any parameter.
 
     The seed scatter is measured by replicate runs at every measured condition,
     and may grow or shrink with the condition (:func:`surrogate.scatter.fit_scatter`):
@@ -398,9 +401,14 @@ class Emulator:
                              min_noise_variance=profiles[j].variance,
                              scatter=profiles[j])  # fmt: skip
             m.fit(X, scores[:, j])
-            self.models.append(m)
             q = m.quality
+            resolved = not self.series or q.q2 >= Q2_ATTRIBUTION
+            # a trace's component the runs do not resolve from seed scatter is
+            # taken as scatter: kriged, it would wiggle through the runs' noise
+            # and the fits would chase the wiggles over θ
+            self.models.append(m if resolved else ScatterOnly(scores[:, j]))
             self.quality.append({"component": j, "q2": q.q2, "noise_std": q.noise_std,
+                                 "resolved": resolved,
                                  "replicate_sd": self.replicate_sd[j],
                                  "scatter_slopes": {
                                      c: float(profiles[j].slopes[len(self.plan.theta_idx) + i])
@@ -545,8 +553,29 @@ class Emulator:
         return float(np.mean([m.noise_variance() for m in self.models]))
 
 
+class ScatterOnly:
+    """A component of a series that its runs do not resolve from seed scatter:
+    zero (the runs' mean, its series' mean already holds it) with the runs'
+    spread as one new run's scatter, wherever the inputs are."""
+
+    def __init__(self, scores: np.ndarray) -> None:
+        scores = np.asarray(scores, float)
+        n = len(scores)
+        var = float(np.var(scores, ddof=1)) if n > 1 else 0.0
+        self.variance = var * (1.0 + 1.0 / max(n, 1))
+
+    def predict(self, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = np.atleast_2d(unit).shape[0]
+        return np.zeros(m), np.zeros(m)
+
+    def noise_variance(self, unit: np.ndarray | None = None) -> float | np.ndarray:
+        if unit is None:
+            return self.variance
+        return np.full(np.atleast_2d(unit).shape[0], self.variance)
+
+
 def _kriged_series(
-    models: Sequence[KrigingModel], basis: np.ndarray, x: np.ndarray,
+    models: Sequence[KrigingModel | ScatterOnly], basis: np.ndarray, x: np.ndarray,
     mean0: np.ndarray, var0: np.ndarray, scatter: bool,
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """A series from its kriged component scores at input row ``x``: ``mean0``

@@ -149,3 +149,44 @@ def test_an_unresolved_departure_is_left_out():
     assert eff.quality[0]["used"] is False
     x = np.hstack([RNG.random((5, 2)), np.ones((5, 1))])
     assert np.array_equal(eff.predict(x)[0], base.predict(x[:, :2])[0])
+
+
+def test_a_trace_whose_runs_differ_by_scatter_alone_is_the_same_everywhere():
+    """A start-up trace of a few balls: from run to run its shape scatters more
+    than any parameter moves it. Kriged, its components would wiggle through
+    that scatter; left unresolved, the emulator predicts the runs' mean trace
+    at every θ, with their spread as its variance."""
+    times = np.linspace(0.0, 1.0, 12)
+    rng = np.random.default_rng(11)
+    xb = rng.random((18, 2))
+    ramp = 1 - np.exp(-5 * times)
+    runs = (
+        1.3 * ramp
+        + rng.standard_normal((18, 1)) * ramp * 0.4
+        + rng.standard_normal((18, len(times))) * 0.3
+    )  # amplitude scatter and time-to-time scatter, no θ at all
+    base = Emulator(_plan("mill_power_series", times), None)
+    base.fit(xb, runs, seed=1)
+    assert not any(q["resolved"] for q in base.quality)
+    a, va = base.predict(np.repeat([[0.1, 0.2]], len(times), axis=0))
+    b, vb = base.predict(np.repeat([[0.9, 0.7]], len(times), axis=0))
+    assert np.array_equal(a, b)
+    assert np.array_equal(va, vb)
+    assert a == pytest.approx(runs.mean(axis=0), abs=1e-9)
+    spread = runs.var(axis=0, ddof=1)
+    assert np.all(va >= 0.9 * spread)  # the runs' scatter, and no less
+    assert np.all(va <= 1.3 * spread + 1e-9)
+
+
+def test_a_trace_that_follows_theta_keeps_its_kriged_components():
+    times = np.linspace(0.0, 1.0, 12)
+    rng = np.random.default_rng(12)
+    xb = rng.random((18, 2))
+    runs = np.outer(_baseline(xb), 1 - np.exp(-5 * times))
+    runs += 0.05 * rng.standard_normal(runs.shape)
+    base = Emulator(_plan("mill_power_series", times), None)
+    base.fit(xb, runs, seed=1)
+    assert base.quality[0]["resolved"]
+    x = np.array([[0.3, 0.6]])
+    mean, _ = base.predict(np.repeat(x, len(times), axis=0))
+    assert mean == pytest.approx(_baseline(x)[0] * (1 - np.exp(-5 * times)), abs=0.1)
