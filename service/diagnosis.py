@@ -1205,13 +1205,19 @@ def _data(model: RecordingModel) -> dsc.Data:
 
 
 def _params(
-    model: RecordingModel, theta: np.ndarray, sd: np.ndarray | None = None
-) -> dict:
+    model: RecordingModel, theta: np.ndarray, sd: np.ndarray | None = None,
+    profile: Sequence[tuple[float, float]] = (),
+) -> dict:  # fmt: skip
+    """Physical values of ``theta`` with 90 % intervals: the ``profile`` ones
+    (unit cube) where given, else ±1.645 ``sd`` (linearised)."""
     out = {}
     for j, p in enumerate(model.free):
         v = float(p.from_unit(theta[j]))
         row: dict[str, Any] = {"value": v}
-        if sd is not None and np.isfinite(sd[j]):
+        if profile:
+            lo, hi = profile[j]
+            row["interval90"] = [float(p.from_unit(lo)), float(p.from_unit(hi))]
+        elif sd is not None and np.isfinite(sd[j]):
             lo = float(p.from_unit(np.clip(theta[j] - 1.645 * sd[j], 0, 1)))
             hi = float(p.from_unit(np.clip(theta[j] + 1.645 * sd[j], 0, 1)))
             row["interval90"] = [lo, hi]
@@ -1219,8 +1225,9 @@ def _params(
     return out
 
 
-def _fit_dict(model: RecordingModel, data: dsc.Data, f: dsc.Fit) -> dict[str, Any]:
-    return {"parameters": _params(model, f.theta, f.theta_sd()), "chi2": f.chi2,
+def _fit_dict(model: RecordingModel, data: dsc.Data, f: dsc.Fit,
+              profile: Sequence[tuple[float, float]] = ()) -> dict[str, Any]:  # fmt: skip
+    return {"parameters": _params(model, f.theta, f.theta_sd(), profile), "chi2": f.chi2,
             "dof": f.dof, "p_value": f.p_value, "aic": f.aic, "bic": f.bic,
             "residuals": dsc.residual_map(data, f)}  # fmt: skip
 
@@ -1363,7 +1370,7 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
         "verdict": verdict,
         "thresholds": d.thresholds,
         "baseline": {
-            **_fit_dict(model, data, base),
+            **_fit_dict(model, data, base, d.base_interval90),
             "parameter_names": names,
             "prior_set": dict(baseline_set) if baseline_set else None,
         },

@@ -564,6 +564,9 @@ class Diagnosis:
     held: dict[str | None, dict[str, Any]]
     verdict: dict[str, Any]
     thresholds: dict[str, float]
+    #: profile intervals of the baseline fit's θ (unit cube), when computed
+    #: (see :func:`baseline_intervals`)
+    base_interval90: list[tuple[float, float]] = field(default_factory=list)
 
 
 def diagnose(
@@ -762,22 +765,25 @@ def widen_intervals(
 def baseline_intervals(
     model: Model, data: Data, d: Diagnosis, top: int, wide: Model | None = None
 ) -> None:
-    """Give each leading candidate that the verdict of ``d`` names or ties the
-    profile intervals of the baseline parameters with its effect in
-    (``theta_interval90``, unit cube): what the recordings still fix of each
-    corrected parameter. With ``wide`` (an :class:`InflatedModel`) each
-    interval is the hull of the two models' intervals, as in
-    :func:`widen_intervals`."""
+    """Profile intervals (unit cube) of the baseline parameters: of the
+    baseline fit (``d.base_interval90``), and, with its effect in, of each
+    leading candidate that the verdict of ``d`` names or ties
+    (``theta_interval90``): what the recordings still fix of each corrected
+    parameter. A profile follows a ridge and stops at a bound, where the
+    linearised interval of the fit's Jacobian does neither. With ``wide`` (an
+    :class:`InflatedModel`) each interval is the hull of the two models'
+    intervals, as in :func:`widen_intervals`."""
+
+    def intervals(f: Fit) -> list[tuple[float, float]]:
+        iv = [theta_profile_interval(model, data, f, i) for i in range(model.n_theta)]
+        if wide is None:
+            return iv
+        g = fit(wide, data, f.effect, starts=[start_point(f)], n_random_starts=0)
+        wider = [theta_profile_interval(wide, data, g, i) for i in range(model.n_theta)]
+        return [(min(a[0], b[0]), max(a[1], b[1]))
+                for a, b in zip(iv, wider, strict=True)]  # fmt: skip
+
+    d.base_interval90 = intervals(d.base)
     for c in d.candidates[:top]:
-        if not c.passes:
-            continue
-        iv = [theta_profile_interval(model, data, c.fit, i)
-              for i in range(model.n_theta)]  # fmt: skip
-        if wide is not None:
-            g = fit(wide, data, c.effect, starts=[start_point(c.fit)],
-                    n_random_starts=0)  # fmt: skip
-            wider = [theta_profile_interval(wide, data, g, i)
-                     for i in range(model.n_theta)]  # fmt: skip
-            iv = [(min(a[0], b[0]), max(a[1], b[1]))
-                  for a, b in zip(iv, wider, strict=True)]  # fmt: skip
-        c.theta_interval90 = iv
+        if c.passes:
+            c.theta_interval90 = intervals(c.fit)

@@ -358,6 +358,25 @@ def test_a_baseline_parameter_the_effect_trades_against_spans_the_ridge():
     assert lo < 0.6e5
     assert hi > 1.4e5
     assert all(not k.theta_interval90 for k in d.candidates if not k.passes)
+    # the baseline's own profile intervals: t0 pinned at its bound, t1 fixed by the mill
+    (b_lo0, b_hi0), (b_lo1, b_hi1) = d.base_interval90
+    assert d.base.theta[0] == pytest.approx(1.0)
+    assert b_hi0 == 1.0
+    assert b_lo0 < 1.0
+    assert b_lo1 <= d.base.theta[1] <= b_hi1
+
+
+def test_profile_intervals_of_the_baseline_cover_the_truth_on_null_data():
+    """Twenty noise draws of data the baseline model fits: its profile intervals
+    hold the truth about nine times in ten."""
+    model, held = ToyModel(), 0
+    for seed in range(20):
+        data = toy_data(model, model.charge(THETA, 0.0), seed)
+        d = dsc.diagnose(model, data, EFFECTS, ["t0", "t1"], top=2, seed=seed)
+        dsc.baseline_intervals(model, data, d, top=2)
+        held += sum(lo <= t <= hi for (lo, hi), t in zip(d.base_interval90, THETA,
+                                                         strict=True))  # fmt: skip
+    assert 31 <= held <= 40, held  # of 40: 90 % is 36
 
 
 def test_corrected_baseline_parameters_get_intervals_that_hold_the_truth():
