@@ -229,20 +229,21 @@ def fit(
     if not x0s:
         x0s.append((lo + hi) / 2)
     best = None
-    for x0 in x0s:
+    for x0 in x0s if len(lo) else ():  # with nothing free there is nothing to fit
         x0 = np.clip(x0, lo, hi)
         res = optimize.least_squares(
             residual, x0, bounds=(lo, hi + 1e-12), diff_step=1e-3, max_nfev=200
         )
         if best is None or res.cost < best.cost:
             best = res
-    x = best.x
+    x = best.x if best is not None else np.zeros(0)
+    jac = best.jac if best is not None else np.zeros((len(residual(x)), 0))
     mean, var = predict(x)
     sd = np.sqrt(data.sigma**2 + var)
     z = (data.y - mean) / sd
-    J = best.jac[: len(rows)]
+    J = jac[: len(rows)]
     try:
-        cov_free = np.linalg.pinv(best.jac.T @ best.jac)
+        cov_free = np.linalg.pinv(jac.T @ jac)
     except np.linalg.LinAlgError:
         cov_free = np.full((len(x), len(x)), np.nan)
     # covariance in (θ, all φ) with held components at 0 variance

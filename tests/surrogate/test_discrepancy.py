@@ -319,6 +319,11 @@ def test_a_held_baseline_parameter_stays_where_it_is_held():
     assert held.theta[0] == 0.9
     assert held.k == free.k - 1
     assert held.deviance >= free.deviance - 1e-6  # the optimum is free's
+    # everything held (a profile of a recording with one free parameter)
+    none_free = dsc.fit(model, data, fixed_theta={0: 0.4, 1: 0.6})
+    assert none_free.k == 0
+    assert list(none_free.theta) == [0.4, 0.6]
+    assert none_free.chi2 == pytest.approx(float(np.sum(none_free.z**2)))
 
 
 class RidgeModel(ToyModel):
