@@ -19,7 +19,9 @@ Three steps, each a subcommand, so that the analysis never sees the labels:
   ``DIR/recordings``), sharing one DEM cache; writes ``DIR/reports/*.json``;
 * ``score``: compares reports and answers and prints JSON: the confusion
   matrix, the false-positive rate on null cases, top-1 attribution accuracy,
-  the interval coverage of the extra parameter, the fit improvement, how
+  the interval coverage of the extra parameter, that of the baseline
+  parameters (the baseline fit's 90 % intervals on nulls, the corrected ones
+  where the effect is named right), the fit improvement, how
   many cases were concealed (every experiment fitted alone within noise, the
   joint fit not; and, looser, every experiment alone fitting while the
   analysis of all together detects the mismatch), and how many hid an effect
@@ -331,6 +333,21 @@ def score(out: Path) -> dict:
                 and p["interval90"][0] <= phi <= p["interval90"][1]
                 for p, phi in zip(cand["parameters"], ans["phi"], strict=True)
             )
+        # the hidden baseline parameters inside the 90 % intervals: the baseline
+        # fit's on a null, the corrected ones of the true effect's candidate else
+        params = (
+            rep["baseline"]["parameters"]
+            if truth == "none"
+            else {
+                n: {"interval90": c.get("interval90")}
+                for n, c in (cand or {}).get("corrected_baseline", {}).items()
+            }
+        )
+        theta_covered = {
+            n: params[n]["interval90"][0] <= t <= params[n]["interval90"][1]
+            for n, t in ans["theta"].items()
+            if (params.get(n) or {}).get("interval90")
+        }  # fmt: skip
         alone = rep["located"]["experiments_alone"]
         fits_alone = bool(alone) and all(a["p_value"] >= 0.01 for a in alone.values())
         concealed = fits_alone and rep["before"]["p_value"] < 0.01
@@ -342,7 +359,8 @@ def score(out: Path) -> dict:
                 said == "indistinguishable" and truth in (v.get("candidates") or [])),
             "chi2_before": rep["before"]["chi2"], "dof": rep["before"]["dof"],
             "chi2_after": after["chi2"] if after else None,
-            "interval_covers_truth": covered, "concealed": concealed,
+            "interval_covers_truth": covered, "theta_interval_covers_truth": theta_covered,
+            "concealed": concealed,
             # every experiment alone fits, and only the analysis of all together
             # (the baseline's χ² or a candidate's likelihood-ratio test) sees it
             "concealed_detected": fits_alone and bool(v.get("detected")),
@@ -366,6 +384,10 @@ def score(out: Path) -> dict:
         for r in single
         if r["interval_covers_truth"] is not None
     ]
+    theta_cover = {
+        group: [ok for r in rs for ok in r["theta_interval_covers_truth"].values()]
+        for group, rs in (("null", null), ("named", [r for r in single if r["said"] == r["truth"]]))
+    }  # fmt: skip
     improve = [r["chi2_before"] - r["chi2_after"] for r in single
                if r["said"] == r["truth"] and r["chi2_after"] is not None]  # fmt: skip
     summary = {
@@ -422,6 +444,11 @@ def score(out: Path) -> dict:
         else None,
         "outside_unexplained": [r["said"] for r in outside],
         "interval_coverage": (sum(cover) / len(cover)) if cover else None,
+        # the baseline parameters' 90 % intervals: of the baseline fit on nulls,
+        # and with the effect in where it is named right ([held, of])
+        "theta_interval_coverage": {
+            g: [sum(v), len(v)] for g, v in theta_cover.items()
+        },
         "median_chi2_improvement": float(np.median(improve)) if improve else None,
         "concealed_cases": sum(r["concealed"] for r in single),
         "concealed_detected_cases": sum(r["concealed_detected"] for r in single),
