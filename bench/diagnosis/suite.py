@@ -532,6 +532,12 @@ def main() -> int:
         ap.error(f"--refine-rounds must be in [0, 5]; got {a.refine_rounds}")
     if a.template and not Path(a.template).is_file():
         ap.error(f"--template: no such file: {a.template}")
+    if a.step in ("analyse", "score"):
+        need = out / ("recordings" if a.step == "analyse" else "answers/answers.json")
+        if not need.exists():
+            ap.error(
+                f"--out: {a.step} needs {need}, which `generate` writes; none there"
+            )
     if a.step == "plan" or (a.step == "all" and a.magnitudes != "fixed"):
         print(json.dumps(plan(out, a.fast, a.nulls, a.large_only, a.template,
                               a.workers), indent=1))  # fmt: skip
