@@ -338,16 +338,13 @@ def score(out: Path) -> dict:
         params = (
             rep["baseline"]["parameters"]
             if truth == "none"
-            else {
-                n: {"interval90": c.get("interval90")}
-                for n, c in (cand or {}).get("corrected_baseline", {}).items()
-            }
+            else (cand or {}).get("corrected_baseline", {})
         )
         theta_covered = {
             n: params[n]["interval90"][0] <= t <= params[n]["interval90"][1]
             for n, t in ans["theta"].items()
             if (params.get(n) or {}).get("interval90")
-        }  # fmt: skip
+        }
         alone = rep["located"]["experiments_alone"]
         fits_alone = bool(alone) and all(a["p_value"] >= 0.01 for a in alone.values())
         concealed = fits_alone and rep["before"]["p_value"] < 0.01
