@@ -299,7 +299,11 @@ class Emulator:
     the effect compares nested models. Each run's departure is known only to
     the baseline's predictive variance (surrogate and seed scatter), which
     enters ``h`` as that run's noise (divided by ``s²``: runs at small φ say
-    little about ``h``). A component of ``h`` that fails leave-one-out
+    little about ``h``). Scatter beyond that, which the effect itself brings
+    (a cohesive drum slumps, and its angle scatters more from seed to seed
+    than a free-flowing one), is ``h``'s own white noise; one new run's
+    variance carries ``s²`` times it, as the baseline's carries its seed
+    scatter. A component of ``h`` that fails leave-one-out
     validation (Q² < ``Q2_ATTRIBUTION``) is left out: the runs do not resolve
     that change from seed scatter, and a likelihood fitted with it would
     absorb the recording's own scatter (a trace's scatter is correlated over
@@ -498,10 +502,11 @@ class Emulator:
             used = [j for j, ok in enumerate(self.resolved) if ok]
             h, h_var = _kriged_series([self.models[j] for j in used], self.h_basis[used],
                                       X[:1], np.zeros_like(self.h_resid_var),
-                                      self.h_resid_var, scatter=False)  # fmt: skip
+                                      self.h_resid_var, scatter=True)  # fmt: skip
             return mean + s[0] * h, var + s[0] ** 2 * h_var
-        mh, sh = self.models[0].predict(X)
-        return mean + s * mh, var + s**2 * sh**2
+        m = self.models[0]
+        mh, sh = m.predict(X)
+        return mean + s * mh, var + s**2 * (sh**2 + m.noise_variance(X))
 
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and variance (surrogate + one run's seed scatter) of each row of X;

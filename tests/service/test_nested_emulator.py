@@ -67,6 +67,30 @@ def test_the_departure_is_learnt_from_the_effect_runs(effect):
     assert all(q["nested"] for q in eff.quality)
 
 
+def test_scatter_that_the_effect_brings_is_in_a_new_runs_variance():
+    """Effect runs that scatter more the larger φ (a cohesive drum slumps): one
+    new run at φ's bound is predicted with that scatter, not the baseline's."""
+    rng = np.random.default_rng(21)
+    base = Emulator(_plan(), None)
+    xb = rng.random((24, 2))
+    base.fit(xb, _baseline(xb) + 0.05 * rng.standard_normal(24), seed=1)
+    eff = Emulator(_plan(), LIBRARY["cohesion"], base)
+    extra = 0.8  # a run's own scatter per unit s, beyond the baseline's
+
+    def runs(x):
+        s = eff.phi_scale(x[:, 2])
+        return _baseline(x) + s * _departure(x) + s * extra * rng.standard_normal(len(x))
+
+    xe = rng.random((40, 3))
+    eff.fit(xe, runs(xe), seed=1)
+    new = np.column_stack([rng.random((200, 2)), np.ones(200)])
+    mean, var = eff.predict(new)
+    z = (runs(new) - mean) / np.sqrt(var)
+    assert 0.7 < np.sqrt(np.mean(z**2)) < 1.3
+    _, v0 = base.predict(new[:, :2])
+    assert np.all(var - v0 > 0.5 * extra**2)
+
+
 def test_a_logarithmic_kind_nests_in_logarithms():
     base = Emulator(_plan("mill_power"), None)
     xb = RNG.random((24, 2))
