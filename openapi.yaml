@@ -2103,7 +2103,8 @@ components:
           minimum: 0.0
           title: Refine Rounds
           description: rounds of DEM runs at the fitted parameters, added to the surrogates before the
-            analysis is repeated, when a mismatch is detected
+            analysis is repeated (at the baseline fit and the leading refits when a mismatch is detected,
+            at the baseline fit alone when none is); 0 runs the DEM at no fit
           default: 2
         refine_edges:
           type: boolean

@@ -138,7 +138,9 @@ class DiagnosisRequest(Strict):
     refine_rounds: int = Field(
         2, ge=0, le=5,
         description="rounds of DEM runs at the fitted parameters, added to the "
-        "surrogates before the analysis is repeated, when a mismatch is detected",
+        "surrogates before the analysis is repeated (at the baseline fit and the "
+        "leading refits when a mismatch is detected, at the baseline fit alone "
+        "when none is); 0 runs the DEM at no fit",
     )  # fmt: skip
     refine_edges: bool = Field(
         False,

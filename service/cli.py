@@ -346,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     diag.add_argument(
         "--refine-rounds", type=int, default=2,
         help="rounds of DEM runs at the fitted parameters, added to the surrogates "
-        "before the analysis is repeated, when a mismatch is detected (0-5)",
+        "before the analysis is repeated: at the baseline fit and the leading refits "
+        "when a mismatch is detected, at the baseline fit alone when none is (0-5)",
     )  # fmt: skip
     diag.add_argument(
         "--refine-edges", action="store_true",

@@ -63,7 +63,8 @@ class DiagnosisOptions:
     top: int = 3
     cache_dir: str | None = None
     #: most rounds of DEM runs at the fitted parameters, added to the designs before
-    #: the analysis is repeated (only when a mismatch is detected; they end early
+    #: the analysis is repeated (at the baseline fit and the leading refits when a
+    #: mismatch is detected, at the baseline fit alone when none is; they end early
     #: once a round's runs agree with the surrogates, see REFINE_AGREE_P)
     refine_rounds: int = 2
     #: runs also at the ends of the leading candidates' intervals (a ridge's
@@ -1011,7 +1012,7 @@ def inflated_model(
 def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
     """The verdict's caution when the last round of runs at the fits still
     disagreed with the surrogates: the surrogates' error there is larger than
-    they state, and the effect's intervals carry the larger error
+    they state, and the intervals carry the larger error
     (``interval_inflation``)."""
     if refinement.get("settled") is not False:
         return None
@@ -1027,7 +1028,7 @@ def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
             text + ", so the intervals are narrower than the surrogates' error allows"
         )
     return text + (
-        "; the effect's intervals carry that error (the surrogates' variance times "
+        "; the intervals carry that error (the surrogates' variance times "
         + ", ".join(f"{v:.2g} for {k}" for k, v in grown.items())
         + ")"
     )
@@ -1564,9 +1565,11 @@ def run_diagnosis(
                      else info)  # fmt: skip
 
     for _ in range(opts.refine_rounds):
-        if not diag.verdict["detected"]:
-            break
-        new = refinement_points(model, diag, opts.top, extra, opts.refine_edges)
+        # with no mismatch detected only the baseline fit is checked: the DEM
+        # confirms the calibrated set (or the runs join and the fit moves)
+        confirming = not diag.verdict["detected"]
+        new = refinement_points(model, diag, 0 if confirming else opts.top, extra,
+                                opts.refine_edges and not confirming)  # fmt: skip
         if not new:
             break
         if progress:
@@ -1594,14 +1597,15 @@ def run_diagnosis(
             break  # the surrogates were right at the fits: more runs would not move them
     inflation = None
     wide: dsc.InflatedModel | None = None
-    if rounds and diag.verdict["detected"]:
+    if rounds:
         last = rounds[-1]
         if last["agreement_p"] is not None and last["agreement_p"] < REFINE_AGREE_P:
             # the surrogates are off at the fits by more than they say: the
             # intervals take the error those runs measured
             inflation = check_inflation(model, last["checks"])
             wide = inflated_model(model, inflation)
-            dsc.widen_intervals(wide, data, diag, opts.top, unreliable)
+            if diag.verdict["detected"]:
+                dsc.widen_intervals(wide, data, diag, opts.top, unreliable)
     # what the recordings still fix of the corrected baseline parameters
     dsc.baseline_intervals(model, data, diag, opts.top, wide)
     out = report(model, diag, rec, build, opts, baseline_set)
@@ -1609,8 +1613,14 @@ def run_diagnosis(
     out["refinement"] = refinement_summary(rounds)
     out["refinement"]["interval_inflation"] = inflation
     caution = unsettled_caution(out["refinement"])
-    if caution and out["verdict"]["effect"] in (*LIBRARY, "indistinguishable"):
+    if caution and out["verdict"]["effect"] in (*LIBRARY, "indistinguishable", "none"):
         out["verdict"]["summary"] += f"; {caution}"
+    elif out["verdict"]["effect"] == "none" and out["refinement"]["settled"]:
+        r = out["refinement"]["rounds"][-1]
+        out["verdict"]["summary"] += (
+            f"; the DEM at the baseline fit agrees with the surrogates ({r['runs']} "
+            f"runs, p = {r['agreement_p']:.2g})"
+        )
     out["provenance"]["effects_left_out"] = left_out
     return out
 

@@ -106,11 +106,16 @@ def test_null_recordings_name_nothing(cache):
     for label in ("test-null", "test-null-2", "test-null-3"):
         rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed(label))
         rep = diagnose(rec, cache)
-        # designs from the cache; the DEM runs only at the fits of a recording
-        # flagged at first (and that flag may then go)
+        # designs from the cache; the DEM runs only at the fits: at the baseline
+        # fit alone while nothing is flagged
         rounds = rep["refinement"]["rounds"]
+        assert rounds
         assert rep["provenance"]["dem_runs_executed"] == rep["refinement"]["runs"]
-        assert all(r["verdict_before"] != "none" for r in rounds)
+        for r in rounds:
+            if r["verdict_before"] == "none":
+                assert {c["fit"] for c in r["checks"]} == {"baseline"}
+        if rep["verdict"]["effect"] == "none" and rep["refinement"]["settled"]:
+            assert "the DEM at the baseline fit agrees" in rep["verdict"]["summary"]
         verdicts.append(rep["verdict"])
     effects = [v["effect"] for v in verdicts]
     assert set(effects) <= {"none", "unexplained"}, verdicts
