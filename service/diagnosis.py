@@ -1613,7 +1613,7 @@ def run_diagnosis(
     out["refinement"] = refinement_summary(rounds)
     out["refinement"]["interval_inflation"] = inflation
     caution = unsettled_caution(out["refinement"])
-    if caution and out["verdict"]["effect"] in (*LIBRARY, "indistinguishable", "none"):
+    if caution and out["verdict"]["effect"] != "unexplained":
         out["verdict"]["summary"] += f"; {caution}"
     elif out["verdict"]["effect"] == "none" and out["refinement"]["settled"]:
         r = out["refinement"]["rounds"][-1]
