@@ -1604,8 +1604,7 @@ def run_diagnosis(
             # intervals take the error those runs measured
             inflation = check_inflation(model, last["checks"])
             wide = inflated_model(model, inflation)
-            if diag.verdict["detected"]:
-                dsc.widen_intervals(wide, data, diag, opts.top, unreliable)
+            dsc.widen_intervals(wide, data, diag, opts.top, unreliable)
     # what the recordings still fix of the corrected baseline parameters
     dsc.baseline_intervals(model, data, diag, opts.top, wide)
     out = report(model, diag, rec, build, opts, baseline_set)
