@@ -4,7 +4,7 @@ missing-physics analysis of :mod:`surrogate.discrepancy`, as a report.
 For each experiment of a ``millcal.recordings/1`` document this module plans
 DEM runs of its scenario (the experiment's ``setup``, the recording's particle
 and materials, fixed parameters), over the free baseline parameters that act
-on it and the conditions its points vary (snapped to the measured levels):
+on it and the conditions its points vary (each measured level run equally often):
 
 * a baseline design (optimised Latin hypercube, ``runs_per_dim`` runs per
   input), and
@@ -182,12 +182,19 @@ class Plan:
         return np.array(out)
 
     def cond_from_unit(self, u: np.ndarray) -> dict[str, float]:
-        """Physical conditions of unit values, snapped to the nearest measured level."""
+        """The measured level of each condition that design values in [0, 1] pick.
+
+        The unit interval is cut into as many equal parts as the condition has
+        measured levels, in their order, so a stratified design (a Latin
+        hypercube) runs each measured level equally often, however unevenly the
+        levels are spaced. (Snapping to the nearest level in physical units would
+        starve a level that lies close to its neighbour: 10, 20 and 35 rpm would
+        get 20, 50 and 30 % of the runs.)"""
         out = {}
         for c, x in zip(self.cond_names, u, strict=True):
-            lv = np.array(self.cond_levels[c])
-            phys = lv[0] + x * (lv[-1] - lv[0])
-            out[c] = float(lv[np.argmin(np.abs(lv - phys))])
+            lv = self.cond_levels[c]
+            i = min(len(lv) - 1, max(0, math.floor(float(x) * len(lv))))
+            out[c] = float(lv[i])
         return out
 
 
