@@ -15,6 +15,11 @@ turning with it. Phases:
    by less than ``steady_tolerance_deg`` (given up after ``max_revolutions``,
    and the result says so);
 5. sample: ``frames_per_revolution`` frames over ``sample_revolutions``.
+   The angle is measured only if at least ``min_surface_frames`` of them (a
+   fraction) show a free surface that a line can be fitted to; a charge that
+   coats the shell, or slumps as a cohesive plug, has no angle of repose, and
+   the run raises :class:`MeasurementError` (no number is made up from the
+   odd frames that happened to look flat).
 
 The free surface of a frame is found by the half-bulk-fraction rule
 (:func:`dem_core.observables.drum_free_surface`: per column of the chord, the
@@ -102,6 +107,8 @@ class DrumAoRConfig:
     sample_revolutions: float = 0.5
     frames_per_revolution: int = 20
     central_fraction: float = 0.6
+    #: the least fraction of the sampled frames that must show a free surface
+    min_surface_frames: float = 0.5
     seed: int = 1
 
     def __post_init__(self) -> None:
@@ -156,6 +163,7 @@ class DrumAoRConfig:
                 f"`frames_per_revolution` must be an integer in [2, 1000]; got {self.frames_per_revolution!r}"
             )
         in_range("central_fraction", self.central_fraction, 0.2, 1.0)
+        in_range("min_surface_frames", self.min_surface_frames, 0.0, 1.0, lo_open=True)
         pname, dname = self.particle.material.name, self.drum_material.name
         if pname == dname:
             raise ConfigError(
@@ -184,6 +192,8 @@ class DrumAoRResult:
 
     angle_of_repose_deg: float
     angle_std_deg: float
+    #: how many of the sampled frames showed a free surface (the angle is their mean)
+    frames_with_surface: int
     frame_times: list[float]
     frame_angles_deg: list[float]
     surface_x: list[float]
@@ -275,6 +285,13 @@ def build(config: DrumAoRConfig) -> tuple[Simulation, dict[str, Any]]:
     return sim, {"drum_volume": drum_volume, "omega": omega}
 
 
+def _ratio_text(riding: list[float]) -> str:
+    r = np.asarray(riding, float)
+    return (
+        f"{float(np.nanmedian(r)):.2f}" if np.any(np.isfinite(r)) else "an unknown part"
+    )
+
+
 def _frame_angle(sim: Simulation, c: DrumAoRConfig, d_mean: float):
     surface = drum_free_surface(
         sim.pos[:, 0], sim.pos[:, 2], sim.radius, 0.5 * c.drum_diameter, c.drum_depth,
@@ -363,6 +380,16 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
             "no free surface could be fitted in any frame: raise `fill_fraction` or "
             "lower `rpm` (the charge may be centrifuging)"
         )
+    n_ok = int(np.count_nonzero(ok))
+    if n_ok < c.min_surface_frames * n_frames - 1e-9:
+        raise MeasurementError(
+            f"a free surface could be fitted in only {n_ok} of {n_frames} frames "
+            f"(`min_surface_frames` is {c.min_surface_frames:g}): the charge does not "
+            f"form a flat surface (bulk solid fraction {phi_b:.2f}, the powder "
+            f"touching the shell rides at {_ratio_text(riding)} of its speed); a "
+            "cohesive charge that sticks to the shell or slumps as a plug has no "
+            "angle of repose"
+        )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # columns without a surface
         mean_profile = np.nanmean(np.array(profiles), axis=0)
@@ -378,6 +405,7 @@ def run(config: DrumAoRConfig, progress: ProgressFn | None = None) -> DrumAoRRes
     return DrumAoRResult(
         angle_of_repose_deg=float(np.mean(np.array(f_angles)[ok])),
         angle_std_deg=float(np.std(np.array(f_angles)[ok])),
+        frames_with_surface=n_ok,
         frame_times=f_times,
         frame_angles_deg=f_angles,
         surface_x=[float(v) for v in surf_x],

@@ -58,6 +58,7 @@ BAD = [
     ("drum_aor", {"fill_fraction": 0.0}, "`fill_fraction` must be in (0, 0.7]"),
     ("drum_aor", {"fill_fraction": 0.75}, "`fill_fraction` must be in (0, 0.7]"),
     ("drum_aor", {"rpm": 0}, "`rpm` must be in (0, 1000]"),
+    ("drum_aor", {"min_surface_frames": 0}, "`min_surface_frames` must be in (0, 1]"),
     ("drum_aor", {"rpm": -3}, "`rpm` must be in (0, 1000]"),
     ("drum_aor", {"drum_diameter": 0.015}, "`drum_diameter` must be at least 10 particle diameters"),
     ("drum_aor", {"rpm": "fast"}, "`rpm` must be a number"),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dem_core import TimeStepError
+from dem_core import MeasurementError, TimeStepError
 from dem_core.scenarios import load_config, run_scenario
 
 SMALL_DRUM = {
@@ -183,6 +183,33 @@ def test_a_charge_rides_with_a_rough_shell_and_slips_on_a_smooth_one():
     assert ride[0.15].shell_speed_ratio < 0.3
     # a slipping charge is not lifted to the powder's angle
     assert ride[0.15].angle_of_repose_deg < ride[0.7].angle_of_repose_deg - 5.0
+
+
+def test_a_charge_that_sticks_to_the_shell_has_no_angle_of_repose():
+    """Strong cohesion (2e5 J/m³ on a soft powder) glues the charge to the shell
+    and the glass ends of a thin drum: it is carried round as a ring and shows a
+    flat surface in only a few frames. The run says so rather than report the
+    mean of those few frames."""
+    particle = {"material": {"name": "powder", "young_modulus": 1e7, "poisson_ratio": 0.3,
+                             "density": 4000.0},
+                "size": {"kind": "monodisperse", "diameter": 0.003}}  # fmt: skip
+    glue = {
+        "sliding_friction": 0.46,
+        "rolling_friction": 0.08,
+        "cohesion_energy_density": 2e5,
+    }
+    walled = {
+        "scenario": "drum_aor", "drum_diameter": 0.05, "drum_depth": 0.012, "rpm": 35.0,
+        "end_walls": True, "sample_revolutions": 1.0, "max_revolutions": 2.5,
+        "steady_window_revolutions": 0.5, "settle_max_time": 0.5, "seed": 7,
+        "particle": particle, "particle_particle": glue, "particle_drum": glue,
+        "end_wall_material": {"name": "glass", "young_modulus": 6.3e10,
+                              "poisson_ratio": 0.24, "density": 2500.0},
+        "particle_end_wall": {"restitution": 0.6, "sliding_friction": 0.3,
+                              "rolling_friction": 0.1, "cohesion_energy_density": 2e5},
+    }  # fmt: skip
+    with pytest.raises(MeasurementError, match=r"fitted in only \d+ of 20 frames"):
+        run_scenario(load_config(walled))
 
 
 def test_mill_power_per_revolution_averages_to_the_power_and_a_step_is_flagged():
