@@ -102,25 +102,39 @@ def run_key(config: Mapping[str, Any], observables: Mapping[str, str]) -> str:
 
 
 class RunCache:
-    """Finished DEM runs by key, kept in ``dem_runs.jsonl`` of a folder (or in memory)."""
+    """Finished DEM runs by key, kept in ``dem_runs.jsonl`` of a folder (or in memory).
+
+    Each row carries the fingerprint of the engine that ran it
+    (:func:`dem_core.fingerprint.engine_fingerprint`); rows of another engine
+    (or of none) are not trusted and are counted in ``stale``, so a changed
+    engine or measurement rule runs its DEM afresh instead of reusing old
+    results."""
 
     def __init__(self, folder: str | Path | None) -> None:
+        from dem_core.fingerprint import engine_fingerprint
+
+        self.engine = engine_fingerprint()
         self.path = Path(folder) / "dem_runs.jsonl" if folder else None
         self.runs: dict[str, dict[str, Any]] = {}
+        self.stale = 0
         if self.path is not None and self.path.exists():
             for line in self.path.read_text().splitlines():
                 try:
                     row = json.loads(line)
                 except json.JSONDecodeError:
                     continue  # a line cut short by an interruption
+                if row.get("engine") != self.engine:
+                    self.stale += 1
+                    continue
                 self.runs[row["key"]] = row["outputs"]
 
     def put(self, key: str, outputs: dict[str, Any]) -> None:
         self.runs[key] = outputs
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            row = {"key": key, "engine": self.engine, "outputs": outputs}
             with self.path.open("a") as fh:
-                fh.write(json.dumps({"key": key, "outputs": outputs}) + "\n")
+                fh.write(json.dumps(row) + "\n")
 
 
 # --- planning -----------------------------------------------------------------
