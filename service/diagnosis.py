@@ -1055,6 +1055,21 @@ def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
     )
 
 
+def unchecked_caution(refinement: Mapping[str, Any], effect: str) -> str | None:
+    """The verdict's caution when the analysis after the last round of runs at
+    the fits changed the verdict: no DEM run was made at the fits it now rests
+    on (the round budget, ``refine_rounds``, was spent)."""
+    rounds = refinement.get("rounds") or []
+    if not rounds or rounds[-1]["verdict_before"] == effect:
+        return None
+    return (
+        f"the verdict changed from {rounds[-1]['verdict_before']} to {effect} in the "
+        f"analysis after the last round of runs at the fits ({len(rounds)} rounds), "
+        "so no DEM run has checked the surrogates at the fits it rests on; more "
+        "rounds (`refine_rounds`) would"
+    )
+
+
 def build_model(
     rec: Recording, opts: DiagnosisOptions, effects: Sequence[str],
     execute: Executor, cache: RunCache,
@@ -1614,7 +1629,11 @@ def run_diagnosis(
         diag = dsc.diagnose(model, data, names, [p.name for p in model.free],
                             top=opts.top, seed=opts.seed, base=start,
                             unreliable=unreliable, previous=diag)  # fmt: skip
-        if agreement is not None and agreement >= REFINE_AGREE_P:
+        if (
+            agreement is not None
+            and agreement >= REFINE_AGREE_P
+            and diag.verdict["effect"] == rounds[-1]["verdict_before"]
+        ):
             break  # the surrogates were right at the fits: more runs would not move them
     inflation = None
     wide: dsc.InflatedModel | None = None
@@ -1632,9 +1651,15 @@ def run_diagnosis(
     out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)
     out["refinement"]["interval_inflation"] = inflation
+    out["refinement"]["verdict_checked"] = (
+        bool(rounds) and rounds[-1]["verdict_before"] == out["verdict"]["effect"]
+    )
     caution = unsettled_caution(out["refinement"])
     if caution and out["verdict"]["effect"] != "unexplained":
         out["verdict"]["summary"] += f"; {caution}"
+    unchecked = unchecked_caution(out["refinement"], out["verdict"]["effect"])
+    if unchecked:
+        out["verdict"]["summary"] += f"; {unchecked}"
     elif out["verdict"]["effect"] == "none" and out["refinement"]["settled"]:
         r = out["refinement"]["rounds"][-1]
         out["verdict"]["summary"] += (

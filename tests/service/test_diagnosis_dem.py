@@ -311,6 +311,23 @@ def test_the_runs_at_the_fits_end_when_the_surrogates_agree_with_them():
     assert p == pytest.approx(chi2.sf(0.34, 2))
 
 
+def test_a_verdict_that_no_round_checked_says_so():
+    from service.diagnosis import refinement_summary, unchecked_caution
+
+    def rnd(before):
+        return {"verdict_before": before, "agreement_p": 0.3,
+                "checks": [{"z": 0.1, "measured": True}]}  # fmt: skip
+
+    assert unchecked_caution(refinement_summary([]), "none") is None
+    checked = refinement_summary([rnd("none"), rnd("cohesion")])
+    assert unchecked_caution(checked, "cohesion") is None
+    late = refinement_summary([rnd("none"), rnd("none")])
+    text = unchecked_caution(late, "cohesion")
+    assert "changed from none to cohesion" in text
+    assert "2 rounds" in text
+    assert "`refine_rounds`" in text
+
+
 def test_a_verdict_cautions_when_the_runs_at_the_fits_still_disagree():
     from service.diagnosis import (
         checks_agreement,
