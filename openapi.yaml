@@ -2104,7 +2104,8 @@ components:
           title: Refine Rounds
           description: rounds of DEM runs at the fitted parameters, added to the surrogates before the
             analysis is repeated (at the baseline fit and the leading refits when a mismatch is detected,
-            at the baseline fit alone when none is); 0 runs the DEM at no fit
+            at the baseline fit alone when none is), and one more where the analysis after the last changes
+            the verdict; 0 runs the DEM at no fit
           default: 2
         refine_edges:
           type: boolean

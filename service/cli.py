@@ -347,7 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         "--refine-rounds", type=int, default=2,
         help="rounds of DEM runs at the fitted parameters, added to the surrogates "
         "before the analysis is repeated: at the baseline fit and the leading refits "
-        "when a mismatch is detected, at the baseline fit alone when none is (0-5)",
+        "when a mismatch is detected, at the baseline fit alone when none is (0-5); "
+        "one more where the analysis after the last changes the verdict",
     )  # fmt: skip
     diag.add_argument(
         "--refine-edges", action="store_true",

@@ -1058,7 +1058,8 @@ def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
 def unchecked_caution(refinement: Mapping[str, Any], effect: str) -> str | None:
     """The verdict's caution when the analysis after the last round of runs at
     the fits changed the verdict: no DEM run was made at the fits it now rests
-    on (the round budget, ``refine_rounds``, was spent)."""
+    on (the rounds were spent: ``refine_rounds``, and the one more that checks a
+    verdict changed after the last of them)."""
     rounds = refinement.get("rounds") or []
     if not rounds or rounds[-1]["verdict_before"] == effect:
         return None
@@ -1600,7 +1601,18 @@ def run_diagnosis(
             progress({**info, "event": f"refinement {ev}"} if ev in ("dem", "run done")
                      else info)  # fmt: skip
 
-    for _ in range(opts.refine_rounds):
+    def another_round() -> bool:
+        """``refine_rounds`` rounds, and one more where the analysis after the
+        last of them changed the verdict (its fits are then checked too)."""
+        if len(rounds) < opts.refine_rounds:
+            return True
+        return (
+            opts.refine_rounds > 0
+            and len(rounds) == opts.refine_rounds
+            and rounds[-1]["verdict_before"] != diag.verdict["effect"]
+        )
+
+    while another_round():
         # with no mismatch detected only the baseline fit is checked: the DEM
         # confirms the calibrated set (or the runs join and the fit moves)
         confirming = not diag.verdict["detected"]
