@@ -1066,8 +1066,8 @@ def unchecked_caution(refinement: Mapping[str, Any], effect: str) -> str | None:
     return (
         f"the verdict changed from {rounds[-1]['verdict_before']} to {effect} in the "
         f"analysis after the last round of runs at the fits ({len(rounds)} rounds), "
-        "so no DEM run has checked the surrogates at the fits it rests on; more "
-        "rounds (`refine_rounds`) would"
+        "so no DEM run has checked the surrogates at the fits it rests on (more "
+        "rounds, `refine_rounds`, would)"
     )
 
 
@@ -1663,13 +1663,11 @@ def run_diagnosis(
     out["provenance"]["dem_runs_executed"] = executed
     out["refinement"] = refinement_summary(rounds)
     out["refinement"]["interval_inflation"] = inflation
-    out["refinement"]["verdict_checked"] = (
-        bool(rounds) and rounds[-1]["verdict_before"] == out["verdict"]["effect"]
-    )
+    unchecked = unchecked_caution(out["refinement"], out["verdict"]["effect"])
+    out["refinement"]["verdict_checked"] = bool(rounds) and unchecked is None
     caution = unsettled_caution(out["refinement"])
     if caution and out["verdict"]["effect"] != "unexplained":
         out["verdict"]["summary"] += f"; {caution}"
-    unchecked = unchecked_caution(out["refinement"], out["verdict"]["effect"])
     if unchecked:
         out["verdict"]["summary"] += f"; {unchecked}"
     elif out["verdict"]["effect"] == "none" and out["refinement"]["settled"]:
