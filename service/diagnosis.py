@@ -1055,13 +1055,19 @@ def unsettled_caution(refinement: Mapping[str, Any]) -> str | None:
     )
 
 
+def verdict_moved(rounds: Sequence[Mapping[str, Any]], effect: str) -> bool:
+    """Whether the analysis after the last round of runs at the fits gave a
+    verdict other than the one that round checked."""
+    return bool(rounds) and rounds[-1]["verdict_before"] != effect
+
+
 def unchecked_caution(refinement: Mapping[str, Any], effect: str) -> str | None:
     """The verdict's caution when the analysis after the last round of runs at
     the fits changed the verdict: no DEM run was made at the fits it now rests
     on (the rounds were spent: ``refine_rounds``, and the one more that checks a
     verdict changed after the last of them)."""
     rounds = refinement.get("rounds") or []
-    if not rounds or rounds[-1]["verdict_before"] == effect:
+    if not verdict_moved(rounds, effect):
         return None
     return (
         f"the verdict changed from {rounds[-1]['verdict_before']} to {effect} in the "
@@ -1606,10 +1612,8 @@ def run_diagnosis(
         last of them changed the verdict (its fits are then checked too)."""
         if len(rounds) < opts.refine_rounds:
             return True
-        return (
-            opts.refine_rounds > 0
-            and len(rounds) == opts.refine_rounds
-            and rounds[-1]["verdict_before"] != diag.verdict["effect"]
+        return len(rounds) == opts.refine_rounds and verdict_moved(
+            rounds, diag.verdict["effect"]
         )
 
     while another_round():
@@ -1644,7 +1648,7 @@ def run_diagnosis(
         if (
             agreement is not None
             and agreement >= REFINE_AGREE_P
-            and diag.verdict["effect"] == rounds[-1]["verdict_before"]
+            and not verdict_moved(rounds, diag.verdict["effect"])
         ):
             break  # the surrogates were right at the fits: more runs would not move them
     inflation = None
