@@ -2309,18 +2309,32 @@ components:
           type: object
           title: Conditions
         value:
-          type: number
+          anyOf:
+          - type: number
+          - type: 'null'
           title: Value
         sigma:
-          type: number
-          exclusiveMinimum: 0.0
+          anyOf:
+          - type: number
+            exclusiveMinimum: 0.0
+          - type: 'null'
           title: Sigma
+        measured:
+          type: boolean
+          title: Measured
+          default: true
       additionalProperties: false
       type: object
-      required:
-      - value
-      - sigma
       title: Point
+      description: 'A recorded value at some conditions, or (``measured`` false) the record
+
+        that the test ran but could not be read: a drum charge carried round with
+
+        the shell shows no free surface to take an angle from. Such a point has
+
+        neither ``value`` nor ``sigma``; it is evidence all the same (the diagnosis
+
+        weighs how likely the simulation is to be unreadable there).'
     Recording:
       properties:
         schema:

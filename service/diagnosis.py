@@ -29,7 +29,7 @@ import math
 import os
 import zlib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ from surrogate import discrepancy as dsc
 from surrogate.design import latin_hypercube
 from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
 from surrogate.kriging import KrigingModel
+from surrogate.measurability import NestedReadability, Readability
 from surrogate.scatter import fit_scatter
 from surrogate.space import Parameter, corner_probes, field_owner, is_finite_number
 
@@ -166,8 +167,10 @@ class Plan:
     theta_idx: list[int]
     cond_names: list[str]
     cond_levels: dict[str, list[float]]
-    row_conditions: list[dict[str, float]]
+    row_conditions: list[dict[str, float]]  # of the recorded values
     times: np.ndarray | None = None  # series only
+    #: conditions of the points the lab ran but could not read (``measured`` false)
+    lost_conditions: list[dict[str, float]] = field(default_factory=list)
 
     @property
     def kind(self) -> str:
@@ -255,22 +258,25 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
         theta_idx = [j for j, p in enumerate(free)
                      if any(_top_field(sc, f, full) for f in p.fields)]  # fmt: skip
         rows: list[dict[str, float]] = []
+        lost: list[dict[str, float]] = []
         times = None
         if exp.points is not None:
-            rows = [dict(pt.conditions) for pt in exp.points]
+            rows = [dict(pt.conditions) for pt in exp.points if pt.measured]
+            lost = [dict(pt.conditions) for pt in exp.points if not pt.measured]
         else:
             times = np.asarray(exp.series.t, float)
             rows = [dict(exp.series.conditions, t=float(t)) for t in times]
-        names = sorted({c for r in rows for c in r if c != "t"})
+        names = sorted({c for r in rows + lost for c in r if c != "t"})
         for c in names:
             if not _top_field(sc, c, full):
                 raise ConfigError(
                     f"`{where}`: condition {c!r} is not a field of the {sc['scenario']} scenario"
                 )
         for c in names:
-            if any(c not in r for r in rows):
+            if any(c not in r for r in rows + lost):
                 raise ConfigError(f"`{where}`: every point must give condition {c!r}")
-        levels = {c: sorted({float(r[c]) for r in rows}) for c in names}
+        # the designs run at every condition the lab tried, read or not
+        levels = {c: sorted({float(r[c]) for r in rows + lost}) for c in names}
         varying = [c for c in names if len(levels[c]) > 1]
         for c in names:
             if c not in varying:
@@ -280,7 +286,7 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
         except ConfigError as exc:
             raise ConfigError(f"`{where}`: {exc}") from None
         plans.append(Plan(exp, sc, theta_idx, varying, {c: levels[c] for c in varying},
-                          rows, times))  # fmt: skip
+                          rows, times, lost))  # fmt: skip
     for name in rec.materials:
         if name not in used_materials:
             raise ConfigError(
@@ -347,6 +353,8 @@ class Emulator:
         self.n_runs = 0
         self.log = False
         self.replicate_sd: list[float] = []
+        #: where the simulated test can be read (None: nothing learnt, always)
+        self.readability: Readability | NestedReadability | None = None
 
     @property
     def dim(self) -> int:
@@ -370,6 +378,27 @@ class Emulator:
                 x.append(self.phi_unit(0.0 if phi is None else phi))
             rows.append(x)
         return np.array(rows, float).reshape(len(conds), self.dim)
+
+    def fit_readability(self, X: np.ndarray, read: np.ndarray) -> None:
+        """Learn where the test can be read from every design run's inputs ``X``
+        and whether it could be (:mod:`surrogate.measurability`); an effect's
+        model is nested in its baseline's."""
+        X = np.asarray(X, float).reshape(len(read), self.dim)
+        if self.base is None:
+            self.readability = Readability.fit(X, read)
+        elif self.base.readability is not None:
+            self.readability = NestedReadability.fit(
+                self.base.readability, X[:, :-1], self.phi_scale(X[:, -1]), read
+            )
+
+    def readable(self, X: np.ndarray) -> np.ndarray:
+        """Probability that a run at each input row of ``X`` can be read."""
+        X = np.asarray(X, float).reshape(-1, self.dim)
+        if self.readability is None:
+            return np.ones(len(X))
+        if isinstance(self.readability, NestedReadability):
+            return self.readability.prob(X[:, :-1], self.phi_scale(X[:, -1]))
+        return self.readability.prob(X)
 
     def set_empty(self) -> None:
         """The charge of an empty bowl: exactly zero, with no scatter."""
@@ -622,11 +651,16 @@ class RecordingModel:
     """The :class:`surrogate.discrepancy.Model` of a recording."""
 
     def __init__(self, plans: list[Plan], free: list[Parameter],
-                 emulators: dict[tuple[int, str | None], Emulator]) -> None:  # fmt: skip
+                 emulators: dict[tuple[int, str | None], Emulator],
+                 watched: Sequence[int] = ()) -> None:  # fmt: skip
         self.plans = plans
         self.free = free
         self.n_theta = len(free)
         self.emulators = emulators
+        #: the experiments (by index) whose every point is also an outcome point:
+        #: those the lab could not read somewhere, or whose design runs could not
+        #: all be read (see :meth:`measurable`)
+        self.watched = [k for k in watched if plans[k].exp.points is not None]
         # the conditions each row ran at, for observation effects (read once: reading
         # a scenario's full config is too slow for every evaluation of a fit)
         self.obs_conditions = [self._obs_conditions(p) for p in plans]
@@ -651,6 +685,21 @@ class RecordingModel:
             means.append(mean)
             vars_.append(var)
         return np.concatenate(means), np.concatenate(vars_)
+
+    def measurable(self, theta, effect=None, phi=None) -> np.ndarray:
+        """Probability that each outcome point (every point of a watched
+        experiment, in its recorded order) can be read at ``theta`` with
+        ``effect`` at ``phi`` (see :class:`surrogate.discrepancy.MeasurabilityModel`)."""
+        theta = np.asarray(theta, float)
+        out = []
+        for k in self.watched:
+            p = self.plans[k]
+            use = effect if (k, effect) in self.emulators else None
+            emu = self.emulators[(k, use)]
+            ph = float(phi[0]) if (use and phi is not None) else None
+            conds = [dict(pt.conditions) for pt in p.exp.points]
+            out.append(emu.readable(emu.inputs(theta, conds, ph)))
+        return np.concatenate(out) if out else np.zeros(0)
 
     def _obs_conditions(self, p: Plan) -> list[dict[str, float]]:
         """Each row's conditions with the disk speed it ran at: during a spin-up
@@ -738,8 +787,9 @@ def check_run_configs(
 
 
 def _distinct_conditions(plan: Plan) -> list[dict[str, float]]:
+    """Each condition the lab ran the experiment at once, read or not."""
     conds: list[dict[str, float]] = []
-    for row in plan.row_conditions:
+    for row in plan.row_conditions + plan.lost_conditions:
         c = {name: float(row[name]) for name in plan.cond_names}
         if c not in conds:
             conds.append(c)
@@ -1175,6 +1225,7 @@ def build_model(
 
     emulators: dict[tuple[int, str | None], Emulator] = {}
     quality: dict[str, Any] = {}
+    watched: set[int] = set()
     for (k, ename), rows in sorted(
         designs.items(), key=lambda kv: (kv[0][0], kv[0][1] or "")
     ):
@@ -1191,10 +1242,12 @@ def build_model(
                 "components": emu.quality,
             }
             continue
-        X, Y = [], []
+        X, Y, X_all, read = [], [], [], []
         unmeasurable = 0
         for theta, cond, phi, cfg in rows:
             out = cache.runs[run_key(cfg, _observables(plan.kind))]
+            X_all.append(emu.inputs(theta, [cond], phi)[0])
+            read.append("unmeasurable" not in out)
             if "unmeasurable" in out:  # e.g. a drum charge that turns with the drum
                 unmeasurable += 1
                 continue
@@ -1211,7 +1264,10 @@ def build_model(
                 + "; narrow the parameter bounds"
             )
         emu.fit(np.array(X).reshape(len(X), emu.dim), np.array(Y), seed=opts.seed)
+        emu.fit_readability(np.array(X_all), np.array(read, bool))
         emulators[(k, ename)] = emu
+        if unmeasurable or plan.lost_conditions:
+            watched.add(k)
         quality.setdefault(plan.exp.id, {})[ename or "baseline"] = {
             "runs": len(X),
             "unmeasurable": unmeasurable,
@@ -1219,8 +1275,8 @@ def build_model(
             "log": emu.log,
             "components": emu.quality,
         }
-    return RecordingModel(plans, free, emulators), {"quality": quality, "runs": n_total,
-                                                     "runs_executed": len(todo)}  # fmt: skip
+    model = RecordingModel(plans, free, emulators, sorted(watched))
+    return model, {"quality": quality, "runs": n_total, "runs_executed": len(todo)}
 
 
 # --- the report ---------------------------------------------------------------
@@ -1231,7 +1287,7 @@ def _data(model: RecordingModel) -> dsc.Data:
     for p in model.plans:
         e = p.exp
         if e.points is not None:
-            for pt in e.points:
+            for pt in (q for q in e.points if q.measured):
                 y.append(pt.value)
                 s.append(pt.sigma)
                 ex.append(e.id)
@@ -1248,9 +1304,20 @@ def _data(model: RecordingModel) -> dsc.Data:
                 ex.append(e.id)
                 grp.append(e.id)
                 cond.append(dict(e.series.conditions, t=t))
+    o_read, o_ex, o_grp, o_cond = [], [], [], []
+    for k in model.watched:
+        e = model.plans[k].exp
+        for pt in e.points:
+            o_read.append(pt.measured)
+            o_ex.append(e.id)
+            o_grp.append(
+                f"{e.id}@{_cond_label(pt.conditions)}" if pt.conditions else e.id
+            )
+            o_cond.append(dict(pt.conditions))
     return dsc.Data(
-        np.array(y, float), np.array(s, float), tuple(ex), tuple(grp), tuple(cond)
-    )
+        np.array(y, float), np.array(s, float), tuple(ex), tuple(grp), tuple(cond),
+        np.array(o_read, bool), tuple(o_ex), tuple(o_grp), tuple(o_cond),
+    )  # fmt: skip
 
 
 def _params(
@@ -1277,8 +1344,8 @@ def _params(
 def _fit_dict(model: RecordingModel, data: dsc.Data, f: dsc.Fit,
               profile: Sequence[tuple[float, float]] = ()) -> dict[str, Any]:  # fmt: skip
     return {"parameters": _params(model, f.theta, f.theta_sd(), profile), "chi2": f.chi2,
-            "dof": f.dof, "p_value": f.p_value, "aic": f.aic, "bic": f.bic,
-            "residuals": dsc.residual_map(data, f)}  # fmt: skip
+            "dof": f.dof, "p_value": f.p_value, "readability_deviance": f.outcome,
+            "aic": f.aic, "bic": f.bic, "residuals": dsc.residual_map(data, f)}  # fmt: skip
 
 
 #: a corrected baseline parameter whose 90 % profile interval spans at least this
@@ -1364,6 +1431,7 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
                 for j, p in enumerate(eff.parameters)],
             "screening": sc,
             "refit": {"chi2": c.fit.chi2, "dof": c.fit.dof, "p_value": c.fit.p_value,
+                      "readability_deviance": c.fit.outcome,
                       "aic": c.fit.aic, "bic": c.fit.bic, "delta_chi2": c.delta_chi2,
                       "lr_p_value": c.lr_p_value, "two_ln_bayes_factor": base.bic - c.fit.bic},
             "held_out": {"delta_elpd": c.delta_elpd, "delta_elpd_se": c.delta_elpd_se},
@@ -1440,6 +1508,7 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             "incompatible_pairs": [p for p in d.pairs if not p["compatible"]],
             "pairs": d.pairs,
         },
+        "readability": readability(data, base, d.candidates[: opts.top]),
         "candidates": cands,
         "reach": seen,
         "distinguishability": cos,
@@ -1465,6 +1534,31 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             "experiments": {p.exp.id: p.scenario for p in model.plans},
             "versions": versions(),
         },
+    }
+
+
+def readability(
+    data: dsc.Data, base: dsc.Fit, lead: Sequence[dsc.Candidate]
+) -> dict[str, Any]:
+    """Where the tests could be read at all, and what each fit makes of it: per
+    outcome point, whether the lab read it and the probability that the DEM at
+    the baseline fit (and at each leading candidate's) can; per fit, the
+    deviance −2 ln P of the lab's outcomes. Empty lists where every run of
+    every design, and every point of the lab's, could be read."""
+    fits = [("baseline", base)] + [(c.effect, c.fit) for c in lead]
+    points = [
+        {"experiment": data.outcome_experiment[i], "group": data.outcome_group[i],
+         "conditions": data.outcome_conditions[i],
+         "lab_read": bool(data.outcome_measured[i]),
+         "p_read": {name: float(f.p_measured[i]) for name, f in fits
+                    if len(f.p_measured) == data.n_outcomes}}
+        for i in range(data.n_outcomes)
+    ]  # fmt: skip
+    return {
+        "experiments": list(dict.fromkeys(data.outcome_experiment)),
+        "lost": data.n_lost,
+        "points": points,
+        "deviance": {name: f.outcome for name, f in fits},
     }
 
 

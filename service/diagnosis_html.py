@@ -346,6 +346,30 @@ def refinement_table(report: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
+def readability_table(report: Mapping[str, Any]) -> str:
+    """Per point of the experiments where reading can fail: whether the lab read
+    it, and the probability that the DEM at each fit can; each fit's deviance."""
+    r = report.get("readability") or {}
+    if not r.get("points"):
+        return ("<p>Every DEM run of every design, and every point of the lab's, "
+                "could be read.</p>")  # fmt: skip
+    fits = list(r["deviance"])
+    head = "".join(f"<th>P(read), {_e(n)}</th>" for n in fits)
+    out = [f"<p>{r['lost']} of the lab's points could not be read. A fit pays "
+           "−2 ln P for each point whose outcome it makes unlikely.</p>"
+           "<table aria-label='readability'><tr><th>experiment</th><th>conditions</th>"
+           f"<th>lab</th>{head}</tr>"]  # fmt: skip
+    for pt in r["points"]:
+        cond = ", ".join(f"{k} = {_num(v)}" for k, v in pt["conditions"].items()) or "–"
+        cells = "".join(f"<td>{_num(pt['p_read'].get(n))}</td>" for n in fits)
+        lab = "read" if pt["lab_read"] else "<strong>not readable</strong>"
+        out.append(f"<tr><td>{_e(pt['experiment'])}</td><td>{_e(cond)}</td>"
+                   f"<td>{lab}</td>{cells}</tr>")  # fmt: skip
+    dev = "".join(f"<td>{_num(r['deviance'][n])}</td>" for n in fits)
+    out.append(f"<tr><td colspan='3'>−2 ln P of the lab's outcomes</td>{dev}</tr></table>")
+    return "".join(out)
+
+
 def separation_note(verdict: Mapping[str, Any]) -> str:
     """For a tie: the experiments that would separate the candidates, and the
     recorded point where their fits differ most."""
@@ -401,6 +425,7 @@ caption{{text-align:left;font-weight:600}}</style></head><body>
 <h2>What these recordings can see at all</h2>{reach_table(report)}
 <h2>What the baseline had absorbed</h2>{absorbed_table(report)}
 <h2>Fit of every experiment</h2>{fit_plots(report)}
+<h2>Where the tests could be read at all</h2>{readability_table(report)}
 <h2>Surrogates and the DEM's seed scatter</h2>{surrogates_table(report)}
 <h2>Surrogates checked by DEM runs at the fits</h2>{refinement_table(report)}
 <h2>Held-out conditions (leave one out)</h2>

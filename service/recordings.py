@@ -6,8 +6,9 @@ Each experiment has an ``id``, a ``kind`` (``drum_aor``, ``bulk_density``,
 ``mill_power``, ``mill_power_series``), a ``setup`` (the geometry and fill of
 that test, as fields of the matching scenario config) and either ``points``
 (each with ``conditions`` such as ``{"rpm": 5}``, a ``value`` and its
-``sigma``) or a ``series`` (``t``, ``value``, ``sigma``). Unknown fields are
-refused; every error names its field.
+``sigma``, or ``"measured": false`` where the test ran but could not be read)
+or a ``series`` (``t``, ``value``, ``sigma``). Unknown fields are refused;
+every error names its field.
 """
 
 from __future__ import annotations
@@ -72,14 +73,36 @@ class BaselineParameter(Strict):
 
 
 class Point(Strict):
+    """A recorded value at some conditions, or (``measured`` false) the record
+    that the test ran but could not be read: a drum charge carried round with
+    the shell shows no free surface to take an angle from. Such a point has
+    neither ``value`` nor ``sigma``; it is evidence all the same (the diagnosis
+    weighs how likely the simulation is to be unreadable there)."""
+
     conditions: dict[str, float] = Field(default_factory=dict)
-    value: float
-    sigma: float = Field(gt=0)
+    value: float | None = None
+    sigma: float | None = Field(default=None, gt=0)
+    measured: bool = True
 
     @field_validator("value", "sigma")
     @classmethod
-    def _fin(cls, v: float, info) -> float:
-        return _finite(v, info.field_name)
+    def _fin(cls, v: float | None, info) -> float | None:
+        return None if v is None else _finite(v, info.field_name)
+
+    @model_validator(mode="after")
+    def _value_or_not_measured(self):
+        if self.measured:
+            for name in ("value", "sigma"):
+                if getattr(self, name) is None:
+                    raise ValueError(
+                        f"`{name}` is required (or set `measured` to false for a "
+                        "test that ran but could not be read)"
+                    )
+        elif self.value is not None or self.sigma is not None:
+            raise ValueError(
+                "a point with `measured` false takes no `value` or `sigma`"
+            )
+        return self
 
 
 class Series(Strict):
@@ -157,4 +180,12 @@ class Recording(Strict):
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"parameter names must be unique; repeated: {dup}")
+        if all(
+            e.points is not None and not any(pt.measured for pt in e.points)
+            for e in self.experiments
+        ):
+            raise ValueError(
+                "`experiments` must hold at least one recorded value; every point "
+                "has `measured` false"
+            )
         return self

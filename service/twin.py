@@ -126,37 +126,46 @@ def make_recording(
         if effect in OUT_OF_LIBRARY and plan.kind in OUT_OF_LIBRARY[effect][0]:
             value = OUT_OF_LIBRARY[effect][1](value, plan.kind, full_conds, list(phi))
         if plan.times is None:
-            pt = exp["points"][i]
+            pt = _read_points(exp)[i]
             pt["value"] = float(value[0] + rng.normal(0.0, pt["sigma"]))
         else:
             s = exp["series"]["sigma"]
             sig = np.asarray(s if isinstance(s, list) else [s] * len(value), float)
             exp["series"]["value"] = [float(v) for v in value + rng.normal(0.0, sig)]
-    dropped = _drop_unmeasured(doc, plans, unmeasurable)
+    lost = _mark_unmeasured(doc, plans, unmeasurable)
     answer = {"effect": effect or "none", "phi": list(map(float, phi)),
               "theta": dict(theta), "seed": seed,
               "in_library": effect is None or effect in LIBRARY,
-              "unmeasurable": dropped}  # fmt: skip
+              "unmeasurable": lost}  # fmt: skip
     return doc, answer
 
 
-def _drop_unmeasured(
+def _read_points(exp: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """An experiment's points that hold a value (not those marked unreadable)."""
+    return [pt for pt in exp["points"] if pt.get("measured", True)]
+
+
+def _mark_unmeasured(
     doc: dict[str, Any], plans: Sequence[Any], where: Sequence[tuple[int, int]]
 ) -> list[str]:
-    """Remove the points (or series) that could not be measured, and experiments
-    left without any; return their labels."""
+    """Record the points that could not be measured as the lab would: the
+    conditions with ``"measured": false`` and no value (a series that could not
+    be read is left out, with its experiment). Returns their labels."""
     labels = []
     drop_exp = set()
-    for k, i in sorted(where, reverse=True):
+    marked = []
+    for k, i in where:
         exp = doc["experiments"][k]
         if plans[k].times is None:
-            pt = exp["points"].pop(i)
-            labels.append(f"{exp['id']} {pt.get('conditions', {})}")
-            if not exp["points"]:
-                drop_exp.add(k)
+            marked.append(_read_points(exp)[i])
+            labels.append(f"{exp['id']} {marked[-1].get('conditions', {})}")
         else:
             labels.append(str(exp["id"]))
             drop_exp.add(k)
+    for pt in marked:
+        pt.pop("value", None)
+        pt.pop("sigma", None)
+        pt["measured"] = False
     doc["experiments"] = [
         e for k, e in enumerate(doc["experiments"]) if k not in drop_exp
     ]

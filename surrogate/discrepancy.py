@@ -69,6 +69,21 @@ class Model(Protocol):
         ...
 
 
+class MeasurabilityModel(Protocol):
+    """A :class:`Model` that also knows where the simulated test can be read at
+    all (a drum charge carried round with the shell has no surface)."""
+
+    def measurable(
+        self,
+        theta: np.ndarray,
+        effect: str | None = None,
+        phi: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Probability that each of the data's outcome points (``Data.outcome_*``)
+        can be measured at ``theta`` with ``effect`` at ``phi``."""
+        ...
+
+
 @dataclass(frozen=True)
 class Data:
     """Recorded values: one row per point (or per sample of a series)."""
@@ -78,10 +93,43 @@ class Data:
     experiment: tuple[str, ...]
     group: tuple[str, ...]  # one label per held-out unit: experiment and condition
     conditions: tuple[dict[str, float], ...]
+    #: outcome points: whether the test could be read at all, one per point of an
+    #: experiment where reading can fail (the lab's unreadable points included);
+    #: their likelihood comes from the model's ``measurable``
+    outcome_measured: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    outcome_experiment: tuple[str, ...] = ()
+    outcome_group: tuple[str, ...] = ()
+    outcome_conditions: tuple[dict[str, float], ...] = ()
 
     @property
     def n(self) -> int:
         return len(self.y)
+
+    @property
+    def n_outcomes(self) -> int:
+        return len(self.outcome_measured)
+
+    @property
+    def n_lost(self) -> int:
+        """Points the lab ran but could not read."""
+        return int(np.sum(~np.asarray(self.outcome_measured, bool)))
+
+
+def outcome_deviance(
+    data: Data, p_measured: np.ndarray, which: np.ndarray | None = None
+) -> np.ndarray:
+    """−2 ln P(the recorded outcome) of each outcome point in ``which`` (all by
+    default), given each point's probability of being measurable."""
+    which = np.arange(data.n_outcomes) if which is None else np.asarray(which, int)
+    ok = np.asarray(data.outcome_measured, bool)[which]
+    p = np.asarray(p_measured, float)[which]
+    return -2.0 * np.log(np.where(ok, p, 1.0 - p))
+
+
+def _measurable(model: Model, data: Data, theta, effect, phi) -> np.ndarray:
+    if not data.n_outcomes:
+        return np.zeros(0)
+    return np.asarray(model.measurable(theta, effect, phi), float)
 
 
 @dataclass
@@ -92,7 +140,10 @@ class Fit:
     so the fit minimises the deviance, χ² plus Σ ln(v / σ²) over the rows,
     not χ² alone (which a model could lower by being less sure of itself).
     Model comparisons (likelihood ratios, AIC, BIC, profiles) use the
-    deviance; goodness of fit uses χ².
+    deviance; goodness of fit uses χ². The deviance also holds ``outcome``,
+    −2 ln P of whether each outcome point could be read (see
+    :class:`MeasurabilityModel`): a fit where the simulated test cannot be
+    read but the lab's could, or the other way round, pays for it.
     """
 
     effect: str | None
@@ -108,6 +159,9 @@ class Fit:
     jac: np.ndarray  # whitened Jacobian of the used rows in scaled coordinates
     cov: np.ndarray  # covariance of (θ, φ scaled)
     phi_scale: np.ndarray
+    outcome: float = 0.0  # Σ −2 ln P(recorded outcome) over the used outcome points
+    #: probability that each outcome point is measurable at the fit (all points)
+    p_measured: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def dof(self) -> int:
@@ -119,8 +173,8 @@ class Fit:
 
     @property
     def deviance(self) -> float:
-        """-2 ln L up to a constant: χ² + Σ ln(v / σ²)."""
-        return self.chi2 + self.log_var
+        """-2 ln L up to a constant: χ² + Σ ln(v / σ²) + the outcome points'."""
+        return self.chi2 + self.log_var + self.outcome
 
     @property
     def aic(self) -> float:
@@ -157,10 +211,13 @@ def fit(
     seed: int = 0,
     n_random_starts: int = 6,
     fixed_theta: dict[int, float] | None = None,
+    outcomes: np.ndarray | None = None,
 ) -> Fit:
     """Fit θ (and φ of ``effect``) to ``rows`` of ``data`` by maximum likelihood
-    (see :class:`Fit`), as a least-squares problem in the terms ``z_i`` and
-    ``sqrt(ln(v_i / σ_i²) + 1)``.
+    (see :class:`Fit`), as a least-squares problem in the terms ``z_i``,
+    ``sqrt(ln(v_i / σ_i²) + 1)`` and, for the outcome points used, ``sqrt(−2 ln P)``.
+    ``outcomes`` are those points' indices: all of them when ``rows`` is None,
+    none otherwise unless given.
 
     ``starts`` are initial points in the scaled coordinates ``[θ, φ / scale]``;
     random starts are added. ``prior`` = (θ₀, sd) adds a Gaussian prior in the
@@ -171,6 +228,9 @@ def fit(
     p = model.n_theta
     scale = _phi_scale(eff)
     q = len(scale)
+    if outcomes is None:
+        outcomes = np.arange(data.n_outcomes) if rows is None else np.zeros(0, int)
+    outcomes = np.asarray(outcomes, int)
     rows = np.arange(data.n) if rows is None else np.asarray(rows)
     fixed = dict(fixed_phi or {})
     held = dict(fixed_theta or {})
@@ -209,6 +269,10 @@ def fit(
         theta, phi = unpack(x)
         return model.predict(theta, effect, phi if eff is not None else None)
 
+    def measurable(x: np.ndarray) -> np.ndarray:
+        theta, phi = unpack(x)
+        return _measurable(model, data, theta, effect, phi if eff is not None else None)
+
     sig2 = data.sigma[rows] ** 2
 
     def residual(x: np.ndarray) -> np.ndarray:
@@ -216,6 +280,9 @@ def fit(
         v = sig2 + var[rows]
         r = (data.y[rows] - mean[rows]) / np.sqrt(v)
         r = np.concatenate([r, np.sqrt(np.log(v / sig2) + 1.0)])
+        if len(outcomes):
+            d = outcome_deviance(data, measurable(x), outcomes)
+            r = np.concatenate([r, np.sqrt(np.maximum(d, 0.0))])
         if prior is not None:
             r = np.concatenate([r, (unpack(x)[0] - prior[0]) / prior[1]])
         return r
@@ -252,8 +319,10 @@ def fit(
     theta, phi = unpack(x)
     chi2 = float(np.sum(z[rows] ** 2))
     log_var = float(np.sum(np.log(sd[rows] ** 2 / sig2)))
+    pm = measurable(x)
+    outcome = float(np.sum(outcome_deviance(data, pm, outcomes))) if len(outcomes) else 0.0
     return Fit(effect, theta, phi, chi2, log_var, len(rows), len(idx), mean,
-               sd, z, J, cov, scale)  # fmt: skip
+               sd, z, J, cov, scale, outcome, pm)  # fmt: skip
 
 
 def start_point(f: Fit) -> np.ndarray:
@@ -489,6 +558,9 @@ class InflatedModel:
         mean, var = self.model.predict(theta, effect, phi)
         return mean, var * self.factor
 
+    def measurable(self, theta, effect=None, phi=None):  # see MeasurabilityModel
+        return self.model.measurable(theta, effect, phi)
+
 
 def excludes_absent(lr_stat: float, n_params: int) -> bool:
     """Whether φ = 0 ("absent") lies outside the effect's joint 90 %
@@ -507,14 +579,21 @@ def held_out(
     model: Model, data: Data, fits: dict[str | None, Fit]
 ) -> dict[str | None, dict[str, Any]]:
     """Leave-one-condition-out prediction of each model: refit without a group,
-    predict it; log predictive density and standardised error per group."""
-    groups = list(dict.fromkeys(data.group))
+    predict it; log predictive density and standardised error per group.
+
+    A group is a condition of an experiment: its recorded values and whether
+    it could be read (an outcome point); a condition the lab could not read is
+    a group of its outcome alone, predicted by the probability the refit gives
+    it of being unreadable (its ``z_rms`` is None)."""
+    groups = list(dict.fromkeys(data.group + data.outcome_group))
     out: dict[str | None, dict[str, Any]] = {}
     for name, f in fits.items():
         lpd, zrms = [], []
         for g in groups:
-            test = np.array([i for i, x in enumerate(data.group) if x == g])
-            train = np.array([i for i, x in enumerate(data.group) if x != g])
+            test = np.array([i for i, x in enumerate(data.group) if x == g], int)
+            train = np.array([i for i, x in enumerate(data.group) if x != g], int)
+            o_test = np.array([i for i, x in enumerate(data.outcome_group) if x == g], int)
+            o_train = np.array([i for i, x in enumerate(data.outcome_group) if x != g], int)
             h = fit(
                 model,
                 data,
@@ -522,14 +601,18 @@ def held_out(
                 rows=train,
                 starts=[start_point(f)],
                 n_random_starts=0,
+                outcomes=o_train,
             )
             z = h.z[test]
             s = h.sd[test]
-            lpd.append(float(np.sum(-0.5 * z**2 - np.log(s * math.sqrt(2 * math.pi)))))
-            zrms.append(float(np.sqrt(np.mean(z**2))))
+            d = outcome_deviance(data, h.p_measured, o_test) if len(o_test) else np.zeros(0)
+            lpd.append(float(np.sum(-0.5 * z**2 - np.log(s * math.sqrt(2 * math.pi)))
+                             - 0.5 * np.sum(d)))  # fmt: skip
+            zrms.append(float(np.sqrt(np.mean(z**2))) if len(test) else None)
+        zs = [v for v in zrms if v is not None]
         out[name] = {"groups": groups, "lpd": lpd, "z_rms": zrms,
                      "elpd": float(np.sum(lpd)),
-                     "rms_z": float(np.sqrt(np.mean(np.square(zrms))))}  # fmt: skip
+                     "rms_z": float(np.sqrt(np.mean(np.square(zs)))) if zs else None}  # fmt: skip
     return out
 
 

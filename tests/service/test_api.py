@@ -250,6 +250,22 @@ def test_recordings_upload_and_read_back(client):
         ),
         ({"experiments": [{**RECORDING["experiments"][0], "kind": "hopper"}]}, "kind"),
         (
+            {"experiments": [{**RECORDING["experiments"][0],
+                              "points": [{"conditions": {"rpm": 20}, "value": 31.0}]}]},
+            "`sigma` is required",
+        ),
+        (
+            {"experiments": [{**RECORDING["experiments"][0],
+                              "points": [{"conditions": {"rpm": 20}, "value": 31.0,
+                                          "sigma": 1.0, "measured": False}]}]},
+            "`measured` false takes no `value`",
+        ),
+        (
+            {"experiments": [{**RECORDING["experiments"][0],
+                              "points": [{"conditions": {"rpm": 20}, "measured": False}]}]},
+            "at least one recorded value",
+        ),
+        (
             {
                 "experiments": [
                     {**RECORDING["experiments"][0], "setup": {"drum_diameter": -1}}

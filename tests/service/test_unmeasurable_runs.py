@@ -1,13 +1,14 @@
 """A run that completes but whose observable cannot be measured (a drum charge
 that turns with the drum has no free surface): the diagnosis fits its
-surrogates without it, a twin recording leaves the value out, and a campaign
-stops with an error that names the run."""
+surrogates without it (and learns where the test can be read), a twin
+recording marks the point unreadable as a lab would, and a campaign stops with
+an error that names the run."""
 
 import pytest
 
 from dem_core import ConfigError, MeasurementError
 from service.campaign import _simulate_one, load_campaign, run_campaign
-from service.twin import _drop_unmeasured
+from service.twin import _mark_unmeasured
 
 CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
        "pour_height": 0.0}  # fmt: skip
@@ -40,22 +41,28 @@ def test_a_campaign_names_the_run_it_could_not_measure():
         run_campaign(c, execute=execute)
 
 
-def test_a_twin_recording_leaves_out_what_could_not_be_measured():
+def test_a_twin_recording_marks_what_could_not_be_measured():
     class Plan:
         def __init__(self, times):
             self.times = times
 
+    def pt(rpm):
+        return {"conditions": {"rpm": rpm}, "value": 30.0, "sigma": 0.5}
+
     doc = {"experiments": [
-        {"id": "drum", "points": [{"conditions": {"rpm": 10.0}}, {"conditions": {"rpm": 35.0}}]},
-        {"id": "walled", "points": [{"conditions": {"rpm": 35.0}}]},
+        {"id": "drum", "points": [pt(10.0), pt(35.0)]},
+        {"id": "walled", "points": [pt(35.0)]},
         {"id": "trace", "series": {"t": [0.1, 0.2]}},
-        {"id": "pour", "points": [{"conditions": {}}]},
+        {"id": "pour", "points": [{"conditions": {}, "value": 2000.0, "sigma": 20.0}]},
     ]}  # fmt: skip
     plans = [Plan(None), Plan(None), Plan([0.1, 0.2]), Plan(None)]
-    dropped = _drop_unmeasured(doc, plans, [(0, 1), (1, 0), (2, 0)])
-    assert [e["id"] for e in doc["experiments"]] == ["drum", "pour"]
-    assert doc["experiments"][0]["points"] == [{"conditions": {"rpm": 10.0}}]
-    assert sorted(dropped) == ["drum {'rpm': 35.0}", "trace", "walled {'rpm': 35.0}"]
+    lost = _mark_unmeasured(doc, plans, [(0, 1), (1, 0), (2, 0)])
+    assert [e["id"] for e in doc["experiments"]] == ["drum", "walled", "pour"]
+    assert doc["experiments"][0]["points"] == [
+        pt(10.0), {"conditions": {"rpm": 35.0}, "measured": False}]
+    assert doc["experiments"][1]["points"] == [
+        {"conditions": {"rpm": 35.0}, "measured": False}]
+    assert sorted(lost) == ["drum {'rpm': 35.0}", "trace", "walled {'rpm': 35.0}"]
 
 
 def _fake_dem(unmeasurable_every: int):
@@ -98,3 +105,63 @@ def test_the_diagnosis_fits_its_surrogates_without_the_unmeasured_runs(tmp_path)
     assert pour["runs"] > 3  # fitted on the rest
     with pytest.raises(ConfigError, match="could be measured in only 0 of"):
         build_model(rec, opts, (), _fake_dem(1), RunCache(str(tmp_path / "all")))
+
+
+def _dense_deep_pours_unreadable(limit: float = 4400.0):
+    """An executor that answers from the config like :func:`_fake_dem` but finds
+    a pour into the deep cup unreadable when the particles are denser than
+    ``limit`` kg/m³."""
+
+    def execute(jobs, done):
+        for k, (_, cfg, obs) in enumerate(jobs):
+            rho = cfg.get("particle", {}).get("material", {}).get("density", 4000.0)
+            deep = cfg.get("cylinder_height", 0.0) > 0.02
+            if cfg["scenario"] == "bulk_density" and deep and rho > limit:
+                done(k, {"unmeasurable": "no free surface"})
+                continue
+            done(k, {name: 0.5 * rho + (cfg.get("seed", 0) % 7) for name in obs})
+
+    return execute
+
+
+def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_path):
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from service.diagnosis import DiagnosisOptions, run_diagnosis
+    from service.diagnosis_html import render_html
+
+    root = Path(__file__).resolve().parents[2]
+    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
+    pour = doc["experiments"][0]
+    doc["experiments"] = [pour]
+    shallow = {"conditions": {"cylinder_height": 0.016}, "value": 2000.0, "sigma": 150.0}
+    deep = {"conditions": {"cylinder_height": 0.032}}
+    opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=3, effects=(),
+                            refine_rounds=0, cache_dir=str(tmp_path))  # fmt: skip
+    # the lab read the shallow cup (about 4000 kg/m³ by its value) and both cups
+    pour["points"] = [shallow, {**deep, "value": 2000.0, "sigma": 150.0}]
+    both = run_diagnosis(doc, options=opts, execute=_dense_deep_pours_unreadable())
+    assert both["readability"]["lost"] == 0
+    assert both["baseline"]["parameters"]["particle_density"]["value"] < 4200.0
+    # ... or the shallow one only
+    pour["points"] = [shallow, {**deep, "measured": False}]
+    rep = run_diagnosis(doc, options=opts, execute=_dense_deep_pours_unreadable())
+    r = rep["readability"]
+    assert r["experiments"] == ["pour"]
+    assert r["lost"] == 1
+    lab = {pt["group"]: pt for pt in r["points"]}
+    lost = lab["pour@cylinder_height=0.032"]
+    assert not lost["lab_read"]
+    # only a dense powder leaves the deep cup unreadable: the fit goes there
+    rho = rep["baseline"]["parameters"]["particle_density"]["value"]
+    assert rho > 4250.0
+    read_before = {pt["group"]: pt for pt in both["readability"]["points"]}
+    deep_before = read_before["pour@cylinder_height=0.032"]["p_read"]["baseline"]
+    assert lost["p_read"]["baseline"] < deep_before - 0.1
+    assert lab["pour@cylinder_height=0.016"]["lab_read"]
+    assert np.isfinite(rep["baseline"]["readability_deviance"])
+    assert "not readable" in render_html(rep)
