@@ -274,6 +274,10 @@ def test_a_diagnosis_shows_its_report(page, service):
     expect(page.locator("#blind-spots li")).to_have_count(
         len(rep["verdict"]["blind_spots"])
     )
+    points = rep["readability"]["points"]  # and a row of each fit's deviance
+    expect(page.locator("#readability tbody tr")).to_have_count(
+        len(points) + 1 if points else 0
+    )
     rounds = rep["refinement"]["rounds"]
     if rounds:
         expect(page.locator("#refinement li")).to_have_count(len(rounds))

@@ -164,6 +164,19 @@ function refinementNote(ref) {
   return `<p>Runs at the fits, joined to the surrogates before the analysis was repeated:</p><ul id="refinement">${items.join("")}</ul>${widened}`;
 }
 
+/** Where the tests could be read at all: the lab's outcome per point and P(read) at each fit. */
+function readabilityView(r) {
+  const points = (r && r.points) || [];
+  if (!points.length) return "";
+  const fits = Object.keys(r.deviance || {});
+  const rows = points.map((pt) => `<tr><td>${esc(pt.experiment)}</td>
+    <td>${esc(Object.entries(pt.conditions).map(([k, x]) => `${k} = ${num(x, 3)}`).join(", ") || "–")}</td>
+    <td>${pt.lab_read ? "read" : "<strong>not readable</strong>"}</td>${fits.map((n) => `<td>${num(pt.p_read[n], 3)}</td>`).join("")}</tr>`);
+  rows.push(`<tr><td colspan="3">−2 ln P of the lab's outcomes</td>${fits.map((n) => `<td>${num(r.deviance[n], 3)}</td>`).join("")}</tr>`);
+  return `<h3>Where the tests could be read at all</h3><p>${r.lost} of the lab's points could not be read; each fit pays −2 ln P for an outcome it makes unlikely.</p>
+    ${table(["experiment", "conditions", "lab", ...fits.map((n) => `P(read), ${n}`)], rows, { id: "readability" })}`;
+}
+
 function reportView(d) {
   const rep = d.report;
   const v = rep.verdict;
@@ -193,6 +206,7 @@ function reportView(d) {
     ${table(["effect", "most visible at", "λ there", "λ at the largest magnitude", "λ for 80 % power", "visible?"], reach, { id: "reach", empty: "not computed" })}
     ${blind.length ? `<ul id="blind-spots">${blind.map((b) => `<li><strong>${esc(b.effect)}</strong> hides in these recordings at any magnitude the library allows; to see it: ${esc(b.separating_experiments)}</li>`).join("")}</ul>` : ""}
     <h3>Fit of every experiment, before and after</h3><div class="row">${fitPlots(rep, compare)}</div>
+    ${readabilityView(rep.readability)}
     <div class="row"><div><h3>Baseline parameters</h3>${table(["parameter", "value", "90 % interval"], base, { id: "baseline-parameters" })}</div>
       ${after ? `<div><h3>Corrected by ${esc(after.effect)}</h3>${table(["parameter", "baseline", "with the effect", "90 % interval with it", "absorbed"], correctedRows(rep), { id: "corrected-parameters" })}</div>` : ""}
       <div><h3>Held-out conditions</h3>${table(["model", "ELPD", "rms z"], held)}</div>
