@@ -1480,6 +1480,8 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             f"{'it' if len(blind) == 1 else 'them'} out (see `blind_spots` for the "
             "experiments that would)"
         )
+    if data.n_lost:
+        verdict["summary"] += "; " + lost_points_note(data, base, named_fit)
     return {
         "schema": SCHEMA,
         "recording": rec.name,
@@ -1535,6 +1537,23 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             "versions": versions(),
         },
     }
+
+
+def lost_points_note(data: dsc.Data, base: dsc.Fit, named: dsc.Candidate | None) -> str:
+    """The summary's sentence on the points the lab could not read: how likely
+    the DEM is to be unreadable there at the baseline fit (and with the named
+    effect)."""
+    lost = [i for i in range(data.n_outcomes) if not data.outcome_measured[i]]
+
+    def p_lost(f: dsc.Fit) -> str:
+        return ", ".join(f"{1.0 - f.p_measured[i]:.2g}" for i in lost)
+
+    out = (f"the lab could not read {len(lost)} point{'s' if len(lost) > 1 else ''} "
+           f"({', '.join(data.outcome_group[i] for i in lost)}); the DEM at the "
+           f"baseline fit is unreadable there with P = {p_lost(base)}")  # fmt: skip
+    if named is not None:
+        out += f", with {named.effect} with P = {p_lost(named.fit)}"
+    return out
 
 
 def readability(

@@ -165,3 +165,6 @@ def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_p
     assert lab["pour@cylinder_height=0.016"]["lab_read"]
     assert np.isfinite(rep["baseline"]["readability_deviance"])
     assert "not readable" in render_html(rep)
+    assert "the lab could not read 1 point (pour@cylinder_height=0.032)" in (
+        rep["verdict"]["summary"]
+    )
