@@ -285,8 +285,15 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
             effective(sc)
         except ConfigError as exc:
             raise ConfigError(f"`{where}`: {exc}") from None
-        plans.append(Plan(exp, sc, theta_idx, varying, {c: levels[c] for c in varying},
-                          rows, times, lost))  # fmt: skip
+        plan = Plan(exp, sc, theta_idx, varying, {c: levels[c] for c in varying},
+                    rows, times, lost)  # fmt: skip
+        if plan.empty and lost:
+            raise ConfigError(
+                f"`{where}.points`: an empty bowl has no charge whose reading could "
+                "be lost, so `measured` false says nothing of the physics; leave the "
+                "point out"
+            )
+        plans.append(plan)
     for name in rec.materials:
         if name not in used_materials:
             raise ConfigError(
@@ -392,8 +399,9 @@ class Emulator:
             )
 
     def readable(self, X: np.ndarray) -> np.ndarray:
-        """Probability that a run at each input row of ``X`` can be read."""
-        X = np.asarray(X, float).reshape(-1, self.dim)
+        """Probability that a run at each input row of ``X`` (n, dim) can be read."""
+        X = np.asarray(X, float)
+        X = X.reshape(X.shape[0] if X.ndim else 1, self.dim)
         if self.readability is None:
             return np.ones(len(X))
         if isinstance(self.readability, NestedReadability):
@@ -661,6 +669,9 @@ class RecordingModel:
         #: those the lab could not read somewhere, or whose design runs could not
         #: all be read (see :meth:`measurable`)
         self.watched = [k for k in watched if plans[k].exp.points is not None]
+        self._outcome_conditions = {
+            k: [dict(pt.conditions) for pt in plans[k].exp.points] for k in self.watched
+        }
         # the conditions each row ran at, for observation effects (read once: reading
         # a scenario's full config is too slow for every evaluation of a fit)
         self.obs_conditions = [self._obs_conditions(p) for p in plans]
@@ -693,12 +704,11 @@ class RecordingModel:
         theta = np.asarray(theta, float)
         out = []
         for k in self.watched:
-            p = self.plans[k]
             use = effect if (k, effect) in self.emulators else None
             emu = self.emulators[(k, use)]
             ph = float(phi[0]) if (use and phi is not None) else None
-            conds = [dict(pt.conditions) for pt in p.exp.points]
-            out.append(emu.readable(emu.inputs(theta, conds, ph)))
+            X = emu.inputs(theta, self._outcome_conditions[k], ph)
+            out.append(emu.readable(X))
         return np.concatenate(out) if out else np.zeros(0)
 
     def _obs_conditions(self, p: Plan) -> list[dict[str, float]]:
@@ -1548,11 +1558,13 @@ def lost_points_note(data: dsc.Data, base: dsc.Fit, named: dsc.Candidate | None)
     def p_lost(f: dsc.Fit) -> str:
         return ", ".join(f"{1.0 - f.p_measured[i]:.2g}" for i in lost)
 
+    labels = ", ".join(data.outcome_group[i] for i in lost)
     out = (f"the lab could not read {len(lost)} point{'s' if len(lost) > 1 else ''} "
-           f"({', '.join(data.outcome_group[i] for i in lost)}); the DEM at the "
-           f"baseline fit is unreadable there with P = {p_lost(base)}")  # fmt: skip
+           f"({labels}); the probability that the DEM cannot read "
+           f"{'them' if len(lost) > 1 else 'it'} either is {p_lost(base)} at the "
+           "baseline fit")  # fmt: skip
     if named is not None:
-        out += f", with {named.effect} with P = {p_lost(named.fit)}"
+        out += f" and {p_lost(named.fit)} with {named.effect}"
     return out
 
 
@@ -1980,7 +1992,11 @@ def reach(
     the DEM runs at large φ scatter (a cohesive drum that slumps), the effect
     model's variance there hides what a smaller φ shows. Unlike the linearised
     power tool (:func:`detectability`) this holds where a shift of the baseline
-    that would absorb the effect lies beyond the parameters' bounds. An effect
+    that would absorb the effect lies beyond the parameters' bounds. Where a test
+    cannot always be read, λ also holds the expected rise of the readability
+    deviance (twice the Kullback–Leibler divergence of the baseline's P(read)
+    from the effect's over the outcome points): an effect that leaves the drum
+    without a surface is seen by that alone. An effect
     with ``visible`` false (``lambda_max`` under its test's 80 %-power
     threshold) hides in these data whatever its size within the library: a
     verdict of ``none`` does not rule it out.
@@ -2005,7 +2021,10 @@ def reach(
                 phi = frac * bound
                 clean = _effect_data(model, data, unit, n, phi)
                 fit = dsc.fit(model, clean, starts=[unit], n_random_starts=2)
-                lam = float(fit.chi2)
+                # and the expected rise of the readability deviance: 2 KL of the
+                # baseline's P(read) from the effect's, over the outcome points
+                floor = float(np.sum(dsc.outcome_deviance(clean, clean.outcome_measured)))
+                lam = float(fit.chi2) + max(fit.outcome - floor, 0.0)
                 row = out.setdefault(n, {"lambda_at_bound": -math.inf, "lambda_max": -math.inf,
                                          "lambda_80": threshold})  # fmt: skip
                 if frac == 1.0 and lam > row["lambda_at_bound"]:
@@ -2023,10 +2042,13 @@ def _effect_data(
     model: RecordingModel, data: dsc.Data, theta: np.ndarray, name: str, phi: np.ndarray
 ) -> dsc.Data:
     """The model's noise-free predictions at ``theta`` (unit cube) with ``name`` at
-    ``phi``, as data with the recorded σ and the effect model's variance as noise."""
+    ``phi``, as data with the recorded σ and the effect model's variance as noise;
+    each outcome point's outcome is the probability that the test can be read there."""
     mean, var = model.predict(theta, name, phi)
+    read = model.measurable(theta, name, phi)
     return dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment, data.group,
-                    data.conditions)  # fmt: skip
+                    data.conditions, read, data.outcome_experiment, data.outcome_group,
+                    data.outcome_conditions)  # fmt: skip
 
 
 def _alone_bounded(

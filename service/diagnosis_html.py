@@ -351,8 +351,9 @@ def readability_table(report: Mapping[str, Any]) -> str:
     it, and the probability that the DEM at each fit can; each fit's deviance."""
     r = report.get("readability") or {}
     if not r.get("points"):
-        return ("<p>Every DEM run of every design, and every point of the lab's, "
-                "could be read.</p>")  # fmt: skip
+        return ("<p>The lab read every point, and every DEM run of the designs of "
+                "recorded points could be read (a power trace that could not is "
+                "counted under the surrogates).</p>")  # fmt: skip
     fits = list(r["deviance"])
     head = "".join(f"<th>P(read), {_e(n)}</th>" for n in fits)
     out = [f"<p>{r['lost']} of the lab's points could not be read. A fit pays "

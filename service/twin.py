@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from dem_core import ConfigError
 from surrogate.effects import LIBRARY
 from surrogate.space import Parameter
 
@@ -59,6 +60,12 @@ def make_recording(
     free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
     unit = np.array([float(f.to_unit(theta[f.name])) for f in free])
     plans = plan_experiments(rec, {})
+    for k, plan in enumerate(plans):
+        if plan.lost_conditions:  # the DEM decides which points can be read
+            raise ConfigError(
+                f"`experiments[{k}].points`: a twin template's points must all have "
+                "a value and a sigma (`measured` true); the DEM decides which it reads"
+            )
     rng = np.random.default_rng(seed)
     lib = LIBRARY.get(effect) if effect else None
     jobs, where = [], []

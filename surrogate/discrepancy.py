@@ -93,9 +93,10 @@ class Data:
     experiment: tuple[str, ...]
     group: tuple[str, ...]  # one label per held-out unit: experiment and condition
     conditions: tuple[dict[str, float], ...]
-    #: outcome points: whether the test could be read at all, one per point of an
-    #: experiment where reading can fail (the lab's unreadable points included);
-    #: their likelihood comes from the model's ``measurable``
+    #: outcome points: whether the test could be read at all (1 or 0; in
+    #: noise-free data, the probability), one per point of an experiment where
+    #: reading can fail (the lab's unreadable points included); their
+    #: likelihood comes from the model's ``measurable``
     outcome_measured: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     outcome_experiment: tuple[str, ...] = ()
     outcome_group: tuple[str, ...] = ()
@@ -112,18 +113,19 @@ class Data:
     @property
     def n_lost(self) -> int:
         """Points the lab ran but could not read."""
-        return int(np.sum(~np.asarray(self.outcome_measured, bool)))
+        return int(np.sum(np.asarray(self.outcome_measured, float) < 0.5))
 
 
 def outcome_deviance(
     data: Data, p_measured: np.ndarray, which: np.ndarray | None = None
 ) -> np.ndarray:
     """−2 ln P(the recorded outcome) of each outcome point in ``which`` (all by
-    default), given each point's probability of being measurable."""
+    default), given each point's probability of being measurable: for an
+    outcome y (1 read, 0 not, or a probability), −2 [y ln p + (1 − y) ln(1 − p)]."""
     which = np.arange(data.n_outcomes) if which is None else np.asarray(which, int)
-    ok = np.asarray(data.outcome_measured, bool)[which]
-    p = np.asarray(p_measured, float)[which]
-    return -2.0 * np.log(np.where(ok, p, 1.0 - p))
+    y = np.asarray(data.outcome_measured, float)[which]
+    p = np.clip(np.asarray(p_measured, float)[which], 1e-12, 1.0 - 1e-12)
+    return -2.0 * (y * np.log(p) + (1.0 - y) * np.log1p(-p))
 
 
 def _measurable(model: Model, data: Data, theta, effect, phi) -> np.ndarray:

@@ -57,6 +57,12 @@ def _fit_weights(
     return np.asarray(res.x, float)
 
 
+def _rows(X: np.ndarray, n: int) -> np.ndarray:
+    """``X`` as n rows of inputs (a design may have no inputs: n × 0)."""
+    X = np.asarray(X, float)
+    return X.reshape(n, X.shape[1] if X.ndim == 2 else (1 if X.size else 0))
+
+
 def _logit(p: np.ndarray) -> np.ndarray:
     return np.log(p) - np.log1p(-p)
 
@@ -73,8 +79,8 @@ class Readability:
     @classmethod
     def fit(cls, X: np.ndarray, read: np.ndarray) -> Readability:
         """From design inputs ``X`` (n, d) and whether each run could be read."""
-        X = np.asarray(X, float).reshape(len(read), -1)
         read = np.asarray(read, bool)
+        X = _rows(X, len(read))
         F = np.hstack([np.ones((len(X), 1)), X - 0.5])
         sd = np.r_[PRIOR_SD_INTERCEPT, np.full(X.shape[1], PRIOR_SD_SLOPE)]
         w = _fit_weights(F, read, np.zeros(len(X)), sd)
@@ -112,7 +118,7 @@ class NestedReadability:
         """From the effect runs' baseline inputs ``X`` (n, d), their ``s`` (φ over
         the width of its bounds) and whether each could be read."""
         read = np.asarray(read, bool)
-        X = np.asarray(X, float).reshape(len(read), -1)
+        X = _rows(X, len(read))
         F = cls._features(X, s)
         sd = np.r_[PRIOR_SD_INTERCEPT, np.full(X.shape[1], PRIOR_SD_SLOPE),
                    PRIOR_SD_SLOPE]  # fmt: skip

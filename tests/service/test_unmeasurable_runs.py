@@ -168,3 +168,65 @@ def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_p
     assert "the lab could not read 1 point (pour@cylinder_height=0.032)" in (
         rep["verdict"]["summary"]
     )
+
+
+def _cohesive_pours_unreadable():
+    """Pours whose powder is more cohesive than 1e5 J/m³ cannot be read; the
+    value is the density's, as in :func:`_fake_dem`."""
+
+    def execute(jobs, done):
+        for k, (_, cfg, obs) in enumerate(jobs):
+            rho = cfg.get("particle", {}).get("material", {}).get("density", 4000.0)
+            coh = cfg.get("particle_particle", {}).get("cohesion_energy_density", 0.0)
+            if cfg["scenario"] == "bulk_density" and coh > 1.0e5:
+                done(k, {"unmeasurable": "no free surface"})
+                continue
+            done(k, {name: 0.5 * rho + (cfg.get("seed", 0) % 7) for name in obs})
+
+    return execute
+
+
+def test_the_reach_of_an_effect_counts_what_it_does_to_readability(tmp_path):
+    import json
+    from pathlib import Path
+
+    from service.diagnosis import DiagnosisOptions, run_diagnosis
+
+    root = Path(__file__).resolve().parents[2]
+    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
+    doc["experiments"] = [doc["experiments"][0]]
+    doc["experiments"][0]["points"] = [
+        {"conditions": {"cylinder_height": h}, "value": 2000.0, "sigma": 150.0}
+        for h in (0.016, 0.024, 0.032)
+    ]
+    opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=6, effects=("cohesion",),
+                            refine_rounds=0, cache_dir=str(tmp_path))  # fmt: skip
+    rep = run_diagnosis(doc, options=opts, execute=_cohesive_pours_unreadable())
+    assert rep["verdict"]["effect"] == "none"
+    # cohesion leaves the values alone (λ of the values 0) but empties the cups
+    # of a readable surface: the readability alone makes it visible
+    assert rep["reach"]["cohesion"]["lambda_max"] > 10.0
+    assert rep["readability"]["experiments"] == ["pour"]
+
+
+def test_lost_points_are_refused_where_they_say_nothing():
+    import json
+    from pathlib import Path
+
+    from service.diagnosis import load_recording, plan_experiments
+    from service.twin import make_recording
+
+    root = Path(__file__).resolve().parents[2]
+    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    empty = doc["experiments"][2]
+    assert empty["id"] == "mill-empty"
+    empty["points"][0] = {"conditions": empty["points"][0]["conditions"], "measured": False}
+    with pytest.raises(ConfigError, match=r"`experiments\[2\]\.points`: an empty bowl"):
+        plan_experiments(load_recording(doc), {})
+    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    pour = doc["experiments"][0]
+    pour["points"][1] = {"conditions": pour["points"][1]["conditions"], "measured": False}
+    theta = {"sliding_friction": 0.5, "particle_density": 4000.0, "ball_restitution": 0.7}
+    with pytest.raises(ConfigError, match=r"`experiments\[0\]\.points`: a twin template"):
+        make_recording(doc, theta)

@@ -170,7 +170,7 @@ function readabilityView(r) {
   if (!points.length) return "";
   const fits = Object.keys(r.deviance || {});
   const rows = points.map((pt) => `<tr><td>${esc(pt.experiment)}</td>
-    <td>${esc(Object.entries(pt.conditions).map(([k, x]) => `${k} = ${num(x, 3)}`).join(", ") || "–")}</td>
+    <td>${conditions(pt.conditions)}</td>
     <td>${pt.lab_read ? "read" : "<strong>not readable</strong>"}</td>${fits.map((n) => `<td>${num(pt.p_read[n], 3)}</td>`).join("")}</tr>`);
   rows.push(`<tr><td colspan="3">−2 ln P of the lab's outcomes</td>${fits.map((n) => `<td>${num(r.deviance[n], 3)}</td>`).join("")}</tr>`);
   return `<h3>Where the tests could be read at all</h3><p>${r.lost} of the lab's points could not be read; each fit pays −2 ln P for an outcome it makes unlikely.</p>
