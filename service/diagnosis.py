@@ -408,6 +408,22 @@ class Emulator:
             return self.readability.prob(X[:, :-1], self.phi_scale(X[:, -1]))
         return self.readability.prob(X)
 
+    def set_no_values(self) -> None:
+        """An experiment the lab could read at no point: its values are never
+        predicted (they are not kriged), only where it can be read
+        (:meth:`fit_readability`)."""
+        self.series = False
+        self.log = False
+        if self.base is None:
+            self.constant = True
+            self.mu = np.zeros(1)
+            self.const_var = np.zeros(1)
+        else:
+            self.constant = False
+            self.resolved = []
+        self.quality = [{"component": 0, "q2": None, "ok": True, "warnings": [],
+                         "constant": True, "no_values": True}]  # fmt: skip
+
     def set_empty(self) -> None:
         """The charge of an empty bowl: exactly zero, with no scatter."""
         n = len(self.plan.times) if self.plan.times is not None else 1
@@ -1017,6 +1033,9 @@ def refinement_checks(
             if run is None or "unmeasurable" in run:
                 out.append({**row, "measured": False})
                 continue
+            if not plan.row_conditions:  # no value to check: only that it read
+                out.append({**row, "measured": True, "readability_only": True})
+                continue
             X = emu.inputs(pt.theta, [pt.cond], pt.phi if eff else None)
             mean, var = emu.predict(X)
             if plan.kind == "mill_power_series":
@@ -1043,7 +1062,7 @@ def checks_agreement(checks: Sequence[Mapping[str, Any]]) -> float | None:
     over the measured runs against χ² with as many degrees of freedom (a trace's
     z is its rms over the times, which counts it once); None without a measured
     run."""
-    z = [c["z"] for c in checks if c.get("measured")]
+    z = [c["z"] for c in checks if "z" in c]
     if not z:
         return None
     return float(chi2.sf(float(np.sum(np.square(z))), len(z)))
@@ -1055,7 +1074,7 @@ def refinement_summary(rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     surrogates are right where the conclusions are drawn)."""
     out = []
     for r in rounds:
-        z = [c["z"] for c in r["checks"] if c.get("measured")]
+        z = [c["z"] for c in r["checks"] if "z" in c]
         out.append({**r, "runs": len(r["checks"]),
                     "rms_z": float(np.sqrt(np.mean(np.square(z)))) if z else None,
                     "max_abs_z": float(np.max(np.abs(z))) if z else None})  # fmt: skip
@@ -1074,7 +1093,7 @@ def check_inflation(
     out = {}
     for p in model.plans:
         z = [
-            c["z"] for c in checks if c.get("measured") and c["experiment"] == p.exp.id
+            c["z"] for c in checks if "z" in c and c["experiment"] == p.exp.id
         ]
         out[p.exp.id] = max(1.0, float(np.mean(np.square(z)))) if z else 1.0
     return out
@@ -1266,14 +1285,17 @@ def build_model(
                 Y.append(np.interp(plan.times, out["t"], out["value"]))
             else:
                 Y.append(out["value"])
-        if len(X) < 3:
+        if not plan.row_conditions:  # the lab read no point: only readability counts
+            emu.set_no_values()
+        elif len(X) < 3:
             raise ConfigError(
                 f"`experiments`: {plan.exp.id!r} could be measured in only {len(X)} of "
                 f"{len(rows)} design runs"
                 + (f" with {ename}" if ename else "")
                 + "; narrow the parameter bounds"
             )
-        emu.fit(np.array(X).reshape(len(X), emu.dim), np.array(Y), seed=opts.seed)
+        else:
+            emu.fit(np.array(X).reshape(len(X), emu.dim), np.array(Y), seed=opts.seed)
         emu.fit_readability(np.array(X_all), np.array(read, bool))
         emulators[(k, ename)] = emu
         if unmeasurable or plan.lost_conditions:

@@ -316,6 +316,8 @@ def refinement_table(report: Mapping[str, Any]) -> str:
             )
             if not c.get("measured"):
                 dem, pred, z = "not measurable", "", ""
+            elif c.get("readability_only"):
+                dem, pred, z = "read (the lab has no value here)", "", ""
             elif c.get("series"):
                 dem, pred, z = (
                     f"trace, rms {_num(c['dem_rms'])}",

@@ -230,3 +230,33 @@ def test_lost_points_are_refused_where_they_say_nothing():
     theta = {"sliding_friction": 0.5, "particle_density": 4000.0, "ball_restitution": 0.7}
     with pytest.raises(ConfigError, match=r"`experiments\[0\]\.points`: a twin template"):
         make_recording(doc, theta)
+
+
+def test_an_experiment_neither_the_lab_nor_the_dem_can_read_is_consistent(tmp_path):
+    import json
+    from pathlib import Path
+
+    from service.diagnosis import DiagnosisOptions, run_diagnosis
+
+    root = Path(__file__).resolve().parents[2]
+    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
+    pour = doc["experiments"][0]
+    pour["points"] = [
+        {"conditions": {"cylinder_height": 0.016}, "value": 2000.0, "sigma": 150.0}
+    ]
+    tall = {"id": "pour-tall", "kind": "bulk_density",
+            "setup": {**pour["setup"], "cylinder_height": 0.032},
+            "points": [{"conditions": {}, "measured": False}]}  # fmt: skip
+    doc["experiments"] = [pour, tall]
+    opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=3, effects=(),
+                            refine_rounds=1, cache_dir=str(tmp_path))  # fmt: skip
+    # every tall pour is unreadable in the DEM, as in the lab: no values to krige
+    rep = run_diagnosis(doc, options=opts,
+                        execute=_dense_deep_pours_unreadable(limit=0.0))  # fmt: skip
+    assert rep["verdict"]["effect"] == "none"
+    assert rep["surrogates"]["pour-tall"]["baseline"]["unmeasurable"] > 0
+    assert rep["surrogates"]["pour-tall"]["baseline"]["components"][0]["no_values"]
+    tall_pt = next(p for p in rep["readability"]["points"] if p["experiment"] == "pour-tall")
+    assert tall_pt["p_read"]["baseline"] < 0.2
+    assert rep["readability"]["deviance"]["baseline"] < 0.5
