@@ -4,11 +4,26 @@ surrogates without it (and learns where the test can be read), a twin
 recording marks the point unreadable as a lab would, and a campaign stops with
 an error that names the run."""
 
+import json
+from pathlib import Path
+
+import numpy as np
 import pytest
 
 from dem_core import ConfigError, MeasurementError
 from service.campaign import _simulate_one, load_campaign, run_campaign
-from service.twin import _mark_unmeasured
+from service.diagnosis import (
+    DiagnosisOptions,
+    RunCache,
+    build_model,
+    load_recording,
+    plan_experiments,
+    run_diagnosis,
+)
+from service.diagnosis_html import render_html
+from service.twin import _mark_unmeasured, make_recording
+
+ROOT = Path(__file__).resolve().parents[2]
 
 CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
        "pour_height": 0.0}  # fmt: skip
@@ -84,19 +99,7 @@ def _fake_dem(unmeasurable_every: int):
 
 
 def test_the_diagnosis_fits_its_surrogates_without_the_unmeasured_runs(tmp_path):
-    import json
-    from pathlib import Path
-
-    from service.diagnosis import (
-        DiagnosisOptions,
-        RunCache,
-        build_model,
-        load_recording,
-    )
-
-    root = Path(__file__).resolve().parents[2]
-    rec = load_recording(json.loads(
-        (root / "examples/recordings/p7_twin_template_fast.json").read_text()))  # fmt: skip
+    rec = load_recording(_fast_template())
     opts = DiagnosisOptions(runs_per_dim=3, effect_runs_per_dim=3, effects=(),
                             cache_dir=str(tmp_path))  # fmt: skip
     _, build = build_model(rec, opts, (), _fake_dem(4), RunCache(str(tmp_path)))
@@ -107,16 +110,15 @@ def test_the_diagnosis_fits_its_surrogates_without_the_unmeasured_runs(tmp_path)
         build_model(rec, opts, (), _fake_dem(1), RunCache(str(tmp_path / "all")))
 
 
-def _dense_deep_pours_unreadable(limit: float = 4400.0):
-    """An executor that answers from the config like :func:`_fake_dem` but finds
-    a pour into the deep cup unreadable when the particles are denser than
-    ``limit`` kg/m³."""
+def _density_dem(unreadable):
+    """An executor that answers from the config like :func:`_fake_dem` (a smooth
+    function of the particle density) and finds a pour unreadable where
+    ``unreadable(config, density)`` says so."""
 
     def execute(jobs, done):
         for k, (_, cfg, obs) in enumerate(jobs):
             rho = cfg.get("particle", {}).get("material", {}).get("density", 4000.0)
-            deep = cfg.get("cylinder_height", 0.0) > 0.02
-            if cfg["scenario"] == "bulk_density" and deep and rho > limit:
+            if cfg["scenario"] == "bulk_density" and unreadable(cfg, rho):
                 done(k, {"unmeasurable": "no free surface"})
                 continue
             done(k, {name: 0.5 * rho + (cfg.get("seed", 0) % 7) for name in obs})
@@ -124,32 +126,48 @@ def _dense_deep_pours_unreadable(limit: float = 4400.0):
     return execute
 
 
-def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_path):
-    import json
-    from pathlib import Path
+def _deep_and_denser_than(limit: float):
+    """A pour into the deep cup of particles denser than ``limit`` kg/m³."""
+    return lambda cfg, rho: cfg.get("cylinder_height", 0.0) > 0.02 and rho > limit
 
-    import numpy as np
 
-    from service.diagnosis import DiagnosisOptions, run_diagnosis
-    from service.diagnosis_html import render_html
+def _more_cohesive_than(limit: float):
+    """A pour of powder more cohesive than ``limit`` J/m³."""
+    return lambda cfg, rho: (
+        cfg.get("particle_particle", {}).get("cohesion_energy_density", 0.0) > limit
+    )
 
-    root = Path(__file__).resolve().parents[2]
-    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+
+def _fast_template() -> dict:
+    return json.loads((ROOT / "examples/recordings/p7_twin_template_fast.json").read_text())
+
+
+def _pour_only(points: list[dict]) -> dict:
+    """The fast template with the pour alone (its points ``points``) and the
+    particle density its only free parameter."""
+    doc = _fast_template()
     doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
-    pour = doc["experiments"][0]
-    doc["experiments"] = [pour]
-    shallow = {"conditions": {"cylinder_height": 0.016}, "value": 2000.0, "sigma": 150.0}
-    deep = {"conditions": {"cylinder_height": 0.032}}
+    doc["experiments"] = [{**doc["experiments"][0], "points": points}]
+    return doc
+
+
+def _cup(height: float, **point) -> dict:
+    return {"conditions": {"cylinder_height": height}, **point}
+
+
+def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_path):
+    shallow = _cup(0.016, value=2000.0, sigma=150.0)
     opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=3, effects=(),
                             refine_rounds=0, cache_dir=str(tmp_path))  # fmt: skip
+    dem = _density_dem(_deep_and_denser_than(4400.0))
     # the lab read the shallow cup (about 4000 kg/m³ by its value) and both cups
-    pour["points"] = [shallow, {**deep, "value": 2000.0, "sigma": 150.0}]
-    both = run_diagnosis(doc, options=opts, execute=_dense_deep_pours_unreadable())
+    both = run_diagnosis(_pour_only([shallow, _cup(0.032, value=2000.0, sigma=150.0)]),
+                         options=opts, execute=dem)  # fmt: skip
     assert both["readability"]["lost"] == 0
     assert both["baseline"]["parameters"]["particle_density"]["value"] < 4200.0
     # ... or the shallow one only
-    pour["points"] = [shallow, {**deep, "measured": False}]
-    rep = run_diagnosis(doc, options=opts, execute=_dense_deep_pours_unreadable())
+    rep = run_diagnosis(_pour_only([shallow, _cup(0.032, measured=False)]),
+                        options=opts, execute=dem)  # fmt: skip
     r = rep["readability"]
     assert r["experiments"] == ["pour"]
     assert r["lost"] == 1
@@ -170,39 +188,12 @@ def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_p
     )
 
 
-def _cohesive_pours_unreadable():
-    """Pours whose powder is more cohesive than 1e5 J/m³ cannot be read; the
-    value is the density's, as in :func:`_fake_dem`."""
-
-    def execute(jobs, done):
-        for k, (_, cfg, obs) in enumerate(jobs):
-            rho = cfg.get("particle", {}).get("material", {}).get("density", 4000.0)
-            coh = cfg.get("particle_particle", {}).get("cohesion_energy_density", 0.0)
-            if cfg["scenario"] == "bulk_density" and coh > 1.0e5:
-                done(k, {"unmeasurable": "no free surface"})
-                continue
-            done(k, {name: 0.5 * rho + (cfg.get("seed", 0) % 7) for name in obs})
-
-    return execute
-
-
 def test_the_reach_of_an_effect_counts_what_it_does_to_readability(tmp_path):
-    import json
-    from pathlib import Path
-
-    from service.diagnosis import DiagnosisOptions, run_diagnosis
-
-    root = Path(__file__).resolve().parents[2]
-    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
-    doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
-    doc["experiments"] = [doc["experiments"][0]]
-    doc["experiments"][0]["points"] = [
-        {"conditions": {"cylinder_height": h}, "value": 2000.0, "sigma": 150.0}
-        for h in (0.016, 0.024, 0.032)
-    ]
+    doc = _pour_only([_cup(h, value=2000.0, sigma=150.0) for h in (0.016, 0.024, 0.032)])
     opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=6, effects=("cohesion",),
                             refine_rounds=0, cache_dir=str(tmp_path))  # fmt: skip
-    rep = run_diagnosis(doc, options=opts, execute=_cohesive_pours_unreadable())
+    rep = run_diagnosis(doc, options=opts,
+                        execute=_density_dem(_more_cohesive_than(1.0e5)))  # fmt: skip
     assert rep["verdict"]["effect"] == "none"
     # cohesion leaves the values alone (λ of the values 0) but empties the cups
     # of a readable surface: the readability alone makes it visible
@@ -211,20 +202,13 @@ def test_the_reach_of_an_effect_counts_what_it_does_to_readability(tmp_path):
 
 
 def test_lost_points_are_refused_where_they_say_nothing():
-    import json
-    from pathlib import Path
-
-    from service.diagnosis import load_recording, plan_experiments
-    from service.twin import make_recording
-
-    root = Path(__file__).resolve().parents[2]
-    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    doc = _fast_template()
     empty = doc["experiments"][2]
     assert empty["id"] == "mill-empty"
     empty["points"][0] = {"conditions": empty["points"][0]["conditions"], "measured": False}
     with pytest.raises(ConfigError, match=r"`experiments\[2\]\.points`: an empty bowl"):
         plan_experiments(load_recording(doc), {})
-    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
+    doc = _fast_template()
     pour = doc["experiments"][0]
     pour["points"][1] = {"conditions": pour["points"][1]["conditions"], "measured": False}
     theta = {"sliding_friction": 0.5, "particle_density": 4000.0, "ball_restitution": 0.7}
@@ -233,18 +217,8 @@ def test_lost_points_are_refused_where_they_say_nothing():
 
 
 def test_an_experiment_neither_the_lab_nor_the_dem_can_read_is_consistent(tmp_path):
-    import json
-    from pathlib import Path
-
-    from service.diagnosis import DiagnosisOptions, run_diagnosis
-
-    root = Path(__file__).resolve().parents[2]
-    doc = json.loads((root / "examples/recordings/p7_twin_template_fast.json").read_text())
-    doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
+    doc = _pour_only([_cup(0.016, value=2000.0, sigma=150.0)])
     pour = doc["experiments"][0]
-    pour["points"] = [
-        {"conditions": {"cylinder_height": 0.016}, "value": 2000.0, "sigma": 150.0}
-    ]
     tall = {"id": "pour-tall", "kind": "bulk_density",
             "setup": {**pour["setup"], "cylinder_height": 0.032},
             "points": [{"conditions": {}, "measured": False}]}  # fmt: skip
@@ -253,7 +227,7 @@ def test_an_experiment_neither_the_lab_nor_the_dem_can_read_is_consistent(tmp_pa
                             refine_rounds=1, cache_dir=str(tmp_path))  # fmt: skip
     # every tall pour is unreadable in the DEM, as in the lab: no values to krige
     rep = run_diagnosis(doc, options=opts,
-                        execute=_dense_deep_pours_unreadable(limit=0.0))  # fmt: skip
+                        execute=_density_dem(_deep_and_denser_than(0.0)))  # fmt: skip
     assert rep["verdict"]["effect"] == "none"
     assert rep["surrogates"]["pour-tall"]["baseline"]["unmeasurable"] > 0
     assert rep["surrogates"]["pour-tall"]["baseline"]["components"][0]["no_values"]
