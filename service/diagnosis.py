@@ -1062,7 +1062,7 @@ def checks_agreement(checks: Sequence[Mapping[str, Any]]) -> float | None:
     over the measured runs against χ² with as many degrees of freedom (a trace's
     z is its rms over the times, which counts it once); None without a measured
     run."""
-    z = [c["z"] for c in checks if "z" in c]
+    z = [c["z"] for c in checks if c.get("z") is not None]
     if not z:
         return None
     return float(chi2.sf(float(np.sum(np.square(z))), len(z)))
@@ -1074,7 +1074,7 @@ def refinement_summary(rounds: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     surrogates are right where the conclusions are drawn)."""
     out = []
     for r in rounds:
-        z = [c["z"] for c in r["checks"] if "z" in c]
+        z = [c["z"] for c in r["checks"] if c.get("z") is not None]
         out.append({**r, "runs": len(r["checks"]),
                     "rms_z": float(np.sqrt(np.mean(np.square(z)))) if z else None,
                     "max_abs_z": float(np.max(np.abs(z))) if z else None})  # fmt: skip
@@ -1093,7 +1093,7 @@ def check_inflation(
     out = {}
     for p in model.plans:
         z = [
-            c["z"] for c in checks if "z" in c and c["experiment"] == p.exp.id
+            c["z"] for c in checks if c.get("z") is not None and c["experiment"] == p.exp.id
         ]
         out[p.exp.id] = max(1.0, float(np.mean(np.square(z)))) if z else 1.0
     return out
