@@ -232,6 +232,21 @@ def test_recordings_upload_and_read_back(client):
     ]
 
 
+def test_a_recording_with_a_point_the_lab_could_not_read_round_trips(client):
+    doc = {**RECORDING, "experiments": [
+        {**RECORDING["experiments"][0],
+         "points": [{"conditions": {"rpm": 20}, "value": 31.0, "sigma": 1.0},
+                    {"conditions": {"rpm": 40}, "measured": False}]},
+        RECORDING["experiments"][1],
+    ]}  # fmt: skip
+    r = client.post("/api/v1/recordings", json=doc, headers=AUTH)
+    assert r.status_code == 201, r.text
+    back = client.get(f"/api/v1/recordings/{r.json()['id']}").json()["recording"]
+    lost = back["experiments"][0]["points"][1]
+    assert lost["measured"] is False
+    assert lost.get("value") is None
+
+
 @pytest.mark.parametrize(
     ("patch", "field"),
     [
