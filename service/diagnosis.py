@@ -1272,19 +1272,19 @@ def build_model(
             }
             continue
         X, Y, X_all, read = [], [], [], []
-        unmeasurable = 0
         for theta, cond, phi, cfg in rows:
             out = cache.runs[run_key(cfg, _observables(plan.kind))]
-            X_all.append(emu.inputs(theta, [cond], phi)[0])
+            x = emu.inputs(theta, [cond], phi)[0]
+            X_all.append(x)
             read.append("unmeasurable" not in out)
             if "unmeasurable" in out:  # e.g. a drum charge that turns with the drum
-                unmeasurable += 1
                 continue
-            X.append(emu.inputs(theta, [cond], phi)[0])
+            X.append(x)
             if plan.kind == "mill_power_series":
                 Y.append(np.interp(plan.times, out["t"], out["value"]))
             else:
                 Y.append(out["value"])
+        unmeasurable = len(rows) - len(X)
         if not plan.row_conditions:  # the lab read no point: only readability counts
             emu.set_no_values()
         elif len(X) < 3:
@@ -1314,6 +1314,11 @@ def build_model(
 # --- the report ---------------------------------------------------------------
 
 
+def _point_group(e: Experiment, pt: Any) -> str:
+    """A point's held-out group: its experiment and conditions."""
+    return f"{e.id}@{_cond_label(pt.conditions)}" if pt.conditions else e.id
+
+
 def _data(model: RecordingModel) -> dsc.Data:
     y, s, ex, grp, cond = [], [], [], [], []
     for p in model.plans:
@@ -1323,9 +1328,7 @@ def _data(model: RecordingModel) -> dsc.Data:
                 y.append(pt.value)
                 s.append(pt.sigma)
                 ex.append(e.id)
-                grp.append(
-                    f"{e.id}@{_cond_label(pt.conditions)}" if pt.conditions else e.id
-                )
+                grp.append(_point_group(e, pt))
                 cond.append(dict(pt.conditions))
         else:
             sig = e.series.sigma
@@ -1342,9 +1345,7 @@ def _data(model: RecordingModel) -> dsc.Data:
         for pt in e.points:
             o_read.append(pt.measured)
             o_ex.append(e.id)
-            o_grp.append(
-                f"{e.id}@{_cond_label(pt.conditions)}" if pt.conditions else e.id
-            )
+            o_grp.append(_point_group(e, pt))
             o_cond.append(dict(pt.conditions))
     return dsc.Data(
         np.array(y, float), np.array(s, float), tuple(ex), tuple(grp), tuple(cond),

@@ -73,8 +73,6 @@ class Readability:
 
     weights: np.ndarray  # [w₀, w]
     eps: float  # the clip: P lies in [eps, 1 - eps]
-    n_runs: int
-    n_unread: int
 
     @classmethod
     def fit(cls, X: np.ndarray, read: np.ndarray) -> Readability:
@@ -84,7 +82,7 @@ class Readability:
         F = np.hstack([np.ones((len(X), 1)), X - 0.5])
         sd = np.r_[PRIOR_SD_INTERCEPT, np.full(X.shape[1], PRIOR_SD_SLOPE)]
         w = _fit_weights(F, read, np.zeros(len(X)), sd)
-        return cls(w, 1.0 / (len(X) + 2), len(X), int(np.sum(~read)))
+        return cls(w, 1.0 / (len(X) + 2))
 
     def logit(self, X: np.ndarray) -> np.ndarray:
         """logit P(read) at inputs ``X`` (n, d), clipped to [ε, 1 − ε]."""
@@ -103,8 +101,6 @@ class NestedReadability:
 
     base: Readability
     weights: np.ndarray  # [v₀, v, v_s]
-    n_runs: int
-    n_unread: int
 
     @staticmethod
     def _features(X: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -123,7 +119,7 @@ class NestedReadability:
         sd = np.r_[PRIOR_SD_INTERCEPT, np.full(X.shape[1], PRIOR_SD_SLOPE),
                    PRIOR_SD_SLOPE]  # fmt: skip
         w = _fit_weights(F, read, base.logit(X), sd)
-        return cls(base, w, len(X), int(np.sum(~read)))
+        return cls(base, w)
 
     def prob(self, X: np.ndarray, s: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, float))
