@@ -120,12 +120,19 @@ def _write_stl(path: Path, name: str, tris: list) -> None:
 
 
 def write_data(
-    path: Path, pos: np.ndarray, radius: np.ndarray, density: float, lo, hi
+    path: Path,
+    pos: np.ndarray,
+    radius: np.ndarray,
+    density: float,
+    lo,
+    hi,
+    n_types: int = 2,
 ) -> None:
-    """A LIGGGHTS ``atom_style granular`` data file (id type diameter density x y z)."""
+    """A LIGGGHTS ``atom_style granular`` data file (id type diameter density x y z);
+    ``n_types`` atom types, the particles of type 1 and the walls' after them."""
     with path.open("w") as f:
         f.write("millcal particles\n\n")
-        f.write(f"{len(pos)} atoms\n2 atom types\n\n")
+        f.write(f"{len(pos)} atoms\n{n_types} atom types\n\n")
         for k, name in enumerate("xyz"):
             f.write(f"{lo[k]:.9e} {hi[k]:.9e} {name}lo {name}hi\n")
         f.write("\nAtoms\n\n")

@@ -1,0 +1,310 @@
+"""Recordings made by another DEM code: LIGGGHTS values in a millcal twin.
+
+The suite's twins are made by millcal's own DEM, the code the diagnosis
+emulates; a lab's recordings are not. This tool takes a twin recording of the
+suite and its answer (the hidden parameters and effect) and makes the values
+of the experiments that LIGGGHTS 3.8 can run again in LIGGGHTS, from the same
+seeded start as millcal's run at the same hidden values:
+
+- ``bulk_density``: the rained column falls into the same cup (a
+  ``zcylinder`` primitive and a floor) for the time millcal took to settle,
+  and the particles with centres above the rim are struck off;
+- ``drum_aor``: a triangulated shell, and two end caps with their own
+  material and pair parameters where the drum has end walls, turned by
+  ``fix move/mesh``; a drum without end walls is a periodic axial slice, its
+  shell reaching two diameters past the box so that no particle at the seam
+  meets the mesh's edge. The charge settles, spins and is sampled on
+  millcal's schedule, and each frame's angle is read by millcal's observable.
+
+Each new value gets fresh noise of the point's stated σ (its own seed). The
+other experiments keep millcal's values. The output is a recording for
+``millcal diagnose`` (or ``suite.py analyse``) and a JSON line per replaced
+point with both codes' values.
+
+Usage: python bench/diagnosis/cross_code_twin.py RECORDING.json ANSWER.json
+       --template TEMPLATE.json -o OUT.json [--experiments drum,drum-walled,pour]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from cross_code import (  # noqa: E402
+    _write_stl,
+    gran_model,
+    read_dumps,
+    run_liggghts,
+    setup_block,
+    write_data,
+)
+
+from dem_core.observables import drum_free_surface, fit_angle_of_repose  # noqa: E402
+from dem_core.scenarios import bulk_density as bulk_mod  # noqa: E402
+from dem_core.scenarios import drum_aor as drum_mod  # noqa: E402
+from dem_core.scenarios import load_config, run_scenario  # noqa: E402
+from service.diagnosis import _config, plan_experiments  # noqa: E402
+from service.recordings import Recording  # noqa: E402
+from service.twin import case_seed  # noqa: E402
+from surrogate.effects import LIBRARY  # noqa: E402
+from surrogate.space import Parameter  # noqa: E402
+
+OUT = ROOT / "bench" / "out" / "cross_code_twin"
+
+
+def _pair_matrix(values: list[list[float]]) -> str:
+    return " ".join(f"{v}" for row in values for v in row)
+
+
+def materials_block(pmat, pp, walls: list[tuple[Any, Any]], rolling: str) -> str:
+    """Property fixes for particle type 1 and wall types 2, 3, …: ``walls`` is
+    ``[(material, particle-wall interaction), …]``; wall–wall entries, never
+    used, copy the first wall's."""
+    n = 1 + len(walls)
+    inter = [pp] + [w[1] for w in walls]
+
+    def matrix(attr: str) -> str:
+        rows = []
+        for i in range(n):
+            row = []
+            for j in range(n):
+                k = j if i == 0 else (i if j == 0 else 1)
+                row.append(getattr(inter[k], attr))
+            rows.append(row)
+        return _pair_matrix(rows)
+
+    mats = [pmat] + [w[0] for w in walls]
+    coh = ""
+    if any(x.cohesion_energy_density > 0 for x in inter):
+        coh = ("fix m6 all property/global cohesionEnergyDensity peratomtypepair "
+               f"{n} {matrix('cohesion_energy_density')}")  # fmt: skip
+    if rolling == "epsd":
+        coh += ("\nfix m7 all property/global coefficientRollingViscousDamping "
+                f"peratomtypepair {n} {matrix('rolling_damping')}")  # fmt: skip
+    return f"""
+hard_particles yes
+fix m1 all property/global youngsModulus peratomtype {" ".join(str(m.young_modulus) for m in mats)}
+fix m2 all property/global poissonsRatio peratomtype {" ".join(str(m.poisson_ratio) for m in mats)}
+fix m3 all property/global coefficientRestitution peratomtypepair {n} {matrix("restitution")}
+fix m4 all property/global coefficientFriction peratomtypepair {n} {matrix("sliding_friction")}
+fix m5 all property/global coefficientRollingFriction peratomtypepair {n} {matrix("rolling_friction")}
+{coh}
+pair_style gran {gran_model(pp, walls[0][1], rolling)}
+pair_coeff * *
+"""
+
+
+def write_walled_drum(work: Path, radius: float, depth: float, segments: int = 120,
+                      overhang: float = 0.0) -> None:  # fmt: skip
+    """The drum's shell (``shell.stl``, from y = -``overhang`` to ``depth`` +
+    ``overhang`` [m]) and its two end caps at 0 and ``depth`` (``caps.stl``)."""
+    a = np.linspace(0.0, 2.0 * np.pi, segments + 1)
+    ring = np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1)
+    shell, caps = [], []
+    for k in range(segments):
+        (x0, z0), (x1, z1) = ring[k], ring[k + 1]
+        p00, p01 = (x0, -overhang, z0), (x1, -overhang, z1)
+        p10, p11 = (x0, depth + overhang, z0), (x1, depth + overhang, z1)
+        shell += [(p00, p01, p11), (p00, p11, p10)]
+        p00, p01 = (x0, 0.0, z0), (x1, 0.0, z1)
+        p10, p11 = (x0, depth, z0), (x1, depth, z1)
+        caps += [((0.0, 0.0, 0.0), p01, p00), ((0.0, depth, 0.0), p10, p11)]
+    _write_stl(work / "shell.stl", "shell", shell)
+    _write_stl(work / "caps.stl", "caps", caps)
+
+
+def liggghts_drum(spec: dict[str, Any], tag: str) -> dict[str, Any]:
+    """The angle of repose [°] of drum ``spec`` in both codes: closed by end
+    walls, or (without) a periodic axial slice of the drum's depth."""
+    cfg = load_config(spec)
+    if cfg.time_step.young_modulus_scale not in (None, 1.0):
+        raise ValueError(f"{tag}: a scaled Young's modulus is not carried over")
+    ours = run_scenario(cfg)
+    sim, _ = drum_mod.build(cfg)
+    R = 0.5 * cfg.drum_diameter
+    work = OUT / tag
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    # the shell of a periodic slice reaches past the box, so that no particle
+    # at the seam meets the mesh's edge
+    overhang = 0.0 if cfg.end_walls else 4.0 * float(sim.radius.max())
+    write_walled_drum(work, R, cfg.drum_depth, overhang=overhang)
+    m = 0.1 * R
+    # an open drum is a periodic axial slice: the box spans exactly its depth
+    my = m if cfg.end_walls else 0.0
+    write_data(work / "particles.data", sim.pos, sim.radius, cfg.particle.material.density,
+               (-R - m, -my, -R - m), (R + m, cfg.drum_depth + my, R + m), n_types=3)  # fmt: skip
+    end_mat = cfg.end_wall_material or cfg.drum_material
+    end_pair = cfg.particle_end_wall or cfg.particle_drum
+    walls = [(cfg.drum_material, cfg.particle_drum), (end_mat, end_pair)]
+    dt = ours.dt
+    n_frames = len(ours.frame_times)
+    gap = round(cfg.sample_revolutions * cfg.revolution_time / n_frames / dt)
+    # one wall fix for both meshes (LIGGGHTS allows one); each mesh's pair
+    # parameters come from its atom type
+    cohesive = max(cfg.particle_drum.cohesion_energy_density,
+                   end_pair.cohesion_energy_density) > 0  # fmt: skip
+    model = gran_model(cfg.particle_particle,
+                       end_pair if cohesive and end_pair.cohesion_energy_density > 0
+                       else cfg.particle_drum, cfg.rolling_model)  # fmt: skip
+    boundary = "boundary f f f" if cfg.end_walls else "boundary f p f"
+    spin_caps = (
+        "fix spin2 all move/mesh mesh caps rotate origin 0. 0. 0. axis 0. 1. 0. "
+        f"period {cfg.revolution_time}"
+        if cfg.end_walls
+        else ""
+    )
+    script = f"""
+{setup_block(sim.skin).replace("boundary f f f", boundary)}
+{materials_block(cfg.particle.material, cfg.particle_particle, walls, cfg.rolling_model)}
+timestep {dt}
+fix shell all mesh/surface file shell.stl type 2
+{"fix caps all mesh/surface file caps.stl type 3" if cfg.end_walls else ""}
+fix walls all wall/gran {model} mesh n_meshes {2 if cfg.end_walls else 1} meshes shell{" caps" if cfg.end_walls else ""}
+fix integr all nve/sphere
+fix grav all gravity 9.81 vector 0.0 0.0 -1.0
+thermo 5000
+thermo_modify lost error norm no
+run {round(ours.settle_s / dt)}
+fix spin1 all move/mesh mesh shell rotate origin 0. 0. 0. axis 0. 1. 0. period {cfg.revolution_time}
+{spin_caps}
+run {round(ours.steady_after_s / dt)}
+dump frames all custom {gap} dump.*.txt id x y z radius
+dump_modify frames sort id
+run {gap * n_frames}
+"""
+    _, wall = run_liggghts(work, script)
+    d_mean = float(np.mean(2.0 * sim.radius))
+    angles = []
+    for fr in read_dumps(work)[1:]:  # the first dump is the start of sampling
+        surface = drum_free_surface(fr[:, 1], fr[:, 3], fr[:, 4], R, cfg.drum_depth,
+                                    column_width=2.5 * d_mean, layer_height=d_mean)  # fmt: skip
+        angles.append(fit_angle_of_repose(surface, cfg.central_fraction, R).angle_deg)
+    return {"millcal": ours.angle_of_repose_deg, "millcal_frame_sd": ours.angle_std_deg,
+            "liggghts": float(np.nanmean(angles)), "frames": len(angles),
+            "liggghts_frame_sd": float(np.nanstd(angles)), "n": ours.n_particles,
+            "millcal_wall_s": ours.wall_s, "liggghts_wall_s": wall}  # fmt: skip
+
+
+def liggghts_fill(spec: dict[str, Any], tag: str) -> dict[str, Any]:
+    """The poured bulk density [kg/m³] of ``spec`` in both codes."""
+    cfg = load_config(spec)
+    if cfg.time_step.young_modulus_scale not in (None, 1.0):
+        raise ValueError(f"{tag}: a scaled Young's modulus is not carried over")
+    ours = run_scenario(cfg)
+    sim = bulk_mod.build(cfg)
+    R = 0.5 * cfg.cylinder_diameter
+    work = OUT / tag
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    top = float(np.max(sim.pos[:, 2] + sim.radius))
+    write_data(work / "particles.data", sim.pos, sim.radius, cfg.particle.material.density,
+               (-1.1 * R, -1.1 * R, -0.1 * R), (1.1 * R, 1.1 * R, top + R))  # fmt: skip
+    dt = ours.dt
+    walls = [(cfg.wall_material, cfg.particle_wall)]
+    model = gran_model(cfg.particle_particle, cfg.particle_wall, cfg.rolling_model)
+    script = f"""
+{setup_block(sim.skin)}
+{materials_block(cfg.particle.material, cfg.particle_particle, walls, cfg.rolling_model)}
+timestep {dt}
+fix cup all wall/gran {model} primitive type 2 zcylinder {R} 0. 0.
+fix floor all wall/gran {model} primitive type 2 zplane 0.0
+fix integr all nve/sphere
+fix grav all gravity 9.81 vector 0.0 0.0 -1.0
+thermo 5000
+thermo_modify lost error norm no
+run {round(ours.fills[0]["simulated_s"] / dt)}
+region inside block INF INF INF INF INF {cfg.cylinder_height} units box
+variable min equal mass(all,inside)
+print "FILL ${{min}}"
+"""
+    log, wall = run_liggghts(work, script)
+    mass = float(next(x for x in log.splitlines() if x.startswith("FILL ")).split()[1])
+    return {"millcal": ours.bulk_density, "liggghts": mass / cfg.cup_volume,
+            "n": ours.n_particles, "millcal_wall_s": ours.wall_s,
+            "liggghts_wall_s": wall}  # fmt: skip
+
+
+def remake(recording: dict, answer: dict, template: dict, experiments: list[str],
+           seed: int) -> tuple[dict, list[dict]]:  # fmt: skip
+    """``recording`` with the values of ``experiments`` made by LIGGGHTS at the
+    answer's hidden parameters and effect; returns it and one row per value."""
+    rec = Recording.model_validate(template)
+    free_p = [p for p in rec.parameters if p.value is None]
+    free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
+    theta = answer["theta"]
+    unit = np.array([float(f.to_unit(theta[f.name])) for f in free])
+    effect = LIBRARY.get(answer.get("effect") or "")
+    if answer.get("effect") and (effect is None or effect.sort != "constitutive"):
+        raise ValueError("only constitutive library effects are made in LIGGGHTS")
+    gen_seed = int(answer["seed"]) if "seed" in answer else case_seed(answer["label"])
+    out = copy.deepcopy(recording)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k, plan in enumerate(plan_experiments(rec, {})):
+        if plan.exp.id not in experiments:
+            continue
+        if plan.times is not None or plan.kind not in ("drum_aor", "bulk_density"):
+            raise ValueError(f"{plan.exp.id}: LIGGGHTS runs drums and pours only")
+        exp = out["experiments"][k]
+        for i, c in enumerate(plan.row_conditions):
+            spec = _config(plan, free, unit, c, None, 0.0, gen_seed + 7 * k + i,
+                           [p.fields for p in free_p])  # fmt: skip
+            if effect is not None and plan.kind in effect.kinds:
+                spec = effect.apply(spec, plan.kind, list(answer["phi"]))
+            tag = f"{recording.get('name', 'twin')}/{plan.exp.id}-{i}"
+            run = (liggghts_drum if plan.kind == "drum_aor" else liggghts_fill)(
+                spec, tag
+            )
+            pt = exp["points"][i]
+            if pt.get("measured", True) is False:
+                raise ValueError(f"{tag}: the twin could not read this point")
+            pt["value"] = float(run["liggghts"] + rng.normal(0.0, pt["sigma"]))
+            row = {
+                "experiment": plan.exp.id,
+                "conditions": c,
+                **run,
+                "recorded": pt["value"],
+            }
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    out["name"] = f"{recording.get('name', 'twin')}-liggghts"
+    return out, rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("recording", type=Path)
+    ap.add_argument("answer", type=Path, help="the case's entry of the answer file")
+    ap.add_argument("--template", type=Path, required=True)
+    ap.add_argument("-o", "--out", type=Path, required=True)
+    ap.add_argument(
+        "--experiments",
+        default="drum,drum-walled,pour",
+        help="ids of the experiments to make in LIGGGHTS (drums and pours)",
+    )
+    ap.add_argument("--seed", type=int, default=20_261_224, help="noise seed")
+    args = ap.parse_args()
+    if shutil.which("liggghts") is None:
+        sys.exit("liggghts is not installed (apt-get install liggghts)")
+    doc, rows = remake(json.loads(args.recording.read_text()),
+                       json.loads(args.answer.read_text()),
+                       json.loads(args.template.read_text()),
+                       args.experiments.split(","), args.seed)  # fmt: skip
+    args.out.write_text(json.dumps(doc, indent=1))
+    print(json.dumps({"written": str(args.out), "replaced": len(rows)}))
+
+
+if __name__ == "__main__":
+    main()

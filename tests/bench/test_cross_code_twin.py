@@ -1,0 +1,83 @@
+"""The LIGGGHTS input that the cross-code twin writes: per-type pair tables
+and the drum's meshes (LIGGGHTS itself is not needed)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dem_core.materials import Interaction, Material
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _twin():
+    sys.path.insert(0, str(ROOT / "bench"))
+    spec = importlib.util.spec_from_file_location(
+        "cross_code_twin", ROOT / "bench" / "diagnosis" / "cross_code_twin.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _line(block: str, key: str) -> list[float]:
+    """The values of one ``property/global`` fix (after its style and count)."""
+    words = next(x for x in block.splitlines() if f" {key} " in x).split()
+    at = words.index(key) + 1
+    skip = 2 if words[at] == "peratomtypepair" else 1
+    return [float(v) for v in words[at + skip :]]
+
+
+def test_each_wall_type_gets_its_own_pair_parameters():
+    twin = _twin()
+    powder = Material("powder", 1e7, 0.3, 4000.0)
+    steel = Material("steel", 2e11, 0.3, 7800.0)
+    glass = Material("glass", 6.3e10, 0.24, 2500.0)
+    pp = Interaction(0.5, 0.6, 0.05)
+    shell = Interaction(0.4, 0.7, 0.08)
+    caps = Interaction(0.6, 0.3, 0.1)
+    block = twin.materials_block(powder, pp, [(steel, shell), (glass, caps)], "cdt")
+    assert "peratomtypepair 3" in block
+    friction = np.array(_line(block, "coefficientFriction")).reshape(3, 3)
+    assert friction[0, 0] == 0.6
+    assert friction[0, 1] == friction[1, 0] == 0.7
+    assert friction[0, 2] == friction[2, 0] == 0.3
+    restitution = np.array(_line(block, "coefficientRestitution")).reshape(3, 3)
+    assert restitution[0, 2] == restitution[2, 0] == 0.6
+    modulus = _line(block, "youngsModulus")
+    assert modulus == [1e7, 2e11, 6.3e10]
+    assert "cohesionEnergyDensity" not in block
+
+
+def test_a_cohesive_pair_writes_the_cohesion_table():
+    twin = _twin()
+    powder = Material("powder", 1e7, 0.3, 4000.0)
+    steel = Material("steel", 2e11, 0.3, 7800.0)
+    pp = Interaction(0.5, 0.6, 0.05, cohesion_energy_density=1e5)
+    pw = Interaction(0.4, 0.7, 0.08, cohesion_energy_density=5e4)
+    block = twin.materials_block(powder, pp, [(steel, pw)], "cdt")
+    table = np.array(_line(block, "cohesionEnergyDensity")).reshape(2, 2)
+    assert table[0, 0] == 1e5
+    assert table[0, 1] == table[1, 0] == 5e4
+
+
+def test_the_shell_of_a_periodic_slice_reaches_past_the_box(tmp_path):
+    twin = _twin()
+    twin.write_walled_drum(tmp_path, 0.025, 0.012, segments=12, overhang=0.006)
+    ys = [
+        float(x.split()[2])
+        for x in (tmp_path / "shell.stl").read_text().splitlines()
+        if x.strip().startswith("vertex")
+    ]
+    assert min(ys) == -0.006
+    assert max(ys) == 0.018
+    caps = [
+        float(x.split()[2])
+        for x in (tmp_path / "caps.stl").read_text().splitlines()
+        if x.strip().startswith("vertex")
+    ]
+    assert set(caps) == {0.0, 0.012}
