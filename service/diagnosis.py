@@ -1093,7 +1093,9 @@ def check_inflation(
     out = {}
     for p in model.plans:
         z = [
-            c["z"] for c in checks if c.get("z") is not None and c["experiment"] == p.exp.id
+            c["z"]
+            for c in checks
+            if c.get("z") is not None and c["experiment"] == p.exp.id
         ]
         out[p.exp.id] = max(1.0, float(np.mean(np.square(z)))) if z else 1.0
     return out
@@ -2046,7 +2048,9 @@ def reach(
                 fit = dsc.fit(model, clean, starts=[unit], n_random_starts=2)
                 # and the expected rise of the readability deviance: 2 KL of the
                 # baseline's P(read) from the effect's, over the outcome points
-                floor = float(np.sum(dsc.outcome_deviance(clean, clean.outcome_measured)))
+                floor = float(
+                    np.sum(dsc.outcome_deviance(clean, clean.outcome_measured))
+                )
                 lam = float(fit.chi2) + max(fit.outcome - floor, 0.0)
                 row = out.setdefault(n, {"lambda_at_bound": -math.inf, "lambda_max": -math.inf,
                                          "lambda_80": threshold})  # fmt: skip

@@ -369,7 +369,9 @@ def readability_table(report: Mapping[str, Any]) -> str:
         out.append(f"<tr><td>{_e(pt['experiment'])}</td><td>{_e(cond)}</td>"
                    f"<td>{lab}</td>{cells}</tr>")  # fmt: skip
     dev = "".join(f"<td>{_num(r['deviance'][n])}</td>" for n in fits)
-    out.append(f"<tr><td colspan='3'>−2 ln P of the lab's outcomes</td>{dev}</tr></table>")
+    out.append(
+        f"<tr><td colspan='3'>−2 ln P of the lab's outcomes</td>{dev}</tr></table>"
+    )
     return "".join(out)
 
 

@@ -322,7 +322,9 @@ def fit(
     chi2 = float(np.sum(z[rows] ** 2))
     log_var = float(np.sum(np.log(sd[rows] ** 2 / sig2)))
     pm = measurable(x)
-    outcome = float(np.sum(outcome_deviance(data, pm, outcomes))) if len(outcomes) else 0.0
+    outcome = (
+        float(np.sum(outcome_deviance(data, pm, outcomes))) if len(outcomes) else 0.0
+    )
     return Fit(effect, theta, phi, chi2, log_var, len(rows), len(idx), mean,
                sd, z, J, cov, scale, outcome, pm)  # fmt: skip
 
@@ -594,8 +596,12 @@ def held_out(
         for g in groups:
             test = np.array([i for i, x in enumerate(data.group) if x == g], int)
             train = np.array([i for i, x in enumerate(data.group) if x != g], int)
-            o_test = np.array([i for i, x in enumerate(data.outcome_group) if x == g], int)
-            o_train = np.array([i for i, x in enumerate(data.outcome_group) if x != g], int)
+            o_test = np.array(
+                [i for i, x in enumerate(data.outcome_group) if x == g], int
+            )
+            o_train = np.array(
+                [i for i, x in enumerate(data.outcome_group) if x != g], int
+            )
             h = fit(
                 model,
                 data,
@@ -607,7 +613,11 @@ def held_out(
             )
             z = h.z[test]
             s = h.sd[test]
-            d = outcome_deviance(data, h.p_measured, o_test) if len(o_test) else np.zeros(0)
+            d = (
+                outcome_deviance(data, h.p_measured, o_test)
+                if len(o_test)
+                else np.zeros(0)
+            )
             lpd.append(float(np.sum(-0.5 * z**2 - np.log(s * math.sqrt(2 * math.pi)))
                              - 0.5 * np.sum(d)))  # fmt: skip
             zrms.append(float(np.sqrt(np.mean(z**2))) if len(test) else None)

@@ -265,19 +265,43 @@ def test_a_recording_with_a_point_the_lab_could_not_read_round_trips(client):
         ),
         ({"experiments": [{**RECORDING["experiments"][0], "kind": "hopper"}]}, "kind"),
         (
-            {"experiments": [{**RECORDING["experiments"][0],
-                              "points": [{"conditions": {"rpm": 20}, "value": 31.0}]}]},
+            {
+                "experiments": [
+                    {
+                        **RECORDING["experiments"][0],
+                        "points": [{"conditions": {"rpm": 20}, "value": 31.0}],
+                    }
+                ]
+            },
             "`sigma` is required",
         ),
         (
-            {"experiments": [{**RECORDING["experiments"][0],
-                              "points": [{"conditions": {"rpm": 20}, "value": 31.0,
-                                          "sigma": 1.0, "measured": False}]}]},
+            {
+                "experiments": [
+                    {
+                        **RECORDING["experiments"][0],
+                        "points": [
+                            {
+                                "conditions": {"rpm": 20},
+                                "value": 31.0,
+                                "sigma": 1.0,
+                                "measured": False,
+                            }
+                        ],
+                    }
+                ]
+            },
             "`measured` false takes no `value`",
         ),
         (
-            {"experiments": [{**RECORDING["experiments"][0],
-                              "points": [{"conditions": {"rpm": 20}, "measured": False}]}]},
+            {
+                "experiments": [
+                    {
+                        **RECORDING["experiments"][0],
+                        "points": [{"conditions": {"rpm": 20}, "measured": False}],
+                    }
+                ]
+            },
             "at least one recorded value",
         ),
         (

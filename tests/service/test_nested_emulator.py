@@ -79,7 +79,9 @@ def test_scatter_that_the_effect_brings_is_in_a_new_runs_variance():
 
     def runs(x):
         s = eff.phi_scale(x[:, 2])
-        return _baseline(x) + s * _departure(x) + s * extra * rng.standard_normal(len(x))
+        return (
+            _baseline(x) + s * _departure(x) + s * extra * rng.standard_normal(len(x))
+        )
 
     xe = rng.random((40, 3))
     eff.fit(xe, runs(xe), seed=1)

@@ -74,9 +74,12 @@ def test_a_twin_recording_marks_what_could_not_be_measured():
     lost = _mark_unmeasured(doc, plans, [(0, 1), (1, 0), (2, 0)])
     assert [e["id"] for e in doc["experiments"]] == ["drum", "walled", "pour"]
     assert doc["experiments"][0]["points"] == [
-        pt(10.0), {"conditions": {"rpm": 35.0}, "measured": False}]
+        pt(10.0),
+        {"conditions": {"rpm": 35.0}, "measured": False},
+    ]
     assert doc["experiments"][1]["points"] == [
-        {"conditions": {"rpm": 35.0}, "measured": False}]
+        {"conditions": {"rpm": 35.0}, "measured": False}
+    ]
     assert sorted(lost) == ["drum {'rpm': 35.0}", "trace", "walled {'rpm': 35.0}"]
 
 
@@ -139,14 +142,18 @@ def _more_cohesive_than(limit: float):
 
 
 def _fast_template() -> dict:
-    return json.loads((ROOT / "examples/recordings/p7_twin_template_fast.json").read_text())
+    return json.loads(
+        (ROOT / "examples/recordings/p7_twin_template_fast.json").read_text()
+    )
 
 
 def _pour_only(points: list[dict]) -> dict:
     """The fast template with the pour alone (its points ``points``) and the
     particle density its only free parameter."""
     doc = _fast_template()
-    doc["parameters"] = [p for p in doc["parameters"] if p["name"] == "particle_density"]
+    doc["parameters"] = [
+        p for p in doc["parameters"] if p["name"] == "particle_density"
+    ]
     doc["experiments"] = [{**doc["experiments"][0], "points": points}]
     return doc
 
@@ -183,13 +190,16 @@ def test_a_point_the_lab_could_not_read_is_weighed_by_where_the_dem_cannot(tmp_p
     assert lab["pour@cylinder_height=0.016"]["lab_read"]
     assert np.isfinite(rep["baseline"]["readability_deviance"])
     assert "not readable" in render_html(rep)
-    assert "the lab could not read 1 point (pour@cylinder_height=0.032)" in (
-        rep["verdict"]["summary"]
+    assert (
+        "the lab could not read 1 point (pour@cylinder_height=0.032)"
+        in (rep["verdict"]["summary"])
     )
 
 
 def test_the_reach_of_an_effect_counts_what_it_does_to_readability(tmp_path):
-    doc = _pour_only([_cup(h, value=2000.0, sigma=150.0) for h in (0.016, 0.024, 0.032)])
+    doc = _pour_only(
+        [_cup(h, value=2000.0, sigma=150.0) for h in (0.016, 0.024, 0.032)]
+    )
     opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=6, effects=("cohesion",),
                             refine_rounds=0, cache_dir=str(tmp_path))  # fmt: skip
     rep = run_diagnosis(doc, options=opts,
@@ -205,14 +215,26 @@ def test_lost_points_are_refused_where_they_say_nothing():
     doc = _fast_template()
     empty = doc["experiments"][2]
     assert empty["id"] == "mill-empty"
-    empty["points"][0] = {"conditions": empty["points"][0]["conditions"], "measured": False}
+    empty["points"][0] = {
+        "conditions": empty["points"][0]["conditions"],
+        "measured": False,
+    }
     with pytest.raises(ConfigError, match=r"`experiments\[2\]\.points`: an empty bowl"):
         plan_experiments(load_recording(doc), {})
     doc = _fast_template()
     pour = doc["experiments"][0]
-    pour["points"][1] = {"conditions": pour["points"][1]["conditions"], "measured": False}
-    theta = {"sliding_friction": 0.5, "particle_density": 4000.0, "ball_restitution": 0.7}
-    with pytest.raises(ConfigError, match=r"`experiments\[0\]\.points`: a twin template"):
+    pour["points"][1] = {
+        "conditions": pour["points"][1]["conditions"],
+        "measured": False,
+    }
+    theta = {
+        "sliding_friction": 0.5,
+        "particle_density": 4000.0,
+        "ball_restitution": 0.7,
+    }
+    with pytest.raises(
+        ConfigError, match=r"`experiments\[0\]\.points`: a twin template"
+    ):
         make_recording(doc, theta)
 
 
@@ -231,6 +253,8 @@ def test_an_experiment_neither_the_lab_nor_the_dem_can_read_is_consistent(tmp_pa
     assert rep["verdict"]["effect"] == "none"
     assert rep["surrogates"]["pour-tall"]["baseline"]["unmeasurable"] > 0
     assert rep["surrogates"]["pour-tall"]["baseline"]["components"][0]["no_values"]
-    tall_pt = next(p for p in rep["readability"]["points"] if p["experiment"] == "pour-tall")
+    tall_pt = next(
+        p for p in rep["readability"]["points"] if p["experiment"] == "pour-tall"
+    )
     assert tall_pt["p_read"]["baseline"] < 0.2
     assert rep["readability"]["deviance"]["baseline"] < 0.5
