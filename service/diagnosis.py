@@ -900,15 +900,26 @@ def _changes(plan: Plan, effect: Effect) -> bool:
     return effect.apply(dict(plan.scenario), plan.kind, [ref]) != plan.scenario
 
 
+#: replicate runs of a design: at least this many at every measured condition …
+REPLICATES_PER_CONDITION = 3
+#: … and at least this many in all: each is one degree of freedom of the seed
+#: scatter's estimate, and with 6 (two conditions, three each) one estimate in 25
+#: is below half the true standard deviation, with 12 one in 220
+REPLICATES_MIN = 12
+
+
 def replicate_rows(conds: Sequence[Mapping[str, float]], n_min: int) -> list[int]:
-    """Design rows to repeat with another seed: at least three at every measured
-    condition (so that the seed scatter is measured where it is recorded, not
-    pooled across conditions), at least ``n_min`` in all. A condition with fewer design
-    rows has one of them repeated more than once."""
+    """Design rows to repeat with another seed: at least
+    ``REPLICATES_PER_CONDITION`` at every measured condition (so that the seed
+    scatter is measured where it is recorded, not pooled across conditions), at
+    least ``max(n_min, REPLICATES_MIN)`` in all, spread evenly over the
+    conditions. A condition with fewer design rows has one of them repeated more
+    than once."""
     by_cond: dict[str, list[int]] = {}
     for i, c in enumerate(conds):
         by_cond.setdefault(_cond_label(c), []).append(i)
-    per = max(3, -(-n_min // len(by_cond)))
+    total = max(n_min, REPLICATES_MIN)
+    per = max(REPLICATES_PER_CONDITION, -(-total // len(by_cond)))
     return sorted(rows[j % len(rows)] for rows in by_cond.values() for j in range(per))
 
 
