@@ -90,8 +90,11 @@ def test_hidden_drive_losses_are_named(cache):
     (rnd,) = rep["refinement"]["rounds"]
     assert rnd["runs"] == len(rnd["checks"]) > 0
     assert rep["refinement"]["runs"] == rnd["runs"]
-    # (cohesion's refit is at φ ≈ 0, the baseline: no runs of its own)
-    assert {c["fit"] for c in rnd["checks"]} == {"baseline", "drive_losses"}
+    # at the baseline's fit and the named effect's, and at no fit but the candidates'
+    # (a candidate refitted at φ ≈ 0 is the baseline, with no runs of its own)
+    fits = {c["fit"] for c in rnd["checks"]}
+    assert {"baseline", "drive_losses"} <= fits
+    assert fits <= {"baseline"} | {c["effect"] for c in rep["candidates"]}
     measured = [c for c in rnd["checks"] if c["measured"]]
     assert measured
     assert all(np.isfinite(c["z"]) for c in measured)
