@@ -51,6 +51,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -286,12 +287,13 @@ run {gap * n_frames}
     }  # fmt: skip
 
 
-def cross_fill_once(args, seed: int) -> dict:
-    cfg = load_config({"scenario": "bulk_density", "seed": seed}, args.fill_set or [])
+def fill_in_both(cfg, work: Path) -> tuple[Any, dict]:
+    """One pour of ``cfg`` (a bulk_density config) in millcal, then in LIGGGHTS in
+    ``work`` from the same start: millcal's result and LIGGGHTS' bulk density
+    [kg/m³], particles inside and wall time [s]."""
     ours = run_scenario(cfg)
     sim = bulk_mod.build(cfg)
     R = 0.5 * cfg.cylinder_diameter
-    work = OUT / "fill"
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
     top = float(np.max(sim.pos[:, 2] + sim.radius))
@@ -319,14 +321,20 @@ print "FILL ${{nin}} ${{min}}"
     log, wall = run_liggghts(work, script)
     line = next(x for x in log.splitlines() if x.startswith("FILL "))
     n_in, mass = int(float(line.split()[1])), float(line.split()[2])
-    lig = mass / cfg.cup_volume
+    return ours, {"bulk_density": mass / cfg.cup_volume, "inside": n_in, "wall_s": wall}
+
+
+def cross_fill_once(args, seed: int) -> dict:
+    cfg = load_config({"scenario": "bulk_density", "seed": seed}, args.fill_set or [])
+    ours, lig = fill_in_both(cfg, OUT / "fill")
     return {
-        "test": "bulk_density", "n": ours.n_particles, "dt": dt,
+        "test": "bulk_density", "n": ours.n_particles, "dt": ours.dt,
         "overrides": args.fill_set or [],
-        "millcal_bulk_density": ours.bulk_density, "liggghts_bulk_density": lig,
-        "millcal_inside": ours.n_inside, "liggghts_inside": n_in,
-        "relative_difference": ours.bulk_density / lig - 1.0,
-        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": wall,
+        "millcal_bulk_density": ours.bulk_density,
+        "liggghts_bulk_density": lig["bulk_density"],
+        "millcal_inside": ours.n_inside, "liggghts_inside": lig["inside"],
+        "relative_difference": ours.bulk_density / lig["bulk_density"] - 1.0,
+        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": lig["wall_s"],
     }  # fmt: skip
 
 

@@ -43,6 +43,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from cross_code import (  # noqa: E402
     _write_stl,
+    fill_in_both,
     gran_model,
     read_dumps,
     run_liggghts,
@@ -51,7 +52,6 @@ from cross_code import (  # noqa: E402
 )
 
 from dem_core.observables import drum_free_surface, fit_angle_of_repose  # noqa: E402
-from dem_core.scenarios import bulk_density as bulk_mod  # noqa: E402
 from dem_core.scenarios import drum_aor as drum_mod  # noqa: E402
 from dem_core.scenarios import load_config, run_scenario  # noqa: E402
 from service.diagnosis import _config, plan_experiments  # noqa: E402
@@ -198,42 +198,15 @@ run {gap * n_frames}
 
 
 def liggghts_fill(spec: dict[str, Any], tag: str) -> dict[str, Any]:
-    """The poured bulk density [kg/m³] of ``spec`` in both codes."""
+    """The poured bulk density [kg/m³] of ``spec`` in both codes
+    (:func:`cross_code.fill_in_both`)."""
     cfg = load_config(spec)
     if cfg.time_step.young_modulus_scale not in (None, 1.0):
         raise ValueError(f"{tag}: a scaled Young's modulus is not carried over")
-    ours = run_scenario(cfg)
-    sim = bulk_mod.build(cfg)
-    R = 0.5 * cfg.cylinder_diameter
-    work = OUT / tag
-    shutil.rmtree(work, ignore_errors=True)
-    work.mkdir(parents=True)
-    top = float(np.max(sim.pos[:, 2] + sim.radius))
-    write_data(work / "particles.data", sim.pos, sim.radius, cfg.particle.material.density,
-               (-1.1 * R, -1.1 * R, -0.1 * R), (1.1 * R, 1.1 * R, top + R))  # fmt: skip
-    dt = ours.dt
-    walls = [(cfg.wall_material, cfg.particle_wall)]
-    model = gran_model(cfg.particle_particle, cfg.particle_wall, cfg.rolling_model)
-    script = f"""
-{setup_block(sim.skin)}
-{materials_block(cfg.particle.material, cfg.particle_particle, walls, cfg.rolling_model)}
-timestep {dt}
-fix cup all wall/gran {model} primitive type 2 zcylinder {R} 0. 0.
-fix floor all wall/gran {model} primitive type 2 zplane 0.0
-fix integr all nve/sphere
-fix grav all gravity 9.81 vector 0.0 0.0 -1.0
-thermo 5000
-thermo_modify lost error norm no
-run {round(ours.fills[0]["simulated_s"] / dt)}
-region inside block INF INF INF INF INF {cfg.cylinder_height} units box
-variable min equal mass(all,inside)
-print "FILL ${{min}}"
-"""
-    log, wall = run_liggghts(work, script)
-    mass = float(next(x for x in log.splitlines() if x.startswith("FILL ")).split()[1])
-    return {"millcal": ours.bulk_density, "liggghts": mass / cfg.cup_volume,
+    ours, lig = fill_in_both(cfg, OUT / tag)
+    return {"millcal": ours.bulk_density, "liggghts": lig["bulk_density"],
             "n": ours.n_particles, "millcal_wall_s": ours.wall_s,
-            "liggghts_wall_s": wall}  # fmt: skip
+            "liggghts_wall_s": lig["wall_s"]}  # fmt: skip
 
 
 def remake(recording: dict, answer: dict, template: dict, experiments: list[str],
@@ -248,6 +221,12 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
     effect = LIBRARY.get(answer.get("effect") or "")
     if answer.get("effect") and (effect is None or effect.sort != "constitutive"):
         raise ValueError("only constitutive library effects are made in LIGGGHTS")
+    unknown = sorted(set(experiments) - {e.id for e in rec.experiments})
+    if unknown:
+        raise ValueError(
+            f"`--experiments`: {', '.join(unknown)} not in the template "
+            f"(it has {', '.join(e.id for e in rec.experiments)})"
+        )
     gen_seed = int(answer["seed"]) if "seed" in answer else case_seed(answer["label"])
     out = copy.deepcopy(recording)
     rng = np.random.default_rng(seed)
