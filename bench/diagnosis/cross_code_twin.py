@@ -152,12 +152,11 @@ def liggghts_drum(spec: dict[str, Any], tag: str) -> dict[str, Any]:
     n_frames = len(ours.frame_times)
     gap = round(cfg.sample_revolutions * cfg.revolution_time / n_frames / dt)
     # one wall fix for both meshes (LIGGGHTS allows one); each mesh's pair
-    # parameters come from its atom type
-    cohesive = max(cfg.particle_drum.cohesion_energy_density,
-                   end_pair.cohesion_energy_density) > 0  # fmt: skip
-    model = gran_model(cfg.particle_particle,
-                       end_pair if cohesive and end_pair.cohesion_energy_density > 0
-                       else cfg.particle_drum, cfg.rolling_model)  # fmt: skip
+    # parameters come from its atom type, and SJKR is on if either pair has it
+    cohesive_pair = (
+        end_pair if end_pair.cohesion_energy_density > 0 else cfg.particle_drum
+    )
+    model = gran_model(cfg.particle_particle, cohesive_pair, cfg.rolling_model)
     boundary = "boundary f f f" if cfg.end_walls else "boundary f p f"
     spin_caps = (
         "fix spin2 all move/mesh mesh caps rotate origin 0. 0. 0. axis 0. 1. 0. "
