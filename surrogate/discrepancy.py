@@ -297,6 +297,10 @@ def fit(
         x0s.append(rng.uniform(lo, hi))
     if not x0s:
         x0s.append((lo + hi) / 2)
+    # the same start twice would give the same fit twice
+    x0s = [
+        x for k, x in enumerate(x0s) if not any(np.array_equal(x, y) for y in x0s[:k])
+    ]
     best = None
     for x0 in x0s if len(lo) else ():  # with nothing free there is nothing to fit
         x0 = np.clip(x0, lo, hi)
@@ -491,13 +495,13 @@ def profile_interval(
     """Profile-likelihood interval of component ``j`` of φ (physical units)."""
     lo, hi = LIBRARY[f.effect].bounds()
 
-    def deviance_at(v: float) -> float:
-        g = fit(model, data, f.effect, starts=[start_point(f)], fixed_phi={j: v},
-                n_random_starts=0)  # fmt: skip
-        return g.deviance
+    def deviance_at(v: float, near: np.ndarray) -> tuple[float, np.ndarray]:
+        g = fit(model, data, f.effect, starts=[start_point(f), near],
+                fixed_phi={j: v}, n_random_starts=0)  # fmt: skip
+        return g.deviance, start_point(g)
 
     return _profile_edges(deviance_at, f.deviance, float(f.phi[j]), float(lo[j]),
-                          float(hi[j]), level_delta, points)  # fmt: skip
+                          float(hi[j]), level_delta, points, start_point(f))  # fmt: skip
 
 
 def theta_profile_interval(
@@ -509,40 +513,48 @@ def theta_profile_interval(
     value. Where the effect trades against ``i`` along a ridge, the interval
     spans the ridge (the point value alone would hide that)."""
 
-    def deviance_at(v: float) -> float:
-        g = fit(model, data, f.effect, starts=[start_point(f)], fixed_theta={i: v},
-                n_random_starts=0)  # fmt: skip
-        return g.deviance
+    def deviance_at(v: float, near: np.ndarray) -> tuple[float, np.ndarray]:
+        g = fit(model, data, f.effect, starts=[start_point(f), near],
+                fixed_theta={i: v}, n_random_starts=0)  # fmt: skip
+        return g.deviance, start_point(g)
 
     return _profile_edges(deviance_at, f.deviance, float(f.theta[i]), 0.0, 1.0,
-                          level_delta, points)  # fmt: skip
+                          level_delta, points, start_point(f))  # fmt: skip
 
 
 def _profile_edges(
-    deviance_at: Callable[[float], float], best: float, center: float, lo: float, hi: float,
-    level_delta: float, points: int,
+    deviance_at: Callable[[float, np.ndarray], tuple[float, np.ndarray]],
+    best: float, center: float, lo: float, hi: float, level_delta: float,
+    points: int, start: np.ndarray,
 ) -> tuple[float, float]:  # fmt: skip
-    """Where the profile deviance ``deviance_at`` first rises ``level_delta``
-    above ``best`` on each side of ``center``, within [lo, hi]: a grid of
-    ``points`` from the centre to each bound, then four bisections."""
+    """Where the profile deviance first rises ``level_delta`` above ``best`` on
+    each side of ``center``, within [lo, hi]: a grid of ``points`` from the
+    centre to each bound, then four bisections. ``deviance_at(v, near)`` refits
+    the other parameters with the profiled one at ``v``, starting from the fit
+    and from ``near``, and returns the deviance and where it ended: each step
+    starts from the last point inside, so that the profile follows a curved
+    ridge (the fit alone, far along it, may start on the wrong side of it and
+    stop in a local minimum, which would cut the interval short)."""
 
     def edge(end: float) -> float:
         if abs(end - center) < 1e-12:  # at the bound already
             return float(end)
         grid = np.linspace(center, end, points)[1:]
-        prev = center
+        prev, near = center, start
         for v in grid:
-            if deviance_at(v) - best > level_delta:
+            dev, there = deviance_at(v, near)
+            if dev - best > level_delta:
                 # the crossing lies between prev and v: bisect a little
                 a, b = prev, v
                 for _ in range(4):
                     m = 0.5 * (a + b)
-                    if deviance_at(m) - best > level_delta:
+                    dev, there = deviance_at(m, near)
+                    if dev - best > level_delta:
                         b = m
                     else:
-                        a = m
+                        a, near = m, there
                 return float(0.5 * (a + b))
-            prev = v
+            prev, near = v, there
         return float(end)
 
     return edge(lo), edge(hi)

@@ -392,3 +392,23 @@ def test_corrected_baseline_parameters_get_intervals_that_hold_the_truth():
     for (lo, hi), truth in zip(c.theta_interval90, THETA, strict=True):
         assert lo <= truth <= hi
         assert hi - lo < 0.5  # determined: no ridge here
+
+
+def test_a_profile_follows_a_curved_ridge_from_its_last_point_inside():
+    """The other parameters' refit at each profiled value lands on the ridge
+    only from a start near it (as a bumpy surrogate's local minima do to a
+    start far along a curved ridge): the profile steps along the ridge from
+    its last point inside, so its interval is the true one, 0.5 ± 0.3."""
+
+    def ridge(v: float) -> float:  # where the other parameter sits at v
+        return 4.0 * (v - 0.5) ** 2
+
+    def deviance_at(v: float, near: np.ndarray) -> tuple[float, np.ndarray]:
+        on_ridge = abs(float(near[0]) - ridge(v)) < 0.1
+        dev = ((v - 0.5) / 0.3) ** 2 * dsc.PROFILE_90 + (0.0 if on_ridge else 50.0)
+        return dev, np.array([ridge(v) if on_ridge else float(near[0])])
+
+    lo, hi = dsc._profile_edges(deviance_at, 0.0, 0.5, 0.0, 1.0, dsc.PROFILE_90, 15,
+                                np.array([ridge(0.5)]))  # fmt: skip
+    assert lo == pytest.approx(0.2, abs=0.01)
+    assert hi == pytest.approx(0.8, abs=0.01)
