@@ -47,6 +47,13 @@ ALPHA_ADEQUATE = 0.001
 #: Raftery's scale (a lead of 2, a ratio of e, is not enough to prefer one of two
 #: effects that each explain the data)
 TIE_AIC = 6.0
+#: a named effect may predict the held-out conditions worse than the baseline
+#: by at most this many standard errors of ΔELPD: an effect seen in one
+#: condition alone (wall friction at the fast speed of a drum with windows)
+#: cannot predict it with that condition left out, so a held-out score short
+#: of the baseline's by less than its noise says nothing; one further short
+#: says the refit does not generalise
+HELD_OUT_SE = 1.0
 #: Δχ² of a profile-likelihood 90 % interval (one parameter)
 PROFILE_90 = float(stats.chi2.ppf(0.90, 1))
 #: weak prior of the drift fits: standard deviation in the unit cube
@@ -750,6 +757,7 @@ def diagnose(
 def thresholds() -> dict[str, float]:
     return {"alpha_detect": ALPHA_DETECT, "alpha_name": ALPHA_NAME,
             "alpha_adequate": ALPHA_ADEQUATE, "tie_aic": TIE_AIC,
+            "held_out_se": HELD_OUT_SE,
             "profile_delta_chi2_90": PROFILE_90}  # fmt: skip
 
 
@@ -766,8 +774,9 @@ def decide(
       surrogates failed validation, ``unreliable``, are not counted);
     * an effect: its likelihood-ratio test clears ALPHA_NAME / n_tried, its
       joint 90 % region excludes "absent" (:func:`excludes_absent`), the augmented fit is adequate
-      (p ≥ ALPHA_ADEQUATE), it predicts held-out conditions better than the
-      baseline (ΔELPD > 0), and no trusted candidate fits the recordings
+      (p ≥ ALPHA_ADEQUATE), it predicts held-out conditions no worse than the
+      baseline beyond the noise of that comparison (ΔELPD ≥ −HELD_OUT_SE
+      standard errors), and no trusted candidate fits the recordings
       better by TIE_AIC or more (when the one the data prefer fails a test, a
       candidate they disfavour is not named in its place);
     * ``indistinguishable``: more than one candidate passes and their AIC lie
@@ -791,8 +800,13 @@ def decide(
             c.reasons.append(
                 f"the augmented fit still misfits (p = {c.fit.p_value:.3g})"
             )
-        if not c.delta_elpd > 0:
-            c.reasons.append("no better on held-out conditions")
+        if math.isnan(c.delta_elpd):
+            c.reasons.append("not scored on held-out conditions")
+        elif c.delta_elpd < -HELD_OUT_SE * np.nan_to_num(c.delta_elpd_se):
+            c.reasons.append(
+                f"worse on held-out conditions (ΔELPD = {c.delta_elpd:.1f} ± "
+                f"{c.delta_elpd_se:.1f})"
+            )
         if c.effect in (unreliable or {}):
             c.reasons.append(unreliable[c.effect])
     preferred = min(trusted, key=lambda c: c.fit.aic, default=None)

@@ -154,6 +154,7 @@ def test_decision_thresholds_are_declared():
     th = dsc.thresholds()
     assert th["alpha_detect"] == 0.01
     assert th["tie_aic"] == 6.0
+    assert th["held_out_se"] == 1.0
     assert th["profile_delta_chi2_90"] == pytest.approx(2.7055, abs=1e-3)
     assert not math.isnan(th["alpha_name"])
 
@@ -204,6 +205,27 @@ def test_a_candidate_the_data_disfavour_is_not_named_in_place_of_a_failing_one()
     assert verdict["closest"] == "wall_friction"
     assert any("fits worse than wall_friction" in r for r in failing[1].reasons)
     assert dsc.decide(base, cands(6.0), 6, {})["effect"] == "wall_friction"
+
+
+def test_a_held_out_score_short_of_the_baseline_within_its_noise_names_the_effect():
+    """Wall friction seen at one drum speed only: with that speed left out the
+    refit cannot predict it, and ΔELPD is −0.2 ± 9.2, the noise of the
+    comparison. The likelihood ratio, the region of φ and the refit's adequacy
+    decide: it is named. Held-out conditions predicted worse by more than one
+    standard error keep it from being named."""
+    base = _fit(71.2)
+
+    def wall(elpd: float, se: float) -> dsc.Candidate:
+        return dsc.Candidate("wall_friction", {}, _fit(37.6, phi=(-0.22,)), 33.6, 4e-8,
+                             interval90=[(-0.26, -0.19)], delta_elpd=elpd,
+                             delta_elpd_se=se, excludes_zero=True)  # fmt: skip
+
+    assert dsc.decide(base, [wall(-0.2, 9.2)], 6, {})["effect"] == "wall_friction"
+    worse = wall(-9.5, 9.2)
+    verdict = dsc.decide(base, [worse], 6, {})
+    assert verdict["effect"] == "unexplained"
+    assert any("worse on held-out conditions (ΔELPD = -9.5 ± 9.2)" in r
+               for r in worse.reasons)  # fmt: skip
 
 
 class UnsureModel(ToyModel):
