@@ -841,7 +841,7 @@ def decide(
                 f"well (AIC within {TIE_AIC})"}  # fmt: skip
     eff = LIBRARY[best.effect]
     par = ", ".join(
-        f"{p.name} = {v:.3g} {p.unit} [{a:.3g}, {b:.3g}]"
+        f"{p.name} = {v:.3g}{'' if p.unit == '-' else ' ' + p.unit} [{a:.3g}, {b:.3g}]"
         for p, v, (a, b) in zip(
             eff.parameters, best.fit.phi, best.interval90, strict=True
         )
