@@ -56,6 +56,8 @@ TIE_AIC = 6.0
 HELD_OUT_SE = 1.0
 #: Δχ² of a profile-likelihood 90 % interval (one parameter)
 PROFILE_90 = float(stats.chi2.ppf(0.90, 1))
+#: random starts of each refit along a profile, besides the fit and the last step
+PROFILE_RANDOM_STARTS = 4
 #: weak prior of the drift fits: standard deviation in the unit cube
 DRIFT_PRIOR_SD = 0.3
 
@@ -502,9 +504,9 @@ def profile_interval(
     """Profile-likelihood interval of component ``j`` of φ (physical units)."""
     lo, hi = LIBRARY[f.effect].bounds()
 
-    def deviance_at(v: float, near: np.ndarray) -> tuple[float, np.ndarray]:
+    def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
         g = fit(model, data, f.effect, starts=[start_point(f), near],
-                fixed_phi={j: v}, n_random_starts=0)  # fmt: skip
+                fixed_phi={j: v}, n_random_starts=tries)  # fmt: skip
         return g.deviance, start_point(g)
 
     return _profile_edges(deviance_at, f.deviance, float(f.phi[j]), float(lo[j]),
@@ -520,9 +522,9 @@ def theta_profile_interval(
     value. Where the effect trades against ``i`` along a ridge, the interval
     spans the ridge (the point value alone would hide that)."""
 
-    def deviance_at(v: float, near: np.ndarray) -> tuple[float, np.ndarray]:
+    def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
         g = fit(model, data, f.effect, starts=[start_point(f), near],
-                fixed_theta={i: v}, n_random_starts=0)  # fmt: skip
+                fixed_theta={i: v}, n_random_starts=tries)  # fmt: skip
         return g.deviance, start_point(g)
 
     return _profile_edges(deviance_at, f.deviance, float(f.theta[i]), 0.0, 1.0,
@@ -530,18 +532,28 @@ def theta_profile_interval(
 
 
 def _profile_edges(
-    deviance_at: Callable[[float, np.ndarray], tuple[float, np.ndarray]],
+    deviance_at: Callable[[float, np.ndarray, int], tuple[float, np.ndarray]],
     best: float, center: float, lo: float, hi: float, level_delta: float,
     points: int, start: np.ndarray,
 ) -> tuple[float, float]:  # fmt: skip
     """Where the profile deviance first rises ``level_delta`` above ``best`` on
     each side of ``center``, within [lo, hi]: a grid of ``points`` from the
-    centre to each bound, then four bisections. ``deviance_at(v, near)`` refits
-    the other parameters with the profiled one at ``v``, starting from the fit
-    and from ``near``, and returns the deviance and where it ended: each step
+    centre to each bound, then four bisections.
+
+    ``deviance_at(v, near, tries)`` refits the other parameters with the
+    profiled one at ``v``, from the fit, from ``near`` and from ``tries``
+    random starts, and returns the deviance and where it ended. Each step
     starts from the last point inside, so that the profile follows a curved
-    ridge (the fit alone, far along it, may start on the wrong side of it and
-    stop in a local minimum, which would cut the interval short)."""
+    ridge; and a value that seems outside is tried again from
+    ``PROFILE_RANDOM_STARTS`` random starts before it counts as outside, which
+    finds a valley that the fit cannot reach from where it sits (a surrogate's
+    fold at a bound can hold it there, far above the valley)."""
+
+    def outside(v: float, near: np.ndarray) -> tuple[bool, np.ndarray]:
+        dev, there = deviance_at(v, near, 0)
+        if dev - best > level_delta:
+            dev, there = deviance_at(v, near, PROFILE_RANDOM_STARTS)
+        return dev - best > level_delta, there
 
     def edge(end: float) -> float:
         if abs(end - center) < 1e-12:  # at the bound already
@@ -549,19 +561,19 @@ def _profile_edges(
         grid = np.linspace(center, end, points)[1:]
         prev, near = center, start
         for v in grid:
-            dev, there = deviance_at(v, near)
-            if dev - best > level_delta:
+            out, there = outside(float(v), near)
+            if out:
                 # the crossing lies between prev and v: bisect a little
-                a, b = prev, v
+                a, b = prev, float(v)
                 for _ in range(4):
                     m = 0.5 * (a + b)
-                    dev, there = deviance_at(m, near)
-                    if dev - best > level_delta:
+                    out, there = outside(m, near)
+                    if out:
                         b = m
                     else:
                         a, near = m, there
                 return float(0.5 * (a + b))
-            prev, near = v, there
+            prev, near = float(v), there
         return float(end)
 
     return edge(lo), edge(hi)

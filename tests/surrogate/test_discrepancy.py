@@ -425,12 +425,28 @@ def test_a_profile_follows_a_curved_ridge_from_its_last_point_inside():
     def ridge(v: float) -> float:  # where the other parameter sits at v
         return 4.0 * (v - 0.5) ** 2
 
-    def deviance_at(v: float, near: np.ndarray) -> tuple[float, np.ndarray]:
+    def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
         on_ridge = abs(float(near[0]) - ridge(v)) < 0.1
         dev = ((v - 0.5) / 0.3) ** 2 * dsc.PROFILE_90 + (0.0 if on_ridge else 50.0)
         return dev, np.array([ridge(v) if on_ridge else float(near[0])])
 
     lo, hi = dsc._profile_edges(deviance_at, 0.0, 0.5, 0.0, 1.0, dsc.PROFILE_90, 15,
                                 np.array([ridge(0.5)]))  # fmt: skip
+    assert lo == pytest.approx(0.2, abs=0.01)
+    assert hi == pytest.approx(0.8, abs=0.01)
+
+
+def test_a_profile_step_that_seems_outside_is_tried_again_from_random_starts():
+    """Past 0.55 the refit from the fit and from the last step stays in a fold
+    50 above the valley (a surrogate's edge at a parameter's bound can hold a
+    local fit there); random starts reach the valley, whose profile crosses the
+    90 % level at 0.5 ± 0.3. Without them the interval would end at 0.55."""
+
+    def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
+        valley = ((v - 0.5) / 0.3) ** 2 * dsc.PROFILE_90
+        return valley + (50.0 if v > 0.55 and tries == 0 else 0.0), near
+
+    lo, hi = dsc._profile_edges(deviance_at, 0.0, 0.5, 0.0, 1.0, dsc.PROFILE_90, 15,
+                                np.zeros(1))  # fmt: skip
     assert lo == pytest.approx(0.2, abs=0.01)
     assert hi == pytest.approx(0.8, abs=0.01)
