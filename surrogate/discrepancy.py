@@ -544,14 +544,15 @@ def _profile_edges(
     profiled one at ``v``, from the fit, from ``near`` and from ``tries``
     random starts, and returns the deviance and where it ended. Each step
     starts from the last point inside, so that the profile follows a curved
-    ridge; and a value that seems outside is tried again from
+    ridge; and a grid value that seems outside is tried again from
     ``PROFILE_RANDOM_STARTS`` random starts before it counts as outside, which
     finds a valley that the fit cannot reach from where it sits (a surrogate's
-    fold at a bound can hold it there, far above the valley)."""
+    fold at a bound can hold it there, far above the valley). The bisections
+    start from the last point inside, in the valley."""
 
-    def outside(v: float, near: np.ndarray) -> tuple[bool, np.ndarray]:
+    def outside(v: float, near: np.ndarray, retry: bool) -> tuple[bool, np.ndarray]:
         dev, there = deviance_at(v, near, 0)
-        if dev - best > level_delta:
+        if retry and dev - best > level_delta:
             dev, there = deviance_at(v, near, PROFILE_RANDOM_STARTS)
         return dev - best > level_delta, there
 
@@ -561,13 +562,13 @@ def _profile_edges(
         grid = np.linspace(center, end, points)[1:]
         prev, near = center, start
         for v in grid:
-            out, there = outside(float(v), near)
+            out, there = outside(float(v), near, True)
             if out:
                 # the crossing lies between prev and v: bisect a little
                 a, b = prev, float(v)
                 for _ in range(4):
                     m = 0.5 * (a + b)
-                    out, there = outside(m, near)
+                    out, there = outside(m, near, False)
                     if out:
                         b = m
                     else:

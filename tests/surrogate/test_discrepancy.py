@@ -437,14 +437,17 @@ def test_a_profile_follows_a_curved_ridge_from_its_last_point_inside():
 
 
 def test_a_profile_step_that_seems_outside_is_tried_again_from_random_starts():
-    """Past 0.55 the refit from the fit and from the last step stays in a fold
-    50 above the valley (a surrogate's edge at a parameter's bound can hold a
-    local fit there); random starts reach the valley, whose profile crosses the
-    90 % level at 0.5 ± 0.3. Without them the interval would end at 0.55."""
+    """Past 0.55 a refit that starts outside the valley (from the fit, near 0
+    here) stays in a fold 50 above it, as a surrogate's edge at a parameter's
+    bound can hold a local fit; random starts reach the valley (near 1), and a
+    refit that starts in it stays there. The valley's profile crosses the 90 %
+    level at 0.5 ± 0.3; without the random starts the interval would end at 0.55."""
 
     def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
         valley = ((v - 0.5) / 0.3) ** 2 * dsc.PROFILE_90
-        return valley + (50.0 if v > 0.55 and tries == 0 else 0.0), near
+        if v > 0.55 and tries == 0 and near[0] < 0.5:
+            return valley + 50.0, near
+        return valley, np.ones(1) if v > 0.55 else near
 
     lo, hi = dsc._profile_edges(deviance_at, 0.0, 0.5, 0.0, 1.0, dsc.PROFILE_90, 15,
                                 np.zeros(1))  # fmt: skip
