@@ -505,8 +505,9 @@ def profile_interval(
     lo, hi = LIBRARY[f.effect].bounds()
 
     def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
-        g = fit(model, data, f.effect, starts=[start_point(f), near],
-                fixed_phi={j: v}, n_random_starts=tries)  # fmt: skip
+        starts = [near] if tries == 0 else [start_point(f), near]
+        g = fit(model, data, f.effect, starts=starts, fixed_phi={j: v},
+                n_random_starts=tries)  # fmt: skip
         return g.deviance, start_point(g)
 
     return _profile_edges(deviance_at, f.deviance, float(f.phi[j]), float(lo[j]),
@@ -523,8 +524,9 @@ def theta_profile_interval(
     spans the ridge (the point value alone would hide that)."""
 
     def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
-        g = fit(model, data, f.effect, starts=[start_point(f), near],
-                fixed_theta={i: v}, n_random_starts=tries)  # fmt: skip
+        starts = [near] if tries == 0 else [start_point(f), near]
+        g = fit(model, data, f.effect, starts=starts, fixed_theta={i: v},
+                n_random_starts=tries)  # fmt: skip
         return g.deviance, start_point(g)
 
     return _profile_edges(deviance_at, f.deviance, float(f.theta[i]), 0.0, 1.0,
@@ -541,10 +543,10 @@ def _profile_edges(
     centre to each bound, then four bisections.
 
     ``deviance_at(v, near, tries)`` refits the other parameters with the
-    profiled one at ``v``, from the fit, from ``near`` and from ``tries``
-    random starts, and returns the deviance and where it ended. Each step
-    starts from the last point inside, so that the profile follows a curved
-    ridge; and a grid value that seems outside is tried again from
+    profiled one at ``v`` from ``near`` (with ``tries`` > 0 also from the fit
+    and from that many random starts), and returns the deviance and where it
+    ended. Each step starts from the last point inside, so that the profile
+    follows a curved ridge; and a grid value that seems outside is tried again from
     ``PROFILE_RANDOM_STARTS`` random starts before it counts as outside, which
     finds a valley that the fit cannot reach from where it sits (a surrogate's
     fold at a bound can hold it there, far above the valley). The bisections
