@@ -505,10 +505,7 @@ def profile_interval(
     lo, hi = LIBRARY[f.effect].bounds()
 
     def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
-        starts = [near] if tries == 0 else [start_point(f), near]
-        g = fit(model, data, f.effect, starts=starts, fixed_phi={j: v},
-                n_random_starts=tries)  # fmt: skip
-        return g.deviance, start_point(g)
+        return _profile_refit(model, data, f, near, tries, fixed_phi={j: v})
 
     return _profile_edges(deviance_at, f.deviance, float(f.phi[j]), float(lo[j]),
                           float(hi[j]), level_delta, points, start_point(f))  # fmt: skip
@@ -524,13 +521,21 @@ def theta_profile_interval(
     spans the ridge (the point value alone would hide that)."""
 
     def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
-        starts = [near] if tries == 0 else [start_point(f), near]
-        g = fit(model, data, f.effect, starts=starts, fixed_theta={i: v},
-                n_random_starts=tries)  # fmt: skip
-        return g.deviance, start_point(g)
+        return _profile_refit(model, data, f, near, tries, fixed_theta={i: v})
 
     return _profile_edges(deviance_at, f.deviance, float(f.theta[i]), 0.0, 1.0,
                           level_delta, points, start_point(f))  # fmt: skip
+
+
+def _profile_refit(
+    model: Model, data: Data, f: Fit, near: np.ndarray, tries: int, **held: Any
+) -> tuple[float, np.ndarray]:
+    """One step of a profile: refit ``f``'s model with ``held`` (``fixed_phi``
+    or ``fixed_theta``) from ``near`` (with ``tries`` > 0 also from ``f`` and
+    from that many random starts); the deviance and where the refit ended."""
+    starts = [near] if tries == 0 else [start_point(f), near]
+    g = fit(model, data, f.effect, starts=starts, n_random_starts=tries, **held)
+    return g.deviance, start_point(g)
 
 
 def _profile_edges(
