@@ -40,7 +40,15 @@ from scipy.stats import chi2, ncx2
 from dem_core import ConfigError
 from surrogate import discrepancy as dsc
 from surrogate.design import latin_hypercube
-from surrogate.effects import LIBRARY, OBSERVED_FIELD, Effect, effective, get_path
+from surrogate.effects import (
+    LIBRARY,
+    OBSERVED_FIELD,
+    Effect,
+    air_drag_note,
+    air_drag_scale,
+    effective,
+    get_path,
+)
 from surrogate.kriging import KrigingModel
 from surrogate.measurability import NestedReadability, Readability
 from surrogate.scatter import fit_scatter
@@ -1512,6 +1520,11 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
          "separating_experiments": LIBRARY[n].separating_experiments}
         for n, r in seen.items() if not r["visible"] and n not in named
     ]  # fmt: skip
+    for b in verdict["blind_spots"]:
+        if b["effect"] == "air_drag":  # how fast the grains would have to move
+            b["scale"] = air_drag_scale(
+                rec.particle, _fitted_particle_density(rec, theta_fit)
+            )
     named_fit = after if verdict["effect"] in LIBRARY else None
     verdict["undetermined"] = undetermined(model, named_fit)
     if verdict["undetermined"]:
@@ -1526,6 +1539,10 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
             f"{'it' if len(blind) == 1 else 'them'} out (see `blind_spots` for the "
             "experiments that would)"
         )
+        scale = next((b.get("scale") for b in verdict["blind_spots"]
+                      if b["effect"] == "air_drag"), None)  # fmt: skip
+        if scale:
+            verdict["summary"] += "; " + air_drag_note(scale)
     if data.n_lost:
         verdict["summary"] += "; " + lost_points_note(data, base, named_fit)
     return {
@@ -2007,6 +2024,17 @@ def detectability(
 
 #: magnitudes at which :func:`reach` looks, as fractions of the library's largest
 REACH_FRACTIONS = (0.125, 0.25, 0.5, 1.0)
+
+
+def _fitted_particle_density(
+    rec: Recording, theta: Mapping[str, float]
+) -> float | None:
+    """The particle density [kg/m³] of the fit ``theta`` where a free parameter
+    sets the powder's ``particle.material.density``; None where it is declared."""
+    for p in rec.parameters:
+        if p.name in theta and "particle.material.density" in p.fields:
+            return float(theta[p.name])
+    return None
 
 
 def reach(

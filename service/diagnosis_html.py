@@ -13,6 +13,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from surrogate.effects import air_drag_note
+
 
 def _e(x: Any) -> str:
     return html.escape(str(x))
@@ -231,6 +233,7 @@ def reach_table(report: Mapping[str, Any]) -> str:
         return "<p>Not computed.</p>"
     titles = {c["effect"]: c["title"] for c in report["candidates"]}
     sep = {b["effect"]: b["separating_experiments"]
+           + (f" ({air_drag_note(b['scale'])})" if b.get("scale") else "")
            for b in report["verdict"].get("blind_spots", [])}  # fmt: skip
     out = ["<table aria-label='reach'><tr><th>effect</th><th>most visible at</th>"
            "<th>λ there</th><th>λ at the largest magnitude</th>"

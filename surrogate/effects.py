@@ -214,6 +214,97 @@ def _apply_size_distribution(config: dict[str, Any], kind: str, phi: Sequence[fl
 
 #: lab air at 20 °C
 AIR_VISCOSITY = 1.81e-5
+#: lab air's density at 20 °C [kg/m³]
+AIR_DENSITY = 1.204
+#: the speed [m/s] at which :func:`air_drag_scale` compares drag with weight
+DRAG_REFERENCE_SPEED = 1.0
+
+
+def terminal_speed(
+    density_gas: float,
+    viscosity: float,
+    diameter: float,
+    density: float,
+    gravity: float = 9.81,
+) -> float:
+    """Speed [m/s] at which a sphere (``diameter`` [m], ``density`` [kg/m³])
+    falling under ``gravity`` [m/s²] through a still gas (``density_gas``
+    [kg/m³], ``viscosity`` [Pa·s]) feels the engine's drag
+    (:func:`dem_core.drag.drag_factor`, Schiller–Naumann) equal to its weight;
+    buoyancy left out, as in the engine.
+
+    The drag ``k(v) v`` rises monotonically with ``v`` and is never below
+    Stokes' ``3π μ_g d v``, so Stokes' terminal speed bounds the root from
+    above; it is found by bisection in ``ln v``.
+    """
+    from dem_core import ConfigError
+    from dem_core.drag import drag_factor
+
+    for name, v, hi in (("diameter", diameter, 10.0), ("density", density, 1e6),
+                        ("gravity", gravity, 1e4), ("gas density", density_gas, 1e3),
+                        ("viscosity", viscosity, 1.0)):  # fmt: skip
+        if not (math.isfinite(v) and 0.0 < v <= hi):
+            raise ConfigError(f"`{name}` must be in (0, {hi:g}]; got {v!r}")
+    weight = density * math.pi / 6.0 * diameter**3 * gravity
+
+    def excess(v: float) -> float:
+        return drag_factor(v, diameter, density_gas, viscosity) * v - weight
+
+    hi = weight / (3.0 * math.pi * viscosity * diameter)  # Stokes
+    lo = 1e-3 * hi
+    while excess(lo) > 0.0:
+        lo *= 1e-3
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if excess(mid) > 0.0:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= 1e-12 * hi:
+            break
+    return math.sqrt(lo * hi)
+
+
+def air_drag_scale(
+    particle: Mapping[str, Any], density: float | None = None
+) -> dict[str, float] | None:
+    """How much a still gas can matter to a recording's powder.
+
+    ``particle`` is a recording's ``particle`` (``material.density`` [kg/m³],
+    ``size``); ``density`` [kg/m³], where given, replaces the declared
+    particle density (a fitted one). For the finest grains of the declared
+    sizes, returns their ``diameter`` [m], the ``particle_density`` used, their
+    terminal speed [m/s] in lab air (``terminal_speed_air``) and in the densest
+    gas the library allows (``terminal_speed_at_bound``), and the drag at
+    ``DRAG_REFERENCE_SPEED`` as a fraction of their weight in that gas
+    (``drag_to_weight_at_1_m_s``). Drag matters to a test only where its grains
+    move at a fair fraction of the terminal speed. None where the recording
+    declares no powder (or one these numbers cannot be read from).
+    """
+    # the engine is imported here: the library itself does not need it
+    from dem_core import ConfigError
+    from dem_core.drag import drag_factor
+    from dem_core.scenarios.common import SizeDistribution
+    from dem_core.scenarios.config import from_dict
+
+    try:
+        size = from_dict(SizeDistribution, particle["size"], "particle.size")
+        rho = float(density if density is not None else particle["material"]["density"])
+        d = float(size.d_min)
+        dense = float(LIBRARY["air_drag"].parameters[0].upper)
+        v_air = terminal_speed(AIR_DENSITY, AIR_VISCOSITY, d, rho)
+        v_dense = terminal_speed(dense, AIR_VISCOSITY, d, rho)
+    except (KeyError, TypeError, ValueError, ConfigError):
+        return None
+    weight = rho * math.pi / 6.0 * d**3 * 9.81
+    drag = drag_factor(DRAG_REFERENCE_SPEED, d, dense, AIR_VISCOSITY)
+    return {
+        "diameter": d,
+        "particle_density": rho,
+        "terminal_speed_air": v_air,
+        "terminal_speed_at_bound": v_dense,
+        "drag_to_weight_at_1_m_s": drag * DRAG_REFERENCE_SPEED / weight,
+    }
 
 
 def _apply_air_drag(config: dict[str, Any], kind: str, phi: Sequence[float]):
@@ -221,6 +312,20 @@ def _apply_air_drag(config: dict[str, Any], kind: str, phi: Sequence[float]):
         return config
     return _set(
         dict(config), "gas", {"density": float(phi[0]), "viscosity": AIR_VISCOSITY}
+    )
+
+
+def air_drag_note(scale: Mapping[str, float]) -> str:
+    """Why still air hides in a recording: the terminal speed of its finest
+    grains (:func:`air_drag_scale`)."""
+    return (
+        f"the finest grains ({scale['diameter'] * 1e3:.3g} mm at "
+        f"{scale['particle_density']:.4g} kg/m³) fall at "
+        f"{scale['terminal_speed_air']:.3g} m/s in lab air and at "
+        f"{scale['terminal_speed_at_bound']:.3g} m/s in the densest gas the library "
+        f"allows; there, drag at 1 m/s is {100 * scale['drag_to_weight_at_1_m_s']:.2g} % "
+        "of their weight: drag shows only in a test whose grains move at a fair "
+        "part of that speed"
     )
 
 
@@ -321,8 +426,10 @@ LIBRARY: dict[str, Effect] = {
             description="Schiller–Naumann drag of a gas at rest of density φ "
             "(1.2 kg/m³ is lab air; more stands for finer or lighter particles than "
             "declared)",
-            separating_experiments="the pour from two heights (drag caps the impact "
-            "speed), or a test under reduced pressure",
+            separating_experiments="a test whose grains move at a fair part of "
+            "their terminal speed (a long free fall, a fast cataracting drum), or "
+            "the same test under reduced pressure; a pour and a slowly turning drum "
+            "hardly see it",
             apply=_apply_air_drag,
         ),
         Effect(
