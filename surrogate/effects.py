@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+from scipy.optimize import brentq
 
 #: the names a diagnosis verdict may give
 VERDICTS = (
@@ -235,16 +236,16 @@ def terminal_speed(
 
     The drag ``k(v) v`` rises monotonically with ``v`` and is never below
     Stokes' ``3π μ_g d v``, so Stokes' terminal speed bounds the root from
-    above; it is found by bisection in ``ln v``.
+    above; the root is bracketed below it and found by Brent's method.
     """
-    from dem_core import ConfigError
+    from dem_core._validate import in_range
     from dem_core.drag import drag_factor
 
-    for name, v, hi in (("diameter", diameter, 10.0), ("density", density, 1e6),
-                        ("gravity", gravity, 1e4), ("gas density", density_gas, 1e3),
-                        ("viscosity", viscosity, 1.0)):  # fmt: skip
-        if not (math.isfinite(v) and 0.0 < v <= hi):
-            raise ConfigError(f"`{name}` must be in (0, {hi:g}]; got {v!r}")
+    density_gas = in_range("density_gas", density_gas, 0.0, 1e3, lo_open=True)
+    viscosity = in_range("viscosity", viscosity, 0.0, 1.0, lo_open=True)
+    diameter = in_range("diameter", diameter, 0.0, 10.0, lo_open=True)
+    density = in_range("density", density, 0.0, 1e6, lo_open=True)
+    gravity = in_range("gravity", gravity, 0.0, 1e4, lo_open=True)
     weight = density * math.pi / 6.0 * diameter**3 * gravity
 
     def excess(v: float) -> float:
@@ -254,15 +255,7 @@ def terminal_speed(
     lo = 1e-3 * hi
     while excess(lo) > 0.0:
         lo *= 1e-3
-    for _ in range(200):
-        mid = math.sqrt(lo * hi)
-        if excess(mid) > 0.0:
-            hi = mid
-        else:
-            lo = mid
-        if hi - lo <= 1e-12 * hi:
-            break
-    return math.sqrt(lo * hi)
+    return float(brentq(excess, lo, hi, xtol=1e-300, rtol=1e-13))
 
 
 def air_drag_scale(

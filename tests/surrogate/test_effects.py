@@ -153,8 +153,8 @@ def test_terminal_speed_is_the_schiller_naumann_root(d, rho_p, rho_g, mu):
     [
         ({"diameter": 0.0}, "`diameter` must be in (0, 10]"),
         ({"density": -5.0}, "`density` must be in (0, 1e+06]"),
-        ({"gravity": math.inf}, "`gravity` must be in (0, 10000]"),
-        ({"viscosity": math.nan}, "`viscosity` must be in (0, 1]"),
+        ({"gravity": math.inf}, "`gravity` must be finite"),
+        ({"viscosity": 2.0}, "`viscosity` must be in (0, 1]"),
     ],
 )
 def test_terminal_speed_refuses_what_is_not_a_falling_sphere(kwargs, field):
