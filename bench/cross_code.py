@@ -371,20 +371,48 @@ def cross_mill_once(args, seed: int) -> dict:
                              "rolling_friction": args.mill_wall_rolling_friction}  # fmt: skip
     cfg = load_config(spec)
     ours = run_scenario(cfg)
-    sim, _ = mill_mod.build(cfg)  # the same start as the run above
+    lig = mill_in_liggghts(
+        cfg, ours.dt, OUT / "mill", args.mill_segments, args.mill_curvature
+    )
+    return {
+        "seed": seed, "dt": ours.dt, "millcal_power_w": ours.power_w,
+        "liggghts_power_w": lig["power_w"],
+        "millcal_ball_speed_m_s": ours.ball_speed_mean_m_s,
+        "liggghts_ball_speed_m_s": lig["ball_speed_m_s"],
+        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": lig["wall_s"],
+    }  # fmt: skip
+
+
+def mill_in_liggghts(
+    cfg, dt: float, work: Path, segments: int = 180, curvature: float | None = None
+) -> dict:
+    """The balls-only mill ``cfg`` (one bowl or two) run in LIGGGHTS from
+    millcal's start, at millcal's step ``dt`` [s], in the folder ``work``.
+
+    Each bowl is an STL (``segments`` side facets) turned by two superposed
+    ``fix move/mesh rotate`` (the sun axis, then the bowl's own axis); the
+    power it delivers is ``-(F·v_axis + T·ω_bowl)`` from ``mesh/surface/stress``
+    with F, T on the bowl (torque about its axis point, which moves at
+    ``Ω z × x``). Returns the power of all bowls and of each [W] over
+    millcal's measured window, the mean ball speed relative to its bowl [m/s] and the wall time [s].
+    """
+    if cfg.powder is not None:
+        raise ValueError("LIGGGHTS runs balls-only mills here")
+    sim, _ = mill_mod.build(cfg)  # the same start as millcal's run
     W = cfg.disk_omega
     w_bowl = (1.0 + cfg.ratio) * W  # the bowl's angular speed in the lab [rad/s]
     Rb = 0.5 * cfg.bowl_diameter
     H = cfg.bowl_height
     r_orb = cfg.orbit_radius
-    work = OUT / "mill"
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    write_bowl_stl(work / "bowl.stl", Rb, H, (r_orb, 0.0), segments=args.mill_segments)
+    centres = [(r_orb * math.cos(math.pi * b), r_orb * math.sin(math.pi * b))
+               for b in range(cfg.bowls)]  # fmt: skip
+    for b, c in enumerate(centres):
+        write_bowl_stl(work / f"bowl{b}.stl", Rb, H, c, segments=segments)
     span = r_orb + Rb + 0.01
     write_data(work / "particles.data", sim.pos, sim.radius, cfg.ball_material.density,
                (-span, -span, -0.01), (span, span, H + 0.01))  # fmt: skip
-    dt = ours.dt
     T = 60.0 / cfg.disk_rpm
     n_points = max(1, round(cfg.measure_revolutions * cfg.series_points_per_revolution))
     gap = round(cfg.measure_revolutions * T / n_points / dt)
@@ -395,55 +423,63 @@ def cross_mill_once(args, seed: int) -> dict:
     own_axis = "0. 0. 1." if cfg.ratio > 0 else "0. 0. -1."
     # LIGGGHTS copies a contact's tangential history to the next facet only
     # where the facets meet at less than the mesh's curvature (default 0.256°)
-    curvature = (
-        ""
-        if args.mill_curvature is None
-        else f" curvature {args.mill_curvature} curvature_tolerant yes"
-    )
-    # power the bowl delivers: -(F·v_axis + T·ω) with F, T on the bowl (torque
-    # about its axis point f_bowl[7-9], which moves at Ω z × x)
+    bend = "" if curvature is None else f" curvature {curvature} curvature_tolerant yes"
+    meshes, moves, powers = [], [], []
+    for b, (cx, cy) in enumerate(centres):
+        meshes.append(f"fix bowl{b} all mesh/surface/stress file bowl{b}.stl type 2{bend} "
+                      f"reference_point {cx} {cy} {0.5 * H}")  # fmt: skip
+        moves.append(f"fix sun{b} all move/mesh mesh bowl{b} rotate origin 0. 0. 0. "
+                     f"axis 0. 0. 1. period {T}\n"
+                     f"fix own{b} all move/mesh mesh bowl{b} rotate origin {cx} {cy} 0. "
+                     f"axis {own_axis} period {T / abs(cfg.ratio)}")  # fmt: skip
+        f = f"f_bowl{b}"
+        powers.append(f"-({f}[1]*(-{W}*{f}[8])+{f}[2]*({W}*{f}[7])+{f}[6]*({w_bowl}))")
+    names = " ".join(f"bowl{b}" for b in range(cfg.bowls))
+    model = gran_model(cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)
+    newline = "\n"
     script = f"""
 {setup_block(sim.skin)}
 {material_block(cfg.ball_material, cfg.bowl_material, cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)}
 timestep {dt}
-fix bowl all mesh/surface/stress file bowl.stl type 2{curvature} reference_point {r_orb} 0. {0.5 * H}
-fix walls all wall/gran {gran_model(cfg.ball_ball, cfg.ball_wall, cfg.rolling_model)} mesh n_meshes 1 meshes bowl
+{newline.join(meshes)}
+fix walls all wall/gran {model} mesh n_meshes {cfg.bowls} meshes {names}
 fix integr all nve/sphere
 fix grav all gravity 9.81 vector 0.0 0.0 -1.0
-fix sun all move/mesh mesh bowl rotate origin 0. 0. 0. axis 0. 0. 1. period {T}
-fix own all move/mesh mesh bowl rotate origin {r_orb} 0. 0. axis {own_axis} period {T / abs(cfg.ratio)}
-variable P equal -(f_bowl[1]*(-{W}*f_bowl[8])+f_bowl[2]*({W}*f_bowl[7])+f_bowl[6]*({w_bowl}))
+{newline.join(moves)}
+{newline.join(f"variable P{b} equal {p}" for b, p in enumerate(powers))}
+variable P equal {"+".join(f"v_P{b}" for b in range(cfg.bowls))}
 thermo 100000
 thermo_modify lost error norm no
 run {n_warm}
-fix pav all ave/time 1 {gap} {gap} v_P file power.txt
+fix pav all ave/time 1 {gap} {gap} v_P {" ".join(f"v_P{b}" for b in range(cfg.bowls))} file power.txt
 dump frames all custom {gap} dump.*.txt id x y z vx vy vz
 dump_modify frames sort id
 run {n_meas}
 """
     _, wall = run_liggghts(work, script)
-    power_series = np.loadtxt(work / "power.txt", ndmin=2)[:, 1]
+    table = np.loadtxt(work / "power.txt", ndmin=2)
+    power_series = table[:, 1]
     if len(power_series) != n_points:
         raise RuntimeError(
             f"LIGGGHTS wrote {len(power_series)} power values, not {n_points}"
         )
-    power = float(power_series.mean())
+    bowl_of = np.repeat(np.arange(cfg.bowls), cfg.n_balls)  # balls in bowl order
+    ez = np.array([0.0, 0.0, 1.0])
     speeds = []
     for k, fr in enumerate(
         read_dumps(work)[1:], start=1
-    ):  # the first is the window's start
+    ):  # the first: the window's start
         t = (n_warm + k * gap) * dt
-        c = np.array([r_orb * math.cos(W * t), r_orb * math.sin(W * t), 0.0])
+        phase = W * t + math.pi * bowl_of
+        c = np.stack(
+            [r_orb * np.cos(phase), r_orb * np.sin(phase), 0.0 * phase], axis=1
+        )
         x, v = fr[:, 1:4], fr[:, 4:7]
-        ez = np.array([0.0, 0.0, 1.0])
         v_bowl = W * np.cross(ez, x) + cfg.ratio * W * np.cross(ez, x - c)
         speeds.append(np.linalg.norm(v - v_bowl, axis=1))
-    return {
-        "seed": seed, "dt": dt, "millcal_power_w": ours.power_w, "liggghts_power_w": power,
-        "millcal_ball_speed_m_s": ours.ball_speed_mean_m_s,
-        "liggghts_ball_speed_m_s": float(np.mean(np.concatenate(speeds))),
-        "millcal_wall_s": ours.wall_s, "liggghts_wall_s": wall,
-    }  # fmt: skip
+    return {"power_w": float(power_series.mean()),
+            "power_of_each_bowl_w": table[:, 2:].mean(axis=0).tolist(),
+            "ball_speed_m_s": float(np.mean(np.concatenate(speeds))), "wall_s": wall}  # fmt: skip
 
 
 def cross_mill(args) -> dict:

@@ -14,7 +14,10 @@ seeded start as millcal's run at the same hidden values:
   ``fix move/mesh``; a drum without end walls is a periodic axial slice, its
   shell reaching two diameters past the box so that no particle at the seam
   meets the mesh's edge. The charge settles, spins and is sampled on
-  millcal's schedule, and each frame's angle is read by millcal's observable.
+  millcal's schedule, and each frame's angle is read by millcal's observable;
+- ``mill_power`` (balls only, one bowl or two): each bowl an STL turned by two
+  superposed ``fix move/mesh rotate``, its power from ``mesh/surface/stress``
+  over millcal's measured window (``bench/cross_code.py``'s mill).
 
 Each new value gets fresh noise of the point's stated σ (its own seed). The
 other experiments keep millcal's values. The output is a recording for
@@ -22,7 +25,7 @@ other experiments keep millcal's values. The output is a recording for
 point with both codes' values.
 
 Usage: python bench/diagnosis/cross_code_twin.py RECORDING.json ANSWER.json
-       --template TEMPLATE.json -o OUT.json [--experiments drum,drum-walled,pour]
+       --template TEMPLATE.json -o OUT.json [--experiments drum,drum-walled,pour,mill]
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from cross_code import (  # noqa: E402
     _write_stl,
     fill_in_both,
     gran_model,
+    mill_in_liggghts,
     read_dumps,
     run_liggghts,
     setup_block,
@@ -208,6 +212,29 @@ def liggghts_fill(spec: dict[str, Any], tag: str) -> dict[str, Any]:
             "liggghts_wall_s": lig["wall_s"]}  # fmt: skip
 
 
+def liggghts_mill(spec: dict[str, Any], tag: str) -> dict[str, Any]:
+    """The power per bowl [W] of the balls-only mill ``spec`` in both codes
+    (:func:`cross_code.mill_in_liggghts`), with each code's mean ball speed
+    relative to its bowl [m/s]."""
+    cfg = load_config(spec)
+    if cfg.time_step.young_modulus_scale not in (None, 1.0):
+        raise ValueError(f"{tag}: a scaled Young's modulus is not carried over")
+    if cfg.spin_up_s:
+        raise ValueError(f"{tag}: a spin-up ramp is not carried over")
+    ours = run_scenario(cfg)
+    lig = mill_in_liggghts(cfg, ours.dt, OUT / tag)
+    return {"millcal": ours.power_per_bowl_w, "liggghts": lig["power_w"] / cfg.bowls,
+            "millcal_ball_speed_m_s": ours.ball_speed_mean_m_s,
+            "liggghts_ball_speed_m_s": lig["ball_speed_m_s"], "n": cfg.bowls * cfg.n_balls,
+            "liggghts_power_of_each_bowl_w": lig["power_of_each_bowl_w"],
+            "millcal_wall_s": ours.wall_s, "liggghts_wall_s": lig["wall_s"]}  # fmt: skip
+
+
+#: what LIGGGHTS makes of each experiment kind
+RUNNERS = {"drum_aor": liggghts_drum, "bulk_density": liggghts_fill,
+           "mill_power": liggghts_mill}  # fmt: skip
+
+
 def remake(recording: dict, answer: dict, template: dict, experiments: list[str],
            seed: int) -> tuple[dict, list[dict]]:  # fmt: skip
     """``recording`` with the values of ``experiments`` made by LIGGGHTS at the
@@ -233,8 +260,14 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
     for k, plan in enumerate(plan_experiments(rec, {})):
         if plan.exp.id not in experiments:
             continue
-        if plan.times is not None or plan.kind not in ("drum_aor", "bulk_density"):
-            raise ValueError(f"{plan.exp.id}: LIGGGHTS runs drums and pours only")
+        if plan.times is not None or plan.kind not in RUNNERS:
+            raise ValueError(
+                f"{plan.exp.id}: LIGGGHTS runs drums, pours and mill power only"
+            )
+        if plan.empty:
+            raise ValueError(
+                f"{plan.exp.id}: an empty bowl draws no power in either code"
+            )
         exp = out["experiments"][k]
         for i, c in enumerate(plan.row_conditions):
             spec = _config(plan, free, unit, c, None, 0.0, gen_seed + 7 * k + i,
@@ -242,9 +275,7 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
             if effect is not None and plan.kind in effect.kinds:
                 spec = effect.apply(spec, plan.kind, list(answer["phi"]))
             tag = f"{recording.get('name', 'twin')}/{plan.exp.id}-{i}"
-            run = (liggghts_drum if plan.kind == "drum_aor" else liggghts_fill)(
-                spec, tag
-            )
+            run = RUNNERS[plan.kind](spec, tag)
             pt = exp["points"][i]
             if pt.get("measured", True) is False:
                 raise ValueError(f"{tag}: the twin could not read this point")
@@ -270,7 +301,7 @@ def main() -> None:
     ap.add_argument(
         "--experiments",
         default="drum,drum-walled,pour",
-        help="ids of the experiments to make in LIGGGHTS (drums and pours)",
+        help="ids of the experiments to make in LIGGGHTS (drums, pours, mill power)",
     )
     ap.add_argument("--seed", type=int, default=20_261_224, help="noise seed")
     args = ap.parse_args()

@@ -81,3 +81,45 @@ def test_the_shell_of_a_periodic_slice_reaches_past_the_box(tmp_path):
         if x.strip().startswith("vertex")
     ]
     assert set(caps) == {0.0, 0.012}
+
+
+def test_a_two_bowl_mill_turns_each_bowl_and_sums_their_power(tmp_path, monkeypatch):
+    """The LIGGGHTS mill of a two-bowl config: one mesh per bowl at its own
+    orbit position, each turned about the sun axis and then its own, and the
+    recorded power the sum of both bowls' (LIGGGHTS replaced by a stand-in that
+    writes what LIGGGHTS would)."""
+    _twin()  # puts bench/ on the path
+    import cross_code
+
+    from dem_core.scenarios import load_config
+
+    cfg = load_config({"scenario": "planetary_mill", "bowls": 2, "n_balls": 3,
+                       "warmup_revolutions": 0.5, "measure_revolutions": 0.5})  # fmt: skip
+    seen = {}
+
+    def fake_liggghts(work, script):
+        seen["script"] = script
+        n = round(cfg.measure_revolutions * cfg.series_points_per_revolution)
+        rows = [f"{k} {3.0 + k % 2} 1.0 2.0" for k in range(n)]
+        (work / "power.txt").write_text("# step P P0 P1\n" + "\n".join(rows) + "\n")
+        atoms = "\n".join(f"{i + 1} 0 0 0 0 0 0" for i in range(2 * cfg.n_balls))
+        for step in (0, 10):
+            (work / f"dump.{step}.txt").write_text(
+                f"ITEM: ATOMS id x y z vx vy vz\n{atoms}\n"
+            )
+        return "", 1.0
+
+    monkeypatch.setattr(cross_code, "run_liggghts", fake_liggghts)
+    out = cross_code.mill_in_liggghts(cfg, 1e-5, tmp_path / "mill")
+    script = seen["script"]
+    r = cfg.orbit_radius
+    assert "n_meshes 2 meshes bowl0 bowl1" in script
+    assert f"reference_point {r} 0.0 " in script
+    assert f"reference_point {-r} " in script
+    for b in (0, 1):
+        assert f"fix sun{b} all move/mesh mesh bowl{b} rotate origin 0. 0. 0." in script
+        assert f"fix own{b} all move/mesh mesh bowl{b} rotate origin" in script
+        assert (tmp_path / "mill" / f"bowl{b}.stl").exists()
+    assert "variable P equal v_P0+v_P1" in script
+    assert out["power_of_each_bowl_w"] == [1.0, 2.0]
+    assert out["power_w"] == 3.5
