@@ -307,10 +307,15 @@ def main() -> None:
     args = ap.parse_args()
     if shutil.which("liggghts") is None:
         sys.exit("liggghts is not installed (apt-get install liggghts)")
-    doc, rows = remake(json.loads(args.recording.read_text()),
-                       json.loads(args.answer.read_text()),
-                       json.loads(args.template.read_text()),
-                       args.experiments.split(","), args.seed)  # fmt: skip
+    try:
+        doc, rows = remake(json.loads(args.recording.read_text()),
+                           json.loads(args.answer.read_text()),
+                           json.loads(args.template.read_text()),
+                           args.experiments.split(","), args.seed)  # fmt: skip
+    except (
+        ValueError
+    ) as exc:  # a bad choice of experiments, or a case LIGGGHTS cannot make
+        ap.error(str(exc))
     args.out.write_text(json.dumps(doc, indent=1))
     print(json.dumps({"written": str(args.out), "replaced": len(rows)}))
 
