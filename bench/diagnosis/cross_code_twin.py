@@ -19,10 +19,10 @@ seeded start as millcal's run at the same hidden values:
   superposed ``fix move/mesh rotate``, its power from ``mesh/surface/stress``
   over millcal's measured window (``bench/cross_code.py``'s mill).
 
-Each new value gets fresh noise of the point's stated σ (its own seed). The
-other experiments keep millcal's values. The output is a recording for
-``millcal diagnose`` (or ``suite.py analyse``) and a JSON line per replaced
-point with both codes' values.
+Each new value gets fresh noise of the point's stated σ, from a seed of the
+case's own (or ``--seed``). The other experiments keep millcal's values. The
+output is a recording for ``millcal diagnose`` (or ``suite.py analyse``) and a
+JSON line per replaced point with both codes' values.
 
 Usage: python bench/diagnosis/cross_code_twin.py RECORDING.json ANSWER.json
        --template TEMPLATE.json -o OUT.json [--experiments drum,drum-walled,pour,mill]
@@ -65,6 +65,8 @@ from surrogate.effects import LIBRARY  # noqa: E402
 from surrogate.space import Parameter  # noqa: E402
 
 OUT = ROOT / "bench" / "out" / "cross_code_twin"
+#: mixed with a case's generator seed into the noise seed of its new values
+NOISE_SEED = 20_261_224
 
 
 def _pair_matrix(values: list[list[float]]) -> str:
@@ -236,7 +238,7 @@ RUNNERS = {"drum_aor": liggghts_drum, "bulk_density": liggghts_fill,
 
 
 def remake(recording: dict, answer: dict, template: dict, experiments: list[str],
-           seed: int) -> tuple[dict, list[dict]]:  # fmt: skip
+           seed: int | None = None) -> tuple[dict, list[dict]]:  # fmt: skip
     """``recording`` with the values of ``experiments`` made by LIGGGHTS at the
     answer's hidden parameters and effect; returns it and one row per value."""
     rec = Recording.model_validate(template)
@@ -255,7 +257,9 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
         )
     gen_seed = int(answer["seed"]) if "seed" in answer else case_seed(answer["label"])
     out = copy.deepcopy(recording)
-    rng = np.random.default_rng(seed)
+    # the noise is the case's own unless a seed is given: one seed for every
+    # case would give all twins the same noise draws
+    rng = np.random.default_rng(seed if seed is not None else [NOISE_SEED, gen_seed])
     rows = []
     for k, plan in enumerate(plan_experiments(rec, {})):
         if plan.exp.id not in experiments:
@@ -303,7 +307,10 @@ def main() -> None:
         default="drum,drum-walled,pour",
         help="ids of the experiments to make in LIGGGHTS (drums, pours, mill power)",
     )
-    ap.add_argument("--seed", type=int, default=20_261_224, help="noise seed")
+    ap.add_argument(
+        "--seed", type=int, default=None,
+        help="noise seed (default: one drawn from the case's own generator seed)",
+    )  # fmt: skip
     args = ap.parse_args()
     if shutil.which("liggghts") is None:
         sys.exit("liggghts is not installed (apt-get install liggghts)")

@@ -123,3 +123,30 @@ def test_a_two_bowl_mill_turns_each_bowl_and_sums_their_power(tmp_path, monkeypa
     assert "variable P equal v_P0+v_P1" in script
     assert out["power_of_each_bowl_w"] == [1.0, 2.0]
     assert out["power_w"] == 3.5
+
+
+def test_each_case_gets_noise_of_its_own(monkeypatch):
+    """Two cases' new values get different noise draws unless one seed is given
+    (LIGGGHTS replaced by a stand-in that returns the same value for every run)."""
+    import json
+
+    twin = _twin()
+    monkeypatch.setitem(
+        twin.RUNNERS, "bulk_density", lambda spec, tag: {"liggghts": 2000.0}
+    )
+    template = json.loads(
+        (ROOT / "examples/recordings/p7_twin_template_known_density.json").read_text()
+    )
+    theta = {"sliding_friction": 0.5, "rolling_friction": 0.08, "ball_restitution": 0.7}
+
+    def pour(label: str, seed: int | None = None) -> list[float]:
+        answer = {"label": label, "effect": None, "phi": [], "theta": theta}
+        doc, rows = twin.remake(template, answer, template, ["pour"], seed)
+        assert [r["liggghts"] for r in rows] == [2000.0, 2000.0]
+        (cup,) = [e for e in doc["experiments"] if e["id"] == "pour"]
+        assert [p["value"] for p in cup["points"]] == [r["recorded"] for r in rows]
+        return [r["recorded"] for r in rows]
+
+    assert pour("null-00") == pour("null-00")
+    assert pour("null-00") != pour("null-01")
+    assert pour("null-00", 7) == pour("null-01", 7)
