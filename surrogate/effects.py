@@ -215,8 +215,6 @@ def _apply_size_distribution(config: dict[str, Any], kind: str, phi: Sequence[fl
 
 #: lab air at 20 °C
 AIR_VISCOSITY = 1.81e-5
-#: lab air's density at 20 °C [kg/m³]
-AIR_DENSITY = 1.204
 #: the speed [m/s] at which :func:`air_drag_scale` compares drag with weight
 DRAG_REFERENCE_SPEED = 1.0
 
@@ -276,7 +274,7 @@ def air_drag_scale(
     """
     # the engine is imported here: the library itself does not need it
     from dem_core import ConfigError
-    from dem_core.drag import drag_factor
+    from dem_core.drag import Gas, drag_factor
     from dem_core.scenarios.common import SizeDistribution
     from dem_core.scenarios.config import from_dict
 
@@ -285,7 +283,8 @@ def air_drag_scale(
         rho = float(density if density is not None else particle["material"]["density"])
         d = float(size.d_min)
         dense = float(LIBRARY["air_drag"].parameters[0].upper)
-        v_air = terminal_speed(AIR_DENSITY, AIR_VISCOSITY, d, rho)
+        air = Gas()  # the engine's lab air at 20 °C
+        v_air = terminal_speed(air.density, air.viscosity, d, rho)
         v_dense = terminal_speed(dense, AIR_VISCOSITY, d, rho)
     except (KeyError, TypeError, ValueError, ConfigError):
         return None
