@@ -1929,6 +1929,14 @@ def detectability(
     * ``concealable``: whether ``mde_factor <= conceal_factor``, so that some
       magnitude is detectable by all experiments together (80 % power) while
       each alone fits: the effect can hide in the way the suite's cases hide it.
+
+    Where a test cannot always be read (a drum whose charge may turn with it),
+    each outcome point adds a row: its signal is the signed root of the
+    expected rise of its readability deviance (twice the Kullback–Leibler
+    divergence of the baseline's P(read) from the effect's), its Jacobian that
+    of P(read) whitened by the Bernoulli's sd, so a shift of θ absorbs what it
+    can there too; an effect that leaves the drum without a surface is seen by
+    that alone, as in :func:`reach`.
     """
     for p in model.free:
         if p.name not in theta or not p.lower <= float(theta[p.name]) <= p.upper:
@@ -1946,14 +1954,27 @@ def detectability(
     mean, _ = model.predict(unit)
     clean = dsc.Data(mean, data.sigma, data.experiment, data.group, data.conditions)
     base = dsc.fit(model, clean, starts=[unit], n_random_starts=0)
+    read_jac = _readability_jacobian(model, base.theta)
+    outcome_rows = {
+        exp: np.array(
+            [i for i, e in enumerate(data.outcome_experiment) if e == exp], int
+        )
+        for exp in dict.fromkeys(data.experiment)
+    }
 
     def visible(name: str, phi: np.ndarray) -> np.ndarray:
         # both from the effect's own emulator (at φ = 0 the baseline's); the
         # change is whitened with the effect model's own variance at φ, which
-        # holds the uncertainty of the learnt departure
+        # holds the uncertainty of the learnt departure; then the outcome
+        # points' signed root readability deviance
         m0, _ = model.predict(base.theta, name, np.zeros(len(phi)))
         m1, v1 = model.predict(base.theta, name, phi)
-        return (m1 - m0) / np.sqrt(data.sigma**2 + v1)
+        values = (m1 - m0) / np.sqrt(data.sigma**2 + v1)
+        return np.concatenate(
+            [values, _readability_signal(model, base.theta, name, phi)]
+        )
+
+    jac = np.vstack([base.jac, read_jac])
 
     families = {
         exp: np.array([i for i, e in enumerate(data.experiment) if e == exp])
@@ -1974,7 +1995,7 @@ def detectability(
         f_max = float(np.min(limits))
         threshold = lambda_80(eff.n_params)
         sig = visible(name, phi)
-        lam = _visible_power(base.jac, sig)
+        lam = _visible_power(jac, sig)
         f = 1.0
         lam_f = lam
         for _ in range(6):
@@ -1988,23 +2009,23 @@ def detectability(
                 f = f_new
                 break
             f = f_new
-            lam_f = _visible_power(base.jac, visible(name, f * phi))
-        if (
-            f >= f_max
-            and _visible_power(base.jac, visible(name, f_max * phi)) < threshold
-        ):
+            lam_f = _visible_power(jac, visible(name, f * phi))
+        if f >= f_max and _visible_power(jac, visible(name, f_max * phi)) < threshold:
             f = math.inf
         alone = {}
         for exp, rows in families.items():
+            orows = outcome_rows[exp]
             alone[exp] = _visible_power(
-                _rows_jacobian(model, clean, base, rows), sig[rows]
+                np.vstack([_rows_jacobian(model, clean, base, rows), read_jac[orows]]),
+                np.concatenate([sig[rows], sig[data.n + orows]]),
             )
 
         def hidden(factor: float, name: str = name, phi: np.ndarray = phi) -> bool:
-            lams = _alone_bounded(model, data, base, families, name, factor * phi)
+            lams = _alone_bounded(model, data, base, families, outcome_rows, name,
+                                  factor * phi)  # fmt: skip
             return all(lams[e] < limit[e] for e in lams)
 
-        alone_b = _alone_bounded(model, data, base, families, name, phi)
+        alone_b = _alone_bounded(model, data, base, families, outcome_rows, name, phi)
         if hidden(f_max):
             g = f_max
         elif not hidden(1e-3 * f_max):
@@ -2122,20 +2143,62 @@ def _alone_bounded(
     data: dsc.Data,
     base: dsc.Fit,
     families: Mapping[str, np.ndarray],
+    outcome_rows: Mapping[str, np.ndarray],
     name: str,
     phi: np.ndarray,
 ) -> dict[str, float]:
     """Per experiment: the χ² left when θ, within its bounds, is fitted to that
     experiment's noise-free predictions at ``base`` with ``name`` at ``phi``
-    (the effect model's variance counted as noise)."""
+    (the effect model's variance counted as noise), plus the expected rise of
+    the readability deviance of its outcome points (as in :func:`reach`)."""
     with_effect = _effect_data(model, data, base.theta, name, phi)
     out = {}
     for exp, rows in families.items():
-        f = dsc.fit(
-            model, with_effect, rows=rows, starts=[base.theta], n_random_starts=1
-        )
-        out[exp] = float(f.chi2)
+        orows = outcome_rows.get(exp, np.zeros(0, int))
+        f = dsc.fit(model, with_effect, rows=rows, outcomes=orows,
+                    starts=[base.theta], n_random_starts=1)  # fmt: skip
+        floor = float(np.sum(dsc.outcome_deviance(
+            with_effect, with_effect.outcome_measured, orows)))  # fmt: skip
+        out[exp] = float(f.chi2) + max(float(f.outcome) - floor, 0.0)
     return out
+
+
+def _readability_signal(
+    model: RecordingModel, theta: np.ndarray, name: str, phi: np.ndarray
+) -> np.ndarray:
+    """Per outcome point: the signed root of twice the Kullback–Leibler
+    divergence of P(read) at ``theta`` without the effect from P(read) with
+    ``name`` at ``phi``: the expected rise of that point's readability deviance,
+    as a whitened residual (to first order ``ΔP / sd`` of the Bernoulli)."""
+    p0 = np.asarray(model.measurable(theta, name, np.zeros(len(phi))), float)
+    if not p0.size:
+        return p0
+    p1 = np.asarray(model.measurable(theta, name, phi), float)
+    p0 = np.clip(p0, 1e-12, 1.0 - 1e-12)
+    q = np.clip(p1, 1e-12, 1.0 - 1e-12)
+    kl2 = 2.0 * (q * np.log(q / p0) + (1.0 - q) * np.log((1.0 - q) / (1.0 - p0)))
+    return np.sign(p1 - p0) * np.sqrt(np.maximum(kl2, 0.0))
+
+
+def _readability_jacobian(model: RecordingModel, theta: np.ndarray) -> np.ndarray:
+    """∂P(read)/∂θ of every outcome point at ``theta`` (unit cube), by central
+    differences, whitened by the Bernoulli's sd there, (n_outcomes, n_θ)."""
+    p = np.asarray(model.measurable(theta), float)
+    if not p.size:
+        return np.zeros((0, len(theta)))
+    sd = np.sqrt(np.clip(p * (1.0 - p), 1e-12, None))
+    h = 1e-3
+    cols = []
+    for j in range(len(theta)):
+        up = theta.copy()
+        dn = theta.copy()
+        up[j] = min(up[j] + h, 1.0)
+        dn[j] = max(dn[j] - h, 0.0)
+        d = np.asarray(model.measurable(up), float) - np.asarray(
+            model.measurable(dn), float
+        )
+        cols.append(d / ((up[j] - dn[j]) * sd))
+    return np.column_stack(cols)
 
 
 def _visible_power(jac: np.ndarray, sig: np.ndarray) -> float:

@@ -211,6 +211,35 @@ def test_the_reach_of_an_effect_counts_what_it_does_to_readability(tmp_path):
     assert rep["readability"]["experiments"] == ["pour"]
 
 
+def test_the_power_tool_counts_what_an_effect_does_to_readability(tmp_path):
+    """The linearised power tool sees, as the reach does, an effect that leaves
+    the values alone but the cups unreadable; and a magnitude that leaves the
+    readability alone too stays invisible."""
+    from service.diagnosis import detectability, reach
+
+    doc = _pour_only(
+        [_cup(h, value=2000.0, sigma=150.0) for h in (0.016, 0.024, 0.032)]
+    )
+    opts = DiagnosisOptions(runs_per_dim=6, effect_runs_per_dim=6, effects=("cohesion",),
+                            refine_rounds=0, cache_dir=str(tmp_path))  # fmt: skip
+    model, _ = build_model(load_recording(doc), opts, ("cohesion",),
+                           _density_dem(_more_cohesive_than(1.0e5)),
+                           RunCache(str(tmp_path)))  # fmt: skip
+    theta = {"particle_density": 4000.0}
+    seen = reach(model, theta, ("cohesion",))["cohesion"]
+    power = detectability(model, theta, {"cohesion": [2.0e5]})["cohesion"]
+    # the values do not move: all of λ is the cups' readability, in both tools
+    assert power["lambda"] > power["lambda_80"]
+    assert power["lambda"] == pytest.approx(seen["lambda_at_bound"], rel=0.1)
+    assert power["mde_factor"] < 1.0
+    # the pour alone sees it as well: no magnitude hides in every experiment alone
+    assert power["lambda_alone"]["pour"] == pytest.approx(power["lambda"])
+    assert power["lambda_alone_bounded"]["pour"] > power["lambda_conceal"]["pour"]
+    assert not power["concealable"]
+    weak = detectability(model, theta, {"cohesion": [1.0e3]})["cohesion"]
+    assert weak["lambda"] < 0.1 * power["lambda"]
+
+
 def test_lost_points_are_refused_where_they_say_nothing():
     doc = _fast_template()
     empty = doc["experiments"][2]
