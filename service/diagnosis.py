@@ -1894,7 +1894,7 @@ def detectability(
     directions: Mapping[str, Sequence[float]],
 ) -> dict[str, dict[str, Any]]:
     """Power of the recorded experiments against each effect, linearised in θ
-    (and, for each experiment alone, by fits within θ's bounds).
+    and by fits within θ's bounds (for all experiments and for each alone).
 
     At the baseline parameters ``theta`` (physical values) the model's noise-free
     predictions are taken as data with the recorded σ. For effect ``e`` at
@@ -1906,13 +1906,20 @@ def detectability(
       baseline χ² the effect causes (its non-centrality); the change is
       whitened with the effect model's variance at φ, so an effect whose
       change the DEM runs leave uncertain counts for less;
+    * ``lambda_bounded``: the same rise by a fit of θ within its bounds to
+      the noise-free predictions with the effect at φ (:func:`_bounded_power`,
+      as :func:`reach` takes it): where the shift of θ that would absorb the
+      effect lies beyond the bounds, the linearised ``lambda`` understates it;
     * ``lambda_80``: the non-centrality that the effect's test (one degree of
       freedom per parameter) detects with 80 % power at the naming level
       (:func:`lambda_80`);
-    * ``mde_factor``: the multiple ``f`` of ``φ`` at which the non-centrality
-      reaches ``lambda_80``, found by fixed-point steps
-      ``f ← f sqrt(lambda_80 / lambda(f φ))`` (effects are not linear in φ),
-      within the library's bounds (``inf`` if even the bound falls short);
+    * ``mde_factor``: the least multiple ``f`` of ``φ`` at which the bounded
+      non-centrality reaches ``lambda_80``, within the library's bounds
+      (``inf`` if no multiple there does): λ is scanned at ``MDE_SCAN_POINTS``
+      multiples, geometric from a thousandth of the bound's to the bound's, and
+      the first crossing is solved for between its two neighbours. λ need not
+      grow with ``f`` (a departure with a threshold, a readability that is
+      already lost), so the scan does not assume it does;
     * ``lambda_alone``: per experiment, the non-centrality left when θ is
       fitted to that experiment alone (a family that fits alone has a small one),
       linearised: where an experiment has no more values than θ has
@@ -1996,22 +2003,14 @@ def detectability(
         threshold = lambda_80(eff.n_params)
         sig = visible(name, phi)
         lam = _visible_power(jac, sig)
-        f = 1.0
-        lam_f = lam
-        for _ in range(6):
-            if lam_f <= 0.0:
-                f = math.inf
-                break
-            f_new = f * math.sqrt(threshold / lam_f)
-            if f_new > f_max:
-                f_new = f_max
-            if abs(f_new - f) <= 0.01 * f:
-                f = f_new
-                break
-            f = f_new
-            lam_f = _visible_power(jac, visible(name, f * phi))
-        if f >= f_max and _visible_power(jac, visible(name, f_max * phi)) < threshold:
-            f = math.inf
+        lam_b = _bounded_power(model, data, base.theta, name, phi)
+        f = _least_crossing(
+            lambda g, name=name, phi=phi: _bounded_power(
+                model, data, base.theta, name, g * phi
+            ),
+            threshold,
+            f_max,
+        )
         alone = {}
         for exp, rows in families.items():
             orows = outcome_rows[exp]
@@ -2036,7 +2035,8 @@ def detectability(
                 mid = math.sqrt(lo_f * hi_f)
                 lo_f, hi_f = (mid, hi_f) if hidden(mid) else (lo_f, mid)
             g = lo_f
-        out[name] = {"lambda": lam, "lambda_80": threshold, "mde_factor": f,
+        out[name] = {"lambda": lam, "lambda_bounded": lam_b,
+                     "lambda_80": threshold, "mde_factor": f,
                      "lambda_alone": alone, "lambda_alone_bounded": alone_b,
                      "lambda_conceal": limit, "conceal_factor": g,
                      "concealable": bool(f <= g)}  # fmt: skip
@@ -2104,14 +2104,7 @@ def reach(
                 continue
             for frac in REACH_FRACTIONS:
                 phi = frac * bound
-                clean = _effect_data(model, data, unit, n, phi)
-                fit = dsc.fit(model, clean, starts=[unit], n_random_starts=2)
-                # and the expected rise of the readability deviance: 2 KL of the
-                # baseline's P(read) from the effect's, over the outcome points
-                floor = float(
-                    np.sum(dsc.outcome_deviance(clean, clean.outcome_measured))
-                )
-                lam = float(fit.chi2) + max(fit.outcome - floor, 0.0)
+                lam = _bounded_power(model, data, unit, n, phi, n_random_starts=2)
                 row = out.setdefault(n, {"lambda_at_bound": -math.inf, "lambda_max": -math.inf,
                                          "lambda_80": threshold})  # fmt: skip
                 if frac == 1.0 and lam > row["lambda_at_bound"]:
@@ -2136,6 +2129,54 @@ def _effect_data(
     return dsc.Data(mean, np.sqrt(data.sigma**2 + var), data.experiment, data.group,
                     data.conditions, read, data.outcome_experiment, data.outcome_group,
                     data.outcome_conditions)  # fmt: skip
+
+
+def _bounded_power(
+    model: RecordingModel,
+    data: dsc.Data,
+    theta: np.ndarray,
+    name: str,
+    phi: np.ndarray,
+    n_random_starts: int = 1,
+) -> float:
+    """The rise of the baseline's χ² when θ, within its bounds, is fitted to the
+    model's noise-free predictions at ``theta`` (unit cube) with ``name`` at
+    ``phi`` (the effect model's variance counted as noise), plus the expected
+    rise of the readability deviance: twice the Kullback–Leibler divergence of
+    the fit's P(read) from the effect's, over the outcome points."""
+    clean = _effect_data(model, data, theta, name, phi)
+    fit = dsc.fit(model, clean, starts=[theta], n_random_starts=n_random_starts)
+    floor = float(np.sum(dsc.outcome_deviance(clean, clean.outcome_measured)))
+    return float(fit.chi2) + max(float(fit.outcome) - floor, 0.0)
+
+
+#: multiples of an effect's direction at which :func:`detectability` scans λ
+MDE_SCAN_POINTS = 16
+
+
+def _least_crossing(
+    lam: Callable[[float], float], threshold: float, f_max: float
+) -> float:
+    """The least ``f`` in (0, ``f_max``] with ``lam(f) >= threshold``: the first
+    of ``MDE_SCAN_POINTS`` geometric multiples from ``1e-3 f_max`` that reaches
+    it, refined by Brent's method between it and the one before (``inf`` if
+    none reaches it; the first multiple if it already does)."""
+    if not 0.0 < f_max < math.inf:  # a direction of zeros
+        return math.inf
+    grid = np.geomspace(1e-3 * f_max, f_max, MDE_SCAN_POINTS)
+    values = [lam(float(g)) for g in grid]
+    hits = [i for i, v in enumerate(values) if v >= threshold]
+    if not hits:
+        return math.inf
+    i = hits[0]
+    if i == 0:
+        return float(grid[0])
+
+    def gap(u: float) -> float:
+        return lam(math.exp(u)) - threshold
+
+    u = brentq(gap, math.log(grid[i - 1]), math.log(grid[i]), xtol=1e-10)
+    return float(math.exp(u))
 
 
 def _alone_bounded(

@@ -198,8 +198,11 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
     assert losses["lambda_80"] == pytest.approx(lambda_80(2))
     assert losses["lambda_80"] > LAMBDA_80
     assert losses["lambda"] > losses["lambda_80"]
+    # the losses are linear in φ and no shift of θ absorbs them: the fit within
+    # the bounds leaves what the linearisation does, and λ grows as φ²
+    assert losses["lambda_bounded"] == pytest.approx(losses["lambda"], rel=0.05)
     assert losses["mde_factor"] == pytest.approx(
-        (losses["lambda_80"] / losses["lambda"]) ** 0.5
+        (losses["lambda_80"] / losses["lambda_bounded"]) ** 0.5, rel=0.02
     )
     alone = losses["lambda_alone"]
     assert max(alone, key=alone.get) == "mill-empty"

@@ -231,6 +231,7 @@ def test_the_power_tool_counts_what_an_effect_does_to_readability(tmp_path):
     # the values do not move: all of λ is the cups' readability, in both tools
     assert power["lambda"] > power["lambda_80"]
     assert power["lambda"] == pytest.approx(seen["lambda_at_bound"], rel=0.1)
+    assert power["lambda_bounded"] == pytest.approx(seen["lambda_at_bound"], rel=1e-3)
     assert power["mde_factor"] < 1.0
     # the pour alone sees it as well: no magnitude hides in every experiment alone
     assert power["lambda_alone"]["pour"] == pytest.approx(power["lambda"])
