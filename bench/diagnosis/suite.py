@@ -2,9 +2,10 @@
 
 Three steps, each a subcommand, so that the analysis never sees the labels:
 
-* ``plan`` (optional, before ``generate``): the linearised power of the
-  template's experiments against each effect at each case's hidden
-  parameters (``service.diagnosis.detectability``), from the DEM designs the
+* ``plan`` (optional, before ``generate``): the power of the template's
+  experiments against each effect at each case's hidden parameters, linearised
+  and by fits within the bounds (``service.diagnosis.detectability``; the
+  minimum detectable effect by the latter), from the DEM designs the
   analysis will share; writes ``DIR/answers/power.json``. With it,
   ``generate --magnitudes mde`` sets each effect's small and large magnitude
   to one and two times its minimum detectable effect (80 % power at the
