@@ -8,6 +8,7 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -207,12 +208,41 @@ def _read_json(path: str, what: str) -> dict:
         raise ConfigError(f"{path}: not valid JSON ({exc})") from None
 
 
+def _effect_names(text: str | None) -> tuple[str, ...] | None:
+    """``--effects``: comma-separated names, spaces around them ignored; None
+    (not given) means every effect that applies."""
+    if text is None:
+        return None
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise ConfigError(
+            f"`--effects`: give comma-separated effect names; got {text!r}"
+        )
+    return names
+
+
+def _check_writable_file(flag: str, path: str) -> None:
+    """Refuse an output path whose folder is missing or not writable, or that
+    is a folder itself."""
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise ConfigError(f"`{flag}`: {path!r} is a folder; give a file name")
+    if not folder.is_dir():
+        raise ConfigError(f"`{flag}`: no such folder {str(folder)!r} for {path!r}")
+    if not os.access(folder, os.W_OK) or (
+        target.exists() and not os.access(target, os.W_OK)
+    ):
+        raise ConfigError(f"`{flag}`: {path!r} cannot be written")
+
+
 def _diagnose(args: argparse.Namespace) -> int:
     """Find what the simulation misses in a recording; write the report."""
     from pathlib import Path
 
     from service.diagnosis import (
         DiagnosisOptions,
+        baseline_values,
         finite,
         load_recording,
         run_diagnosis,
@@ -222,7 +252,17 @@ def _diagnose(args: argparse.Namespace) -> int:
 
     rec = load_recording(_read_json(args.recordings, "recordings"))
     baseline = _read_json(args.baseline, "baseline set") if args.baseline else None
-    effects = tuple(args.effects.split(",")) if args.effects else None
+    if baseline is not None:
+        baseline_values(baseline)
+    effects = _effect_names(args.effects)
+    # refused now, not after hours of runs
+    for flag, path in (("-o/--output", args.output), ("--html", args.html)):
+        if path:
+            _check_writable_file(flag, path)
+    if args.cache and Path(args.cache).exists() and not Path(args.cache).is_dir():
+        raise ConfigError(
+            f"`--cache`: {args.cache!r} is a file; the run cache is a directory"
+        )
     opts = DiagnosisOptions(runs_per_dim=args.runs_per_dim, seed=args.seed,
                             workers=args.workers or 0, effects=effects,
                             cache_dir=args.cache,

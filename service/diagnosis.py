@@ -54,6 +54,7 @@ from surrogate.measurability import NestedReadability, Readability
 from surrogate.scatter import fit_scatter
 from surrogate.space import Parameter, corner_probes, field_owner, is_finite_number
 
+from .campaign import RESULT_SCHEMA as CALIBRATED_SCHEMA
 from .campaign import Executor, local_executor, versions
 from .recordings import SCENARIO_OF_KIND, Experiment, Recording
 
@@ -162,6 +163,26 @@ def _top_field(
     return "." not in dotted or full.get(top) is not None
 
 
+def _missing_segment(full: Mapping[str, Any], dotted: str) -> str | None:
+    """Where the dotted path leaves the scenario's full config ``full`` (every
+    field with its default), or None if it resolves or runs into an object the
+    set-up leaves out (``None``: another experiment may hold it)."""
+    node: Any = full
+    parts = dotted.split(".")
+    for i, part in enumerate(parts):
+        if node is None:
+            return None
+        if not isinstance(node, Mapping):
+            return f"`{'.'.join(parts[:i])}` is a value, not an object"
+        if part not in node:
+            at = ".".join(parts[:i]) or "the scenario"
+            return (
+                f"`{at}` has no field {part!r} (its fields: {', '.join(sorted(node))})"
+            )
+        node = node[part]
+    return None
+
+
 def _cond_label(cond: Mapping[str, float]) -> str:
     return ",".join(f"{k}={v:g}" for k, v in sorted(cond.items()))
 
@@ -238,9 +259,17 @@ def plan_experiments(rec: Recording, fixed_extra: Mapping[str, float]) -> list[P
         from dem_core.scenarios.config import set_path
 
         used_materials.update(name for name in rec.materials if name in full)
-        used_fields.update(
-            f for p in rec.parameters for f in p.fields if _top_field(sc, f, full)
-        )
+        for j, p in enumerate(rec.parameters):
+            for m, f in enumerate(p.fields):
+                if not _top_field(sc, f, full):
+                    continue
+                used_fields.add(f)
+                missing = _missing_segment(full, f)
+                if missing:
+                    raise ConfigError(
+                        f"`parameters[{j}].fields[{m}]`: {f!r} is not a field of "
+                        f"`{where}` ({exp.id}): {missing}"
+                    )
 
         # the recording's materials (scenario material fields) and particle
         for name, mat in rec.materials.items():
@@ -865,11 +894,22 @@ def effects_that_fit(
     rec: Recording, names: Sequence[str]
 ) -> tuple[tuple[str, ...], dict[str, str]]:
     """Split ``names`` into the effects whose DEM runs these experiments can
-    hold over the effect's whole range, and the others with the reason."""
+    hold over the effect's whole range, and the others with the reason; a
+    constitutive effect that changes none of the experiments' set-ups (powder
+    effects on a mill of balls alone) is left out too."""
     plans = plan_experiments(rec, {})
     free, fields = free_parameters(rec)
     left_out = {}
     for n in names:
+        eff = LIBRARY[n]
+        if eff.sort == "constitutive" and not any(
+            not plan.empty and _changes(plan, eff) for plan in plans
+        ):
+            left_out[n] = (
+                f"the effect `{n}` changes none of these experiments' set-ups "
+                "(a powder's effect where no experiment holds a powder)"
+            )
+            continue
         reason = effect_config_error(plans, free, fields, n)
         if reason:
             left_out[n] = reason
@@ -1706,13 +1746,24 @@ def load_recording(data: Any) -> Recording:
         raise ConfigError("; ".join(msgs)) from None
 
 
+#: the schema of a calibrated parameter set, the baseline a diagnosis may start from
+BASELINE_SCHEMA = CALIBRATED_SCHEMA
+
+
 def baseline_values(doc: Any) -> dict[str, float]:
     """The parameter values of a baseline set (``millcal.calibrated/1``, or any
     object whose ``parameters`` map names to numbers or ``{"value": number}``)."""
+    schema = doc.get("schema") if isinstance(doc, Mapping) else None
+    if schema is not None and schema != BASELINE_SCHEMA:
+        raise ConfigError(
+            f"`baseline.schema`: a baseline set is a {BASELINE_SCHEMA!r} document; "
+            f"got {schema!r}"
+        )
     pars = doc.get("parameters") if isinstance(doc, Mapping) else None
     if not isinstance(pars, Mapping):
         raise ConfigError(
-            "`baseline.parameters` must map parameter names to numbers or {value, ...}"
+            "`baseline.parameters` must map parameter names to numbers or "
+            f"{{value, ...}} (a {BASELINE_SCHEMA!r} document)"
         )
     out = {}
     for n, v in pars.items():
@@ -1751,6 +1802,11 @@ def run_diagnosis(
     kinds = {e.kind for e in rec.experiments}
     names = opts.effects if opts.effects is not None else default_effects(rec)
     names = tuple(n for n in names if set(LIBRARY[n].kinds) & kinds)
+    if opts.effects and not names:
+        raise ConfigError(
+            f"`effects`: none of {list(opts.effects)} acts on this recording's "
+            f"experiments ({sorted(kinds)})"
+        )
     left_out: dict[str, str] = {}
     if opts.effects is None:  # a default candidate the set-ups cannot hold is left out
         names, left_out = effects_that_fit(rec, names)

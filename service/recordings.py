@@ -84,10 +84,13 @@ class Point(Strict):
     sigma: float | None = Field(default=None, gt=0)
     measured: bool = True
 
-    @field_validator("value", "sigma")
+    @field_validator("value", "sigma", mode="before")
     @classmethod
-    def _fin(cls, v: float | None, info) -> float | None:
-        return None if v is None else _finite(v, info.field_name)
+    def _fin(cls, v: Any, info) -> Any:
+        # before the bounds: a NaN σ is not finite rather than "not > 0"
+        if isinstance(v, float | int) and not isinstance(v, bool):
+            _finite(float(v), info.field_name)
+        return v
 
     @model_validator(mode="after")
     def _value_or_not_measured(self):
@@ -129,6 +132,13 @@ class Series(Strict):
         return self
 
 
+#: the open range of a recorded value by kind, and what the value is
+VALUE_RANGE: dict[str, tuple[float, float, str]] = {
+    "drum_aor": (0.0, 90.0, "an angle of repose [deg]"),
+    "bulk_density": (0.0, math.inf, "a bulk density [kg/m³]"),
+}
+
+
 class Experiment(Strict):
     id: str = Field(min_length=1, max_length=100)
     kind: Literal["drum_aor", "bulk_density", "mill_power", "mill_power_series"]
@@ -148,6 +158,13 @@ class Experiment(Strict):
             )
         if self.points is not None and not self.points:
             raise ValueError("`points` must not be empty")
+        lo, hi, what = VALUE_RANGE.get(self.kind, (-math.inf, math.inf, ""))
+        for i, pt in enumerate(self.points or ()):
+            if pt.value is not None and not lo < pt.value < hi:
+                raise ValueError(
+                    f"`points[{i}].value`: {what} must lie in ({lo:g}, {hi:g}); "
+                    f"got {pt.value!r}"
+                )
         from dem_core import ConfigError
         from dem_core.scenarios import load_config
 

@@ -114,7 +114,8 @@ def test_a_recording_that_cannot_be_diagnosed_is_refused_at_submission(client):
          "`particle.size.diameter` must be in (0, inf)"),
         ({"parameters": [{"name": "particle_density", "lower": 3000, "upper": 5000,
                           "fields": ["particle.material.densty"]}]},
-         "unknown field 'densty' in `particle.material`"),
+         "`parameters[0].fields[0]`: 'particle.material.densty' is not a field of "
+         "`experiments[0]` (bulk): `particle.material` has no field 'densty'"),
         ({"parameters": [{"name": "e", "lower": 0.5, "upper": 1.2,
                           "fields": ["particle_particle.restitution"]}]},
          "`e` at its upper bound 1.2: `particle_particle.restitution` must be in (0, 1]"),

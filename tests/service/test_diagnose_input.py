@@ -1,0 +1,138 @@
+"""Bad input to ``millcal diagnose`` is refused before any DEM run, with the
+field named: values outside their kind's range, a parameter's misspelt field,
+output paths that cannot be written, candidate effects that act on nothing."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from dem_core import ConfigError
+from service.cli import main
+from service.diagnosis import (
+    baseline_values,
+    default_effects,
+    effects_that_fit,
+    load_recording,
+    plan_experiments,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = json.loads((ROOT / "examples/recordings/tiny_cup.json").read_text())
+FAST = json.loads((ROOT / "examples/recordings/p7_twin_template_fast.json").read_text())
+
+
+def _with(doc: dict, edit) -> dict:
+    out = json.loads(json.dumps(doc))
+    edit(out)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d["experiments"][0]["points"][0].update(sigma=math.nan),
+         r"`experiments\[0\]\.points\[0\]\.sigma`: .*sigma must be finite"),
+        (lambda d: d["experiments"][0]["points"][0].update(value=-5.0),
+         r"`points\[0\]\.value`: a bulk density \[kg/m³\] must lie in \(0, inf\)"),
+    ],
+)  # fmt: skip
+def test_values_outside_their_range_are_refused(edit, message):
+    with pytest.raises(Exception, match=message):
+        load_recording(_with(TINY, edit))
+
+
+def test_an_angle_of_repose_lies_between_0_and_90_degrees():
+    def steep(d: dict) -> None:
+        drum = next(e for e in d["experiments"] if e["kind"] == "drum_aor")
+        drum["points"][0]["value"] = 95.0
+
+    doc = json.loads((ROOT / "examples/recordings/drum_only_template.json").read_text())
+    with pytest.raises(
+        Exception, match=r"an angle of repose \[deg\] must lie in \(0, 90\)"
+    ):
+        load_recording(_with(doc, steep))
+
+
+def test_a_misspelt_field_of_a_parameter_names_the_parameter():
+    def typo(d: dict) -> None:
+        d["parameters"][0]["fields"] = ["particle.material.densty"]
+
+    with pytest.raises(ConfigError) as exc:
+        plan_experiments(load_recording(_with(TINY, typo)), {})
+    text = str(exc.value)
+    assert text.startswith("`parameters[0].fields[0]`: 'particle.material.densty'")
+    assert "`particle.material` has no field 'densty'" in text
+    assert "density" in text  # the fields it has
+
+
+def test_a_baseline_of_another_schema_is_named_as_such():
+    with pytest.raises(
+        ConfigError, match=r"`baseline\.schema`: .*'millcal\.calibrated/1'"
+    ):
+        baseline_values({"schema": "millcal.campaign/1", "parameters": {}})
+    with pytest.raises(ConfigError, match=r"'millcal\.calibrated/1' document"):
+        baseline_values({"name": "no schema"})
+    assert baseline_values({"schema": "millcal.calibrated/1",
+                            "parameters": {"a": {"value": 2.0}}}) == {"a": 2.0}  # fmt: skip
+
+
+def test_powder_effects_are_left_out_of_a_mill_of_balls_alone():
+    def mill_only(d: dict) -> None:
+        d["experiments"] = [e for e in d["experiments"] if e["kind"] == "mill_power"]
+        d["parameters"] = [
+            p for p in d["parameters"] if p["name"] == "ball_restitution"
+        ]
+
+    rec = load_recording(_with(FAST, mill_only))
+    kept, left_out = effects_that_fit(rec, default_effects(rec))
+    # the still air drags on the balls too; the losses act on the power
+    assert set(kept) == {"drive_losses", "air_drag"}
+    for name in ("cohesion", "wall_friction", "size_distribution"):
+        assert name not in kept
+        assert "changes none of these experiments' set-ups" in left_out[name]
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["-o", "/no/such/folder/r.json"], "`-o/--output`: no such folder '/no/such/folder'"),
+        (["--html", "."], "`--html`: '.' is a folder"),
+        (["--effects", ""], "`--effects`: give comma-separated effect names"),
+        (["--effects", "cohesion,,air_drag"], "`--effects`: give comma-separated"),
+        (["--effects", "drive_losses"],
+         r"`effects`: none of \['drive_losses'\] acts on this recording's experiments"),
+    ],
+)  # fmt: skip
+def test_diagnose_refuses_what_it_could_not_finish_before_any_run(
+    flags, message, tmp_path, capsys
+):
+    src = tmp_path / "r.json"
+    src.write_text(json.dumps(TINY))
+    cache = tmp_path / "cache"
+    with pytest.raises(SystemExit) as exc:
+        main(["diagnose", str(src), "--cache", str(cache), "--quiet", *flags])
+    assert exc.value.code == 2
+    assert message.replace("\\", "") in capsys.readouterr().err or pytest.fail(
+        capsys.readouterr().err
+    )
+    assert not cache.exists() or not any(cache.iterdir())  # nothing was run
+
+
+def test_a_cache_that_is_a_file_is_refused(tmp_path, capsys):
+    src = tmp_path / "r.json"
+    src.write_text(json.dumps(TINY))
+    with pytest.raises(SystemExit) as exc:
+        main(["diagnose", str(src), "--cache", str(src)])
+    assert exc.value.code == 2
+    assert "`--cache`:" in capsys.readouterr().err
+
+
+def test_spaces_around_effect_names_are_ignored(tmp_path, capsys):
+    from service.cli import _effect_names
+
+    assert _effect_names("cohesion, air_drag ") == ("cohesion", "air_drag")
+    assert _effect_names(None) is None
