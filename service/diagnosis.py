@@ -1475,6 +1475,28 @@ def undetermined_caution(
     )
 
 
+def baseline_undetermined_caution(
+    model: RecordingModel,
+    theta: np.ndarray,
+    intervals: Sequence[tuple[float, float]],
+    names: Sequence[str],
+) -> str:
+    """The verdict's words for baseline parameters that a fitting baseline
+    leaves undetermined (90 % profile intervals over half their range or more)."""
+    parts = [
+        f"{p.name} {p.from_unit(theta[j]):.3g} [{p.from_unit(intervals[j][0]):.3g}, "
+        f"{p.from_unit(intervals[j][1]):.3g}] of [{p.lower:.3g}, {p.upper:.3g}]"
+        for j, p in enumerate(model.free)
+        if p.name in names
+    ]
+    return (
+        f"the recordings leave {' and '.join(names)} undetermined ({'; '.join(parts)}, "
+        "90 % profile intervals): the baseline fits them, but its parameter set is "
+        "not unique; add an experiment that responds to "
+        f"{'it' if len(names) == 1 else 'them'}"
+    )
+
+
 def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
            build: dict[str, Any], opts: DiagnosisOptions,
            baseline_set: Mapping[str, Any] | None) -> dict[str, Any]:  # fmt: skip
@@ -1571,6 +1593,16 @@ def report(model: RecordingModel, d: dsc.Diagnosis, rec: Recording,
         verdict["summary"] += "; " + undetermined_caution(
             model, after, verdict["undetermined"]
         )
+    elif verdict["effect"] == "none" and d.base_interval90:
+        # the baseline fits, but the recordings may not pin it down
+        verdict["undetermined"] = [
+            p.name for p, (lo, hi) in zip(model.free, d.base_interval90, strict=True)
+            if hi - lo >= UNDETERMINED_SPAN
+        ]  # fmt: skip
+        if verdict["undetermined"]:
+            verdict["summary"] += "; " + baseline_undetermined_caution(
+                model, base.theta, d.base_interval90, verdict["undetermined"]
+            )
     if verdict["blind_spots"] and verdict["effect"] == "none":
         blind = [b["effect"] for b in verdict["blind_spots"]]
         verdict["summary"] += (

@@ -136,3 +136,23 @@ def test_spaces_around_effect_names_are_ignored(tmp_path, capsys):
 
     assert _effect_names("cohesion, air_drag ") == ("cohesion", "air_drag")
     assert _effect_names(None) is None
+
+
+def test_a_fitting_baseline_that_the_recordings_do_not_pin_down_is_named(tmp_path):
+    """A pour that does not respond to the particle density (a stand-in for the
+    DEM whose value is the same at every density) fits at any density: the
+    verdict is `none`, and it says the density is undetermined."""
+    from service.diagnosis import DiagnosisOptions, run_diagnosis
+
+    def indifferent(jobs, done):
+        for k, (_, cfg, obs) in enumerate(jobs):
+            done(k, {name: 2000.0 + (cfg.get("seed", 0) % 7) for name in obs})
+
+    opts = DiagnosisOptions(runs_per_dim=4, effects=(), refine_rounds=0,
+                            cache_dir=str(tmp_path))  # fmt: skip
+    rep = run_diagnosis(TINY, options=opts, execute=indifferent)
+    v = rep["verdict"]
+    assert v["effect"] == "none"
+    assert v["undetermined"] == ["particle_density"]
+    assert "the recordings leave particle_density undetermined" in v["summary"]
+    assert "of [3e+03, 5e+03]" in v["summary"]
