@@ -13,6 +13,7 @@ so an analysis never sees it). Effects outside the library are available too
 from __future__ import annotations
 
 import copy
+import numbers
 import os
 import zlib
 from collections.abc import Callable, Mapping, Sequence
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dem_core import ConfigError
+from dem_core.scenarios import load_config
 from surrogate.effects import LIBRARY
 from surrogate.space import Parameter
 
@@ -58,6 +60,18 @@ def make_recording(
     rec = Recording.model_validate(template)
     free_p = [p for p in rec.parameters if p.value is None]
     free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
+    for f in free:
+        v = theta.get(f.name)
+        if not (isinstance(v, numbers.Real) and f.lower <= float(v) <= f.upper):
+            raise ConfigError(
+                f"`theta.{f.name}`: a value in [{f.lower:g}, {f.upper:g}] is needed; "
+                f"got {v!r}"
+            )
+    if effect is not None and effect not in LIBRARY and effect not in OUT_OF_LIBRARY:
+        raise ConfigError(
+            f"`effect`: {effect!r} is neither a library effect ({', '.join(LIBRARY)}) "
+            f"nor one outside it ({', '.join(OUT_OF_LIBRARY)})"
+        )
     unit = np.array([float(f.to_unit(theta[f.name])) for f in free])
     plans = plan_experiments(rec, {})
     for k, plan in enumerate(plans):
@@ -91,6 +105,13 @@ def make_recording(
                 and plan.kind in lib.kinds
             ):
                 cfg = lib.apply(cfg, plan.kind, list(phi))
+            try:  # refused here, not in a worker process
+                load_config(cfg)
+            except ConfigError as exc:
+                at = "".join(f", {n} = {v:g}" for n, v in sorted(c.items()))
+                raise ConfigError(
+                    f"`experiments[{k}]` ({plan.exp.id}){at}: {exc}"
+                ) from None
             jobs.append((f"twin{k}/{i}", cfg, _observables(plan.kind)))
             where.append((k, i))
     ran: list[dict | None] = [None] * len(jobs)

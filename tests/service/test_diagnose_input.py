@@ -156,3 +156,23 @@ def test_a_fitting_baseline_that_the_recordings_do_not_pin_down_is_named(tmp_pat
     assert v["undetermined"] == ["particle_density"]
     assert "the recordings leave particle_density undetermined" in v["summary"]
     assert "of [3e+03, 5e+03]" in v["summary"]
+
+
+def test_a_twin_is_refused_before_any_run_where_its_runs_would_fail():
+    from service.twin import make_recording
+
+    def shallow(d: dict) -> None:
+        d["experiments"][0]["points"][0]["conditions"]["cylinder_height"] = 0.004
+
+    def never(jobs, done):
+        raise AssertionError("no run should start")
+
+    theta = {"particle_density": 4000.0}
+    with pytest.raises(ConfigError, match=r"`theta\.particle_density`: a value in"):
+        make_recording(TINY, {"particle_density": 9000.0}, execute=never)
+    with pytest.raises(ConfigError, match=r"`effect`: 'gremlins' is neither"):
+        make_recording(TINY, theta, "gremlins", execute=never)
+    with pytest.raises(
+        ConfigError, match=r"`experiments\[0\]` \(bulk\), cylinder_height = 0\.004: "
+    ):
+        make_recording(_with(TINY, shallow), theta, execute=never)
