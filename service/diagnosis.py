@@ -1778,24 +1778,20 @@ def load_recording(data: Any) -> Recording:
         raise ConfigError("; ".join(msgs)) from None
 
 
-#: the schema of a calibrated parameter set, the baseline a diagnosis may start from
-BASELINE_SCHEMA = CALIBRATED_SCHEMA
-
-
 def baseline_values(doc: Any) -> dict[str, float]:
     """The parameter values of a baseline set (``millcal.calibrated/1``, or any
     object whose ``parameters`` map names to numbers or ``{"value": number}``)."""
     schema = doc.get("schema") if isinstance(doc, Mapping) else None
-    if schema is not None and schema != BASELINE_SCHEMA:
+    if schema is not None and schema != CALIBRATED_SCHEMA:
         raise ConfigError(
-            f"`baseline.schema`: a baseline set is a {BASELINE_SCHEMA!r} document; "
+            f"`baseline.schema`: a baseline set is a {CALIBRATED_SCHEMA!r} document; "
             f"got {schema!r}"
         )
     pars = doc.get("parameters") if isinstance(doc, Mapping) else None
     if not isinstance(pars, Mapping):
         raise ConfigError(
             "`baseline.parameters` must map parameter names to numbers or "
-            f"{{value, ...}} (a {BASELINE_SCHEMA!r} document)"
+            f"{{value, ...}} (a {CALIBRATED_SCHEMA!r} document)"
         )
     out = {}
     for n, v in pars.items():
@@ -2316,18 +2312,8 @@ def _readability_jacobian(model: RecordingModel, theta: np.ndarray) -> np.ndarra
     if not p.size:
         return np.zeros((0, len(theta)))
     sd = np.sqrt(np.clip(p * (1.0 - p), 1e-12, None))
-    h = 1e-3
-    cols = []
-    for j in range(len(theta)):
-        up = theta.copy()
-        dn = theta.copy()
-        up[j] = min(up[j] + h, 1.0)
-        dn[j] = max(dn[j] - h, 0.0)
-        d = np.asarray(model.measurable(up), float) - np.asarray(
-            model.measurable(dn), float
-        )
-        cols.append(d / ((up[j] - dn[j]) * sd))
-    return np.column_stack(cols)
+    jac = _central_jacobian(lambda t: np.asarray(model.measurable(t), float), theta)
+    return jac / sd[:, None]
 
 
 def _visible_power(jac: np.ndarray, sig: np.ndarray) -> float:
@@ -2341,16 +2327,22 @@ def _rows_jacobian(
     model: RecordingModel, data: dsc.Data, base: dsc.Fit, rows: np.ndarray
 ) -> np.ndarray:
     """Whitened ∂(model)/∂θ of ``rows`` at ``base`` by central differences."""
-    h = 1e-3
+    jac = _central_jacobian(lambda t: model.predict(t)[0][rows], base.theta)
+    return jac / base.sd[rows][:, None]
+
+
+def _central_jacobian(
+    f: Callable[[np.ndarray], np.ndarray], theta: np.ndarray, h: float = 1e-3
+) -> np.ndarray:
+    """∂f/∂θ at ``theta`` (unit cube) by central differences of step ``h``,
+    one-sided at the cube's faces; (len f, len θ)."""
     cols = []
-    for j in range(len(base.theta)):
-        up = base.theta.copy()
-        dn = base.theta.copy()
+    for j in range(len(theta)):
+        up = theta.copy()
+        dn = theta.copy()
         up[j] = min(up[j] + h, 1.0)
         dn[j] = max(dn[j] - h, 0.0)
-        m1, _ = model.predict(up)
-        m0, _ = model.predict(dn)
-        cols.append((m1[rows] - m0[rows]) / ((up[j] - dn[j]) * base.sd[rows]))
+        cols.append((f(up) - f(dn)) / (up[j] - dn[j]))
     return np.column_stack(cols)
 
 
