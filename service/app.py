@@ -702,7 +702,7 @@ def create_app(
 
     def check_diagnosis(q: JobQueue, body: DiagnosisRequest) -> None:
         """Refuse now what the worker would refuse later; the error names the field."""
-        from .diagnosis import check_recording, load_recording
+        from .diagnosis import check_effects_act, check_recording, load_recording
         from .worker import diagnosis_options
 
         doc = document(q, "recordings", "recording_id", body.recording_id)
@@ -723,14 +723,8 @@ def create_app(
             raise ConfigError(
                 f"`recording_id`: recording {body.recording_id} cannot be diagnosed: {exc}"
             ) from None
-        kinds = {e.kind for e in rec.experiments}
-        if body.effects and not any(
-            set(LIBRARY[e].kinds) & kinds for e in body.effects
-        ):
-            raise ConfigError(
-                f"`effects`: none of {body.effects} acts on this recording's experiments "
-                f"({sorted(kinds)})"
-            )  # fmt: skip
+        if body.effects:
+            check_effects_act(rec, body.effects)
 
     def diagnosis_out(q: JobQueue, row, full: bool = False) -> dict[str, Any]:
         info = loads(row["progress_info"]) or {}

@@ -930,6 +930,17 @@ def default_effects(rec: Recording) -> tuple[str, ...]:
     return tuple(e.name for e in LIBRARY.values() if set(e.kinds) & kinds)
 
 
+def check_effects_act(rec: Recording, effects: Sequence[str]) -> None:
+    """Refuse candidate effects asked for of which none acts on the recording's
+    experiment kinds."""
+    kinds = {e.kind for e in rec.experiments}
+    if not any(set(LIBRARY[e].kinds) & kinds for e in effects):
+        raise ConfigError(
+            f"`effects`: none of {list(effects)} acts on this recording's "
+            f"experiments ({sorted(kinds)})"
+        )
+
+
 def check_recording(rec: Recording, effects: Sequence[str] | None = ()) -> None:
     """Refuse a recording whose experiments cannot be planned or whose DEM runs
     would be invalid (see :func:`check_run_configs`), with the effects asked for;
@@ -1827,14 +1838,11 @@ def run_diagnosis(
     for n, v in base_values.items():
         if n not in free_names and any(p.name == n for p in rec.parameters):
             fixed_extra[n] = v
+    if opts.effects:
+        check_effects_act(rec, opts.effects)
     kinds = {e.kind for e in rec.experiments}
     names = opts.effects if opts.effects is not None else default_effects(rec)
     names = tuple(n for n in names if set(LIBRARY[n].kinds) & kinds)
-    if opts.effects and not names:
-        raise ConfigError(
-            f"`effects`: none of {list(opts.effects)} acts on this recording's "
-            f"experiments ({sorted(kinds)})"
-        )
     left_out: dict[str, str] = {}
     if opts.effects is None:  # a default candidate the set-ups cannot hold is left out
         names, left_out = effects_that_fit(rec, names)
