@@ -1502,9 +1502,9 @@ def baseline_undetermined_caution(
     ]
     return (
         f"the recordings leave {' and '.join(names)} undetermined ({'; '.join(parts)}, "
-        "90 % profile intervals): the baseline fits them, but its parameter set is "
-        "not unique; add an experiment that responds to "
-        f"{'it' if len(names) == 1 else 'them'}"
+        "90 % profile intervals): the baseline fits them, but they do not pin "
+        f"{'it' if len(names) == 1 else 'them'} down; a test more sensitive to "
+        f"{'it' if len(names) == 1 else 'them'}, or more repeats, would"
     )
 
 
