@@ -238,8 +238,6 @@ def _check_writable_file(flag: str, path: str) -> None:
 
 def _diagnose(args: argparse.Namespace) -> int:
     """Find what the simulation misses in a recording; write the report."""
-    from pathlib import Path
-
     from service.diagnosis import (
         DiagnosisOptions,
         baseline_values,

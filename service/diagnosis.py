@@ -26,6 +26,7 @@ import datetime as _dt
 import hashlib
 import json
 import math
+import numbers
 import os
 import zlib
 from collections.abc import Callable, Mapping, Sequence
@@ -181,6 +182,27 @@ def _missing_segment(full: Mapping[str, Any], dotted: str) -> str | None:
             )
         node = node[part]
     return None
+
+
+def condition_text(cond: Mapping[str, float]) -> str:
+    """``cond`` for an error message: ``", rpm = 20"`` (empty without conditions)."""
+    return "".join(f", {c} = {v:g}" for c, v in sorted(cond.items()))
+
+
+def check_theta(free: Sequence[Parameter], theta: Mapping[str, Any]) -> None:
+    """Refuse physical values ``theta`` that miss a free parameter or lie
+    outside its bounds, naming it and its range."""
+    for p in free:
+        v = theta.get(p.name)
+        if not (
+            isinstance(v, numbers.Real)
+            and not isinstance(v, bool)
+            and p.lower <= float(v) <= p.upper
+        ):
+            raise ConfigError(
+                f"`theta.{p.name}`: a value in [{p.lower:g}, {p.upper:g}] is needed; "
+                f"got {v!r}"
+            )
 
 
 def _cond_label(cond: Mapping[str, float]) -> str:
@@ -829,7 +851,7 @@ def check_run_configs(
         if plan.empty:
             continue
         for cond in _distinct_conditions(plan):
-            at = "".join(f", {c} = {v:g}" for c, v in sorted(cond.items()))
+            at = condition_text(cond)
             where_exp = f"`experiments[{k}]` ({plan.exp.id}){at}"
             for where, theta in probes:
                 try:
@@ -875,7 +897,7 @@ def effect_config_error(
             continue
         lo, hi = eff.bounds()
         for cond in _distinct_conditions(plan):
-            at = "".join(f", {c} = {v:g}" for c, v in sorted(cond.items()))
+            at = condition_text(cond)
             for side, phi in (("lower", float(lo[0])), ("upper", float(hi[0]))):
                 if phi == 0.0:
                     continue
@@ -2037,12 +2059,7 @@ def detectability(
     can there too; an effect that leaves the drum without a surface is seen by
     that alone, as in :func:`reach`.
     """
-    for p in model.free:
-        if p.name not in theta or not p.lower <= float(theta[p.name]) <= p.upper:
-            raise ConfigError(
-                f"`theta.{p.name}`: a value in [{p.lower:g}, {p.upper:g}] is needed; "
-                f"got {theta.get(p.name)!r}"
-            )
+    check_theta(model.free, theta)
     unknown = [n for n in directions if n not in LIBRARY]
     if unknown:
         raise ConfigError(

@@ -13,7 +13,6 @@ so an analysis never sees it). Effects outside the library are available too
 from __future__ import annotations
 
 import copy
-import numbers
 import os
 import zlib
 from collections.abc import Callable, Mapping, Sequence
@@ -27,7 +26,13 @@ from surrogate.effects import LIBRARY
 from surrogate.space import Parameter
 
 from .campaign import Executor, local_executor
-from .diagnosis import _config, _observables, plan_experiments
+from .diagnosis import (
+    _config,
+    _observables,
+    check_theta,
+    condition_text,
+    plan_experiments,
+)
 from .recordings import Recording
 
 
@@ -60,13 +65,7 @@ def make_recording(
     rec = Recording.model_validate(template)
     free_p = [p for p in rec.parameters if p.value is None]
     free = [Parameter(p.name, p.lower, p.upper, p.scale) for p in free_p]
-    for f in free:
-        v = theta.get(f.name)
-        if not (isinstance(v, numbers.Real) and f.lower <= float(v) <= f.upper):
-            raise ConfigError(
-                f"`theta.{f.name}`: a value in [{f.lower:g}, {f.upper:g}] is needed; "
-                f"got {v!r}"
-            )
+    check_theta(free, theta)
     if effect is not None and effect not in LIBRARY and effect not in OUT_OF_LIBRARY:
         raise ConfigError(
             f"`effect`: {effect!r} is neither a library effect ({', '.join(LIBRARY)}) "
@@ -108,9 +107,8 @@ def make_recording(
             try:  # refused here, not in a worker process
                 load_config(cfg)
             except ConfigError as exc:
-                at = "".join(f", {n} = {v:g}" for n, v in sorted(c.items()))
                 raise ConfigError(
-                    f"`experiments[{k}]` ({plan.exp.id}){at}: {exc}"
+                    f"`experiments[{k}]` ({plan.exp.id}){condition_text(c)}: {exc}"
                 ) from None
             jobs.append((f"twin{k}/{i}", cfg, _observables(plan.kind)))
             where.append((k, i))
