@@ -19,7 +19,8 @@ seeded start as millcal's run at the same hidden values:
   superposed ``fix move/mesh rotate``, its power from ``mesh/surface/stress``
   over millcal's measured window (``bench/cross_code.py``'s mill).
 
-Each new value gets fresh noise of the point's stated σ, from a seed of the
+A hidden effect of the instrument (drive losses) is added to LIGGGHTS' value
+as the suite's generator adds it to millcal's. Each new value gets fresh noise of the point's stated σ, from a seed of the
 case's own (or ``--seed``). The other experiments keep millcal's values. The
 output is a recording for ``millcal diagnose`` (or ``suite.py analyse``) and a
 JSON line per replaced point with both codes' values.
@@ -61,7 +62,7 @@ from dem_core.scenarios import load_config, run_scenario  # noqa: E402
 from service.diagnosis import _config, plan_experiments  # noqa: E402
 from service.recordings import Recording  # noqa: E402
 from service.twin import case_seed  # noqa: E402
-from surrogate.effects import LIBRARY  # noqa: E402
+from surrogate.effects import LIBRARY, effective  # noqa: E402
 from surrogate.space import Parameter  # noqa: E402
 
 OUT = ROOT / "bench" / "out" / "cross_code_twin"
@@ -247,8 +248,8 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
     theta = answer["theta"]
     unit = np.array([float(f.to_unit(theta[f.name])) for f in free])
     effect = LIBRARY.get(answer.get("effect") or "")
-    if answer.get("effect") and (effect is None or effect.sort != "constitutive"):
-        raise ValueError("only constitutive library effects are made in LIGGGHTS")
+    if answer.get("effect") and effect is None:
+        raise ValueError("only library effects are made in LIGGGHTS")
     unknown = sorted(set(experiments) - {e.id for e in rec.experiments})
     if unknown:
         raise ValueError(
@@ -276,14 +277,23 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
         for i, c in enumerate(plan.row_conditions):
             spec = _config(plan, free, unit, c, None, 0.0, gen_seed + 7 * k + i,
                            [p.fields for p in free_p])  # fmt: skip
-            if effect is not None and plan.kind in effect.kinds:
+            acts = effect is not None and plan.kind in effect.kinds
+            if acts and effect.sort == "constitutive":
                 spec = effect.apply(spec, plan.kind, list(answer["phi"]))
             tag = f"{recording.get('name', 'twin')}/{plan.exp.id}-{i}"
             run = RUNNERS[plan.kind](spec, tag)
             pt = exp["points"][i]
             if pt.get("measured", True) is False:
                 raise ValueError(f"{tag}: the twin could not read this point")
-            pt["value"] = float(run["liggghts"] + rng.normal(0.0, pt["sigma"]))
+            value = float(run["liggghts"])
+            if acts and effect.sort == "observation":
+                # what the lab's instrument adds to the charge's value, as the
+                # suite's generator adds it to millcal's
+                cond = {**c, "disk_rpm": float(effective(spec)["disk_rpm"])}
+                value = float(effect.observe(np.array([value]), plan.kind, [cond],
+                                             list(answer["phi"]))[0])  # fmt: skip
+                run = {**run, "observed": value}
+            pt["value"] = float(value + rng.normal(0.0, pt["sigma"]))
             row = {
                 "experiment": plan.exp.id,
                 "conditions": c,

@@ -150,3 +150,29 @@ def test_each_case_gets_noise_of_its_own(monkeypatch):
     assert pour("null-00") == pour("null-00")
     assert pour("null-00") != pour("null-01")
     assert pour("null-00", 7) == pour("null-01", 7)
+
+
+def test_drive_losses_are_added_to_the_other_codes_mill_power(monkeypatch):
+    """A hidden effect of the instrument is added to LIGGGHTS' charge power at
+    each disk speed, P + a ω + b ω² (LIGGGHTS replaced by a stand-in that
+    draws 1 W at every speed)."""
+    import json
+    import math
+
+    twin = _twin()
+    monkeypatch.setitem(twin.RUNNERS, "mill_power", lambda spec, tag: {"liggghts": 1.0})
+    template = json.loads(
+        (ROOT / "examples/recordings/p7_twin_template_known_density.json").read_text()
+    )
+    theta = {"sliding_friction": 0.5, "rolling_friction": 0.08, "ball_restitution": 0.7}
+    a, b = 0.01, 1e-4
+    answer = {"label": "drive_losses-x", "effect": "drive_losses", "phi": [a, b],
+              "theta": theta}  # fmt: skip
+    doc, rows = twin.remake(template, answer, template, ["mill"], seed=3)
+    (mill,) = [e for e in template["experiments"] if e["id"] == "mill"]
+    for row, pt in zip(rows, mill["points"], strict=True):
+        w = 2.0 * math.pi * pt["conditions"]["disk_rpm"] / 60.0
+        assert math.isclose(row["observed"], 1.0 + a * w + b * w**2, rel_tol=1e-12)
+        assert abs(row["recorded"] - row["observed"]) < 6.0 * pt["sigma"]
+    (made,) = [e for e in doc["experiments"] if e["id"] == "mill"]
+    assert [p["value"] for p in made["points"]] == [r["recorded"] for r in rows]
