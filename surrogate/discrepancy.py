@@ -58,6 +58,15 @@ HELD_OUT_SE = 1.0
 PROFILE_90 = float(stats.chi2.ppf(0.90, 1))
 #: random starts of each refit along a profile, besides the fit and the last step
 PROFILE_RANDOM_STARTS = 4
+#: a profile's edge is bisected until it is known to this fraction of its
+#: distance from the fit (or to ``PROFILE_ABS_TOL`` of the range)
+PROFILE_REL_TOL = 0.02
+#: the finest bisection of a profile's edge, as a fraction of the distance from
+#: the fit to the bound
+PROFILE_ABS_TOL = 1e-5
+#: at least and at most this many bisections of one edge
+PROFILE_MIN_BISECTIONS = 4
+PROFILE_MAX_BISECTIONS = 40
 #: weak prior of the drift fits: standard deviation in the unit cube
 DRIFT_PRIOR_SD = 0.3
 
@@ -545,7 +554,11 @@ def _profile_edges(
 ) -> tuple[float, float]:  # fmt: skip
     """Where the profile deviance first rises ``level_delta`` above ``best`` on
     each side of ``center``, within [lo, hi]: a grid of ``points`` from the
-    centre to each bound, then four bisections.
+    centre to each bound, then bisections of the grid step that crosses until
+    the edge is known to ``PROFILE_REL_TOL`` of its distance from the centre.
+    (A fixed number of bisections would leave an interval much narrower than
+    the range known only to a sixteenth of a grid step: on the far side of
+    the centre, where the steps are long, that can cut it by half.)
 
     ``deviance_at(v, near, tries)`` refits the other parameters with the
     profiled one at ``v`` from ``near`` (with ``tries`` > 0 also from the fit
@@ -571,9 +584,14 @@ def _profile_edges(
         for v in grid:
             out, there = outside(float(v), near, True)
             if out:
-                # the crossing lies between prev and v: bisect a little
+                # the crossing lies between prev and v: bisect to the tolerance
                 a, b = prev, float(v)
-                for _ in range(4):
+                floor = PROFILE_ABS_TOL * abs(end - center)
+                for k in range(PROFILE_MAX_BISECTIONS):
+                    if k >= PROFILE_MIN_BISECTIONS and abs(b - a) <= max(
+                        PROFILE_REL_TOL * abs(b - center), floor
+                    ):
+                        break
                     m = 0.5 * (a + b)
                     out, there = outside(m, near, False)
                     if out:

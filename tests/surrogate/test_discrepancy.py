@@ -453,3 +453,18 @@ def test_a_profile_step_that_seems_outside_is_tried_again_from_random_starts():
                                 np.zeros(1))  # fmt: skip
     assert lo == pytest.approx(0.2, abs=0.01)
     assert hi == pytest.approx(0.8, abs=0.01)
+
+
+def test_a_narrow_profile_interval_is_found_on_both_sides_of_the_fit():
+    """A parabolic profile about 0.01 with a 90 % half-width of 0.0018, in a
+    range [0, 0.5]: the grid steps toward 0.5 are 0.035 long, twenty times the
+    half-width, and the edge on that side is still found to 2 % of it."""
+    center, half = 0.01, 0.0018
+
+    def deviance_at(v: float, near: np.ndarray, tries: int) -> tuple[float, np.ndarray]:
+        return ((v - center) / half) ** 2 * dsc.PROFILE_90, near
+
+    lo, hi = dsc._profile_edges(deviance_at, 0.0, center, 0.0, 0.5, dsc.PROFILE_90,
+                                15, np.zeros(1))  # fmt: skip
+    assert lo == pytest.approx(center - half, abs=0.02 * half)
+    assert hi == pytest.approx(center + half, abs=0.02 * half)
