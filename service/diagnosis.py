@@ -749,7 +749,7 @@ class RecordingModel:
         }
         # the conditions each row ran at, for observation effects (read once: reading
         # a scenario's full config is too slow for every evaluation of a fit)
-        self.obs_conditions = [self._obs_conditions(p) for p in plans]
+        self.obs_conditions = [observation_conditions(p) for p in plans]
         self.slices = []
         start = 0
         for p in plans:
@@ -786,20 +786,25 @@ class RecordingModel:
             out.append(emu.readable(X))
         return np.concatenate(out) if out else np.zeros(0)
 
-    def _obs_conditions(self, p: Plan) -> list[dict[str, float]]:
-        """Each row's conditions with the disk speed it ran at: during a spin-up
-        (``spin_up_s``) the speed ramps linearly from rest."""
-        full = effective(p.scenario)
-        ramp = float(full.get("spin_up_s") or 0.0)
-        out = []
-        for c in p.row_conditions:
-            row = dict(c)
-            if "disk_rpm" not in row and "disk_rpm" in full:
-                row["disk_rpm"] = float(full["disk_rpm"])
-            if "t" in row and ramp > 0 and "disk_rpm" in row:
-                row["disk_rpm"] *= min(max(row["t"] / ramp, 0.0), 1.0)
-            out.append(row)
-        return out
+
+def observation_conditions(
+    p: Plan, rows: Sequence[Mapping[str, float]] | None = None
+) -> list[dict[str, float]]:
+    """Each row's conditions (``p.row_conditions`` unless ``rows`` are given)
+    with the disk speed it ran at, as an instrument's effect reads them: the
+    set-up's ``disk_rpm`` where the row does not vary it, and during a spin-up
+    (``spin_up_s``) the speed ramping linearly from rest at ``t``."""
+    full = effective(p.scenario)
+    ramp = float(full.get("spin_up_s") or 0.0)
+    out = []
+    for c in p.row_conditions if rows is None else rows:
+        row = dict(c)
+        if "disk_rpm" not in row and "disk_rpm" in full:
+            row["disk_rpm"] = float(full["disk_rpm"])
+        if "t" in row and ramp > 0 and "disk_rpm" in row:
+            row["disk_rpm"] *= min(max(row["t"] / ramp, 0.0), 1.0)
+        out.append(row)
+    return out
 
 
 def _observables(kind: str) -> dict[str, str]:

@@ -31,6 +31,7 @@ from .diagnosis import (
     _observables,
     check_theta,
     condition_text,
+    observation_conditions,
     plan_experiments,
 )
 from .recordings import Recording
@@ -137,16 +138,7 @@ def make_recording(
         else:
             value = np.interp(plan.times, out["t"], out["value"])
             conds = plan.row_conditions
-        full_conds = [dict(c) for c in conds]
-        if plan.kind.startswith("mill"):
-            from surrogate.effects import effective
-
-            full = effective(plan.scenario)
-            ramp = float(full.get("spin_up_s") or 0.0)
-            for c in full_conds:
-                c.setdefault("disk_rpm", float(full["disk_rpm"]))
-                if "t" in c and ramp > 0:
-                    c["disk_rpm"] *= min(max(c["t"] / ramp, 0.0), 1.0)
+        full_conds = observation_conditions(plan, conds)
         if lib is not None and lib.sort == "observation" and plan.kind in lib.kinds:
             value = lib.observe(value, plan.kind, full_conds, list(phi))
         if effect in OUT_OF_LIBRARY and plan.kind in OUT_OF_LIBRARY[effect][0]:

@@ -59,7 +59,7 @@ PROFILE_90 = float(stats.chi2.ppf(0.90, 1))
 #: random starts of each refit along a profile, besides the fit and the last step
 PROFILE_RANDOM_STARTS = 4
 #: a profile's edge is bisected until it is known to this fraction of its
-#: distance from the fit (or to ``PROFILE_ABS_TOL`` of the range)
+#: distance from the fit (or to ``PROFILE_ABS_TOL``)
 PROFILE_REL_TOL = 0.02
 #: the finest bisection of a profile's edge, as a fraction of the distance from
 #: the fit to the bound

@@ -20,10 +20,11 @@ seeded start as millcal's run at the same hidden values:
   over millcal's measured window (``bench/cross_code.py``'s mill).
 
 A hidden effect of the instrument (drive losses) is added to LIGGGHTS' value
-as the suite's generator adds it to millcal's. Each new value gets fresh noise of the point's stated σ, from a seed of the
-case's own (or ``--seed``). The other experiments keep millcal's values. The
-output is a recording for ``millcal diagnose`` (or ``suite.py analyse``) and a
-JSON line per replaced point with both codes' values.
+as the suite's generator adds it to millcal's. Each new value gets fresh noise
+of the point's stated σ, from a seed of the case's own (or ``--seed``). The
+other experiments keep millcal's values. The output is a recording for
+``millcal diagnose`` (or ``suite.py analyse``) and a JSON line per replaced
+point with both codes' values.
 
 Usage: python bench/diagnosis/cross_code_twin.py RECORDING.json ANSWER.json
        --template TEMPLATE.json -o OUT.json [--experiments drum,drum-walled,pour,mill]
@@ -59,10 +60,10 @@ from cross_code import (  # noqa: E402
 from dem_core.observables import drum_free_surface, fit_angle_of_repose  # noqa: E402
 from dem_core.scenarios import drum_aor as drum_mod  # noqa: E402
 from dem_core.scenarios import load_config, run_scenario  # noqa: E402
-from service.diagnosis import _config, plan_experiments  # noqa: E402
+from service.diagnosis import _config, observation_conditions, plan_experiments  # noqa: E402
 from service.recordings import Recording  # noqa: E402
 from service.twin import case_seed  # noqa: E402
-from surrogate.effects import LIBRARY, effective  # noqa: E402
+from surrogate.effects import LIBRARY  # noqa: E402
 from surrogate.space import Parameter  # noqa: E402
 
 OUT = ROOT / "bench" / "out" / "cross_code_twin"
@@ -289,8 +290,8 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
             if acts and effect.sort == "observation":
                 # what the lab's instrument adds to the charge's value, as the
                 # suite's generator adds it to millcal's
-                cond = {**c, "disk_rpm": float(effective(spec)["disk_rpm"])}
-                value = float(effect.observe(np.array([value]), plan.kind, [cond],
+                value = float(effect.observe(np.array([value]), plan.kind,
+                                             observation_conditions(plan, [c]),
                                              list(answer["phi"]))[0])  # fmt: skip
                 run = {**run, "observed": value}
             pt["value"] = float(value + rng.normal(0.0, pt["sigma"]))
