@@ -250,7 +250,10 @@ def remake(recording: dict, answer: dict, template: dict, experiments: list[str]
     unit = np.array([float(f.to_unit(theta[f.name])) for f in free])
     effect = LIBRARY.get(answer.get("effect") or "")
     if answer.get("effect") and effect is None:
-        raise ValueError("only library effects are made in LIGGGHTS")
+        raise ValueError(
+            f"answer `effect`: {answer['effect']!r} is not a library effect "
+            f"(one of {', '.join(LIBRARY)})"
+        )
     unknown = sorted(set(experiments) - {e.id for e in rec.experiments})
     if unknown:
         raise ValueError(
