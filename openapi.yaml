@@ -460,6 +460,11 @@ paths:
       tags:
       - jobs
       summary: Cancel Job
+      description: 'Cancel a queued job, or ask a running one to stop at its next
+
+        heartbeat; again on a cancelled job, the same answer. 409 when the job
+
+        already succeeded or failed.'
       operationId: cancel_job_api_v1_jobs__job_id__cancel_post
       parameters:
       - name: job_id
@@ -724,6 +729,9 @@ paths:
       tags:
       - campaigns
       summary: Cancel Campaign
+      description: 'Cancel the campaign''s job and its queued runs; 409 when it already
+
+        succeeded or failed.'
       operationId: cancel_campaign_api_v1_campaigns__campaign_id__cancel_post
       parameters:
       - name: campaign_id
@@ -1820,6 +1828,9 @@ paths:
       tags:
       - diagnoses
       summary: Cancel Diagnosis
+      description: 'Cancel a queued diagnosis or stop a running one; 409 when it already
+
+        succeeded or failed.'
       operationId: cancel_diagnosis_api_v1_diagnoses__diagnosis_id__cancel_post
       parameters:
       - name: diagnosis_id

@@ -34,7 +34,14 @@ from surrogate.effects import LIBRARY
 from surrogate.space import SpaceError
 
 from . import insight
-from .queue import FINAL, STATES, IdempotencyConflictError, Job, JobQueue
+from .queue import (
+    FINAL,
+    STATES,
+    IdempotencyConflictError,
+    Job,
+    JobFinishedError,
+    JobQueue,
+)
 from .recordings import Recording
 from .store import Transaction, dumps, loads, now
 
@@ -392,6 +399,12 @@ def create_app(
             items=[j.public() for j in jobs], total=total, limit=limit, offset=offset
         )
 
+    def cancel_or_409(q: JobQueue, job_id: int) -> Job:
+        try:
+            return q.cancel(job_id)
+        except JobFinishedError as exc:
+            raise HTTPException(409, str(exc)) from None
+
     def job_or_404(q: JobQueue, job_id: int):
         job = q.get(job_id)
         if job is None:
@@ -416,8 +429,11 @@ def create_app(
 
     @app.post(f"{API}/jobs/{{job_id}}/cancel", tags=["jobs"], dependencies=W)
     def cancel_job(job_id: JobId, q: Q) -> JobOut:
+        """Cancel a queued job, or ask a running one to stop at its next
+        heartbeat; again on a cancelled job, the same answer. 409 when the job
+        already succeeded or failed."""
         job_or_404(q, job_id)
-        return JobOut(**q.cancel(job_id).public())
+        return JobOut(**cancel_or_409(q, job_id).public())
 
     # ------------------------------------------------------------ campaigns
     def campaign_out(q: JobQueue, row) -> dict[str, Any]:
@@ -500,9 +516,11 @@ def create_app(
         f"{API}/campaigns/{{campaign_id}}/cancel", tags=["campaigns"], dependencies=W
     )
     def cancel_campaign(campaign_id: CampaignId, q: Q) -> dict[str, Any]:
+        """Cancel the campaign's job and its queued runs; 409 when it already
+        succeeded or failed."""
         row = campaign_row(q, campaign_id)
         if row["job_id"]:
-            q.cancel(row["job_id"])
+            cancel_or_409(q, row["job_id"])
         return campaign_out(q, row)
 
     @app.get(
@@ -837,7 +855,9 @@ def create_app(
         f"{API}/diagnoses/{{diagnosis_id}}/cancel", tags=["diagnoses"], dependencies=W
     )
     def cancel_diagnosis(diagnosis_id: DiagnosisId, q: Q) -> DiagnosisOut:
-        q.cancel(diagnosis_row(q, diagnosis_id)["job_id"])
+        """Cancel a queued diagnosis or stop a running one; 409 when it already
+        succeeded or failed."""
+        cancel_or_409(q, diagnosis_row(q, diagnosis_id)["job_id"])
         return DiagnosisOut(
             **diagnosis_out(q, diagnosis_row(q, diagnosis_id), full=True)
         )

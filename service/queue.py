@@ -35,6 +35,10 @@ STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 FINAL = ("succeeded", "failed", "cancelled")
 
 
+class JobFinishedError(Exception):
+    """A cancel was asked of a job that already succeeded or failed."""
+
+
 class IdempotencyConflictError(Exception):
     """The idempotency key was used before with a different request."""
 
@@ -384,7 +388,9 @@ class JobQueue:
         return cur.rowcount == 1
 
     def cancel(self, job_id: int) -> Job | None:
-        """Cancel a queued job at once; ask a running one to stop. Final jobs stay."""
+        """Cancel a queued job at once; ask a running one to stop. Cancelling a
+        cancelled job again changes nothing; a job that already succeeded or
+        failed cannot be cancelled (:class:`JobFinishedError`)."""
         t = now()
         with Transaction(self.con):
             row = self.con.execute(
@@ -392,6 +398,10 @@ class JobQueue:
             ).fetchone()
             if row is None:
                 return None
+            if row["state"] in ("succeeded", "failed"):
+                raise JobFinishedError(
+                    f"job {job_id} already {row['state']}; there is nothing to cancel"
+                )
             if row["state"] == "queued":
                 self.con.execute(
                     "UPDATE jobs SET state = 'cancelled', finished = ?, updated = ? WHERE id = ?",

@@ -9,6 +9,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.openapi import openapi_yaml
+from service.queue import JobQueue
 from service.worker import Worker, store_parameter_set
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -102,6 +103,23 @@ def test_cancel_a_queued_job(client):
         client.post(f"/api/v1/jobs/{job_id}/cancel", headers=AUTH).json()["state"]
         == "cancelled"
     )
+
+
+def test_cancelling_a_finished_job_is_a_conflict(client, db):
+    job_id = client.post("/api/v1/jobs", json={"scenario": MILL}, headers=AUTH).json()[
+        "id"
+    ]
+    q = JobQueue(db)
+    j = q.claim("w")
+    assert j.id == job_id
+    assert q.complete(j.id, j.lease_token, {"power_w": 1.0})
+    r = client.post(f"/api/v1/jobs/{job_id}/cancel", headers=AUTH)
+    assert r.status_code == 409
+    assert (
+        r.json()["detail"]
+        == f"job {job_id} already succeeded; there is nothing to cancel"
+    )
+    assert client.get(f"/api/v1/jobs/{job_id}").json()["state"] == "succeeded"
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from service.queue import IdempotencyConflictError, JobQueue
+from service.queue import IdempotencyConflictError, JobFinishedError, JobQueue
 from service.worker import Worker
 
 
@@ -102,6 +102,24 @@ def test_cancel_a_queued_job_and_ask_a_running_one_to_stop(db):
     assert q.heartbeat(running.id, j.lease_token) == "cancel"
     assert q.mark_cancelled(running.id, j.lease_token)
     assert q.get(running.id).state == "cancelled"
+
+
+def test_a_finished_job_cannot_be_cancelled_and_a_cancelled_one_stays(db):
+    q = JobQueue(db, backoff_base=0.0)
+    done, _ = q.submit("noop", {"n": 1})
+    broken, _ = q.submit("noop", {"n": 2})
+    gone, _ = q.submit("noop", {"n": 3})
+    j = q.claim("a")
+    assert q.complete(j.id, j.lease_token, {"ok": 1})
+    j = q.claim("a")
+    assert q.fail(j.id, j.lease_token, "bad", retry=False) == "failed"
+    for job, state in ((done, "succeeded"), (broken, "failed")):
+        with pytest.raises(JobFinishedError, match=f"job {job.id} already {state}"):
+            q.cancel(job.id)
+        assert q.get(job.id).state == state
+        assert q.get(job.id).cancel_requested is False
+    assert q.cancel(gone.id).state == "cancelled"
+    assert q.cancel(gone.id).state == "cancelled"  # again: the same answer
 
 
 def test_a_failed_parent_takes_its_queued_children_with_it(db):
