@@ -50,7 +50,10 @@ DASHBOARD = Path(__file__).resolve().parent / "dashboard"
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Unknown fields are refused, and a number given as a string is an error,
+    not a number (an int is taken where a float is asked, never the reverse)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class SimulateRequest(Strict):

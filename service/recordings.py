@@ -34,7 +34,10 @@ def _finite(v: float, name: str) -> float:
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Unknown fields are refused, and a number given as a string is an error,
+    not a number (an int is taken where a float is asked, never the reverse)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class BaselineParameter(Strict):
@@ -185,7 +188,7 @@ class Recording(Strict):
     parameters: list[BaselineParameter] = Field(default_factory=list)
     experiments: list[Experiment] = Field(min_length=1, max_length=1000)
 
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
 
     @model_validator(mode="after")
     def _unique(self):

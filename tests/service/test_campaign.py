@@ -83,6 +83,9 @@ def test_run_kinds_follow_the_target_conditions():
     [
         ({"schema": "x"}, "`schema` must be 'millcal.campaign/1'"),
         ({"budget": 0}, "`budget` must be an integer in [2, 100000]"),
+        ({"budget": "40"}, "`budget` must be an integer in [2, 100000]; got '40'"),
+        ({"tolerance": True}, "`tolerance` must be in (0, 5]"),
+        ({"tolerance": "1"}, "`tolerance` must be in (0, 5]"),
         ({"targets": []}, "`targets` must list at least one measured value"),
         (
             {

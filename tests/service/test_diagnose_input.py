@@ -38,6 +38,15 @@ def _with(doc: dict, edit) -> dict:
          r"`experiments\[0\]\.points\[0\]\.sigma`: .*sigma must be finite"),
         (lambda d: d["experiments"][0]["points"][0].update(value=-5.0),
          r"`points\[0\]\.value`: a bulk density \[kg/m³\] must lie in \(0, inf\)"),
+        # a number given as a string, or as true, is refused, not read as a number
+        (lambda d: d["experiments"][0]["points"][0].update(value="2100"),
+         r"`experiments\[0\]\.points\[0\]\.value`: Input should be a valid number"),
+        (lambda d: d["experiments"][0]["points"][0].update(value=True),
+         r"`experiments\[0\]\.points\[0\]\.value`: Input should be a valid number"),
+        (lambda d: d["parameters"][0].update(lower="0.2"),
+         r"`parameters\[0\]\.lower`: Input should be a valid number"),
+        (lambda d: d["experiments"][0]["points"][0].update(conditions={"fill": "0.5"}),
+         r"`experiments\[0\]\.points\[0\]\.conditions\.fill`: Input should be a valid number"),
     ],
 )  # fmt: skip
 def test_values_outside_their_range_are_refused(edit, message):

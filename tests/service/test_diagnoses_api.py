@@ -81,6 +81,9 @@ def test_unknown_recording_or_set_is_404_naming_the_field(client, recording_id):
         ({"seed": -1}, "seed"),
         ({"colour": "red"}, "colour"),
         ({"recording_id": 0}, "recording_id"),
+        ({"runs_per_dim": "5"}, "runs_per_dim"),  # a number, not a string
+        ({"runs_per_dim": 5.5}, "runs_per_dim"),
+        ({"refine_edges": "true"}, "refine_edges"),
     ],
 )
 def test_bad_options_are_422_naming_the_field(client, recording_id, patch, field):
