@@ -26,7 +26,7 @@ from fastapi.responses import (
     PlainTextResponse,
 )
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, Field, field_validator
 
 import dem_core
 from dem_core import ConfigError
@@ -42,18 +42,11 @@ from .queue import (
     JobFinishedError,
     JobQueue,
 )
-from .recordings import Recording
+from .recordings import Recording, Strict
 from .store import Transaction, dumps, loads, now
 
 API = "/api/v1"
 DASHBOARD = Path(__file__).resolve().parent / "dashboard"
-
-
-class Strict(BaseModel):
-    """Unknown fields are refused, and a number given as a string is an error,
-    not a number (an int is taken where a float is asked, never the reverse)."""
-
-    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class SimulateRequest(Strict):

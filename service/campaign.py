@@ -235,7 +235,7 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         return v
 
     tol = data.get("tolerance", 1.0)
-    if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0 < tol <= 5:
+    if not is_finite_number(tol) or not 0 < tol <= 5:
         raise _err(f"`tolerance` must be in (0, 5] (multiples of σ); got {tol!r}")
     campaign = Campaign(
         name=str(data.get("name", "campaign")), description=str(data.get("description", "")),

@@ -188,7 +188,7 @@ class Recording(Strict):
     parameters: list[BaselineParameter] = Field(default_factory=list)
     experiments: list[Experiment] = Field(min_length=1, max_length=1000)
 
-    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+    model_config = ConfigDict(populate_by_name=True)  # and Strict's
 
     @model_validator(mode="after")
     def _unique(self):
