@@ -26,7 +26,9 @@ from numba.extending import intrinsic
 #: 8.5 minutes, almost all of it in those copies; it is now under a minute. The
 #: other small helpers (gather, scatter, walls, integration) stay inlined by
 #: Numba, which costs little there.
-njit = partial(numba.njit, cache=True, fastmath=False, error_model="numpy")
+#: ``nogil=True``: a kernel call lets the interpreter's other threads run, so a
+#: service worker's heartbeat thread renews its job's lease during a long chunk.
+njit = partial(numba.njit, cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 def _drop_stale_cache() -> None:

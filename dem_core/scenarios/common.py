@@ -238,8 +238,9 @@ class PhaseClock:
     """Reports progress of a scenario as plain dicts.
 
     Each report has ``phase``, ``t`` (simulated time [s]), ``t_end`` (the
-    planned end, an estimate while the steady state is being sought), ``steps``,
-    ``steps_per_s`` (wall) and ``eta_s``.
+    planned end, an estimate while the steady state is being sought), ``steps``
+    (of the simulation now running: a scenario that builds several starts each
+    from 0), ``dt`` [s], ``steps_per_s`` (wall) and ``eta_s``.
     """
 
     def __init__(self, progress: ProgressFn | None, t_end: float) -> None:
@@ -260,6 +261,7 @@ class PhaseClock:
                 "t": sim.time,
                 "t_end": self.t_end,
                 "steps": sim.step,
+                "dt": sim.dt,
                 "steps_per_s": rate,
                 "eta_s": left_steps / rate if rate > 0 else None,
             }
