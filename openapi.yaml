@@ -108,6 +108,11 @@ paths:
       tags:
       - jobs
       summary: Submit Job
+      description: 'Queue a single simulation, ahead of campaigns and diagnoses. The config is
+
+        checked now (bad input never reaches a worker), its planned steps too (422
+
+        naming `time_step.dt` and the figures when over the step budget).'
       operationId: submit_job_api_v1_jobs_post
       parameters:
       - name: idempotency-key
@@ -525,6 +530,11 @@ paths:
       tags:
       - campaigns
       summary: Create Campaign
+      description: 'Queue a calibration campaign (its runs go after single simulations); 422
+
+        naming the field when it is invalid or its runs plan more steps than the
+
+        server''s step budget.'
       operationId: create_campaign_api_v1_campaigns_post
       parameters:
       - name: idempotency-key
@@ -2206,6 +2216,28 @@ components:
       - field
       - message
       title: FieldError
+    JobLimits:
+      properties:
+        max_steps:
+          anyOf:
+          - type: integer
+            maximum: 100000000000.0
+            minimum: 1.0
+          - type: 'null'
+          title: Max Steps
+          description: step budget of the run; a scenario planned over it is refused
+        wall_time_s:
+          anyOf:
+          - type: number
+            maximum: 2592000.0
+            minimum: 1.0
+          - type: 'null'
+          title: Wall Time S
+          description: wall-time limit [s]; a job past it fails and is not retried
+      additionalProperties: false
+      type: object
+      title: JobLimits
+      description: A job's own limits (each defaults to the server's).
     JobOut:
       properties:
         id:
@@ -2264,6 +2296,29 @@ components:
           - type: string
           - type: 'null'
           title: Worker
+        priority:
+          type: integer
+          title: Priority
+          description: 'claim order, highest first: 20 a single run, 10 a user''s campaign or diagnosis
+            and its runs, 0 the reference campaign and its runs'
+        max_steps:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Max Steps
+          description: 'the job''s own step budget (null: the server''s)'
+        wall_limit_s:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Wall Limit S
+          description: 'the job''s own wall-time limit [s] (null: the server''s)'
+        deadline:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Deadline
+          description: 'while running: when the attempt passes its wall-time limit'
         created:
           type: number
           title: Created
@@ -2286,6 +2341,7 @@ components:
       - max_attempts
       - progress
       - cancel_requested
+      - priority
       - created
       title: JobOut
     Page:
@@ -2441,6 +2497,9 @@ components:
           maxItems: 100
           title: Set
           description: NAME=VALUE overrides
+        limits:
+          $ref: '#/components/schemas/JobLimits'
+          description: 'the job''s step budget and wall-time limit (default: the server''s)'
       additionalProperties: false
       type: object
       required:

@@ -37,6 +37,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from service.readiness import health_url, wait_until_ready  # noqa: E402
+
 TOKEN = "load-test-token"
 JOB = {
     "scenario": {
@@ -217,12 +219,9 @@ def main() -> None:
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     try:
-        for _ in range(100):
-            try:
-                if httpx.get(f"{base}/api/v1/health", timeout=1.0).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.2)
+        # a busy machine can take minutes to start the server: wait, then measure
+        ready_s = wait_until_ready(health_url("127.0.0.1", port), server,
+                                   log=tmp / "server.log")  # fmt: skip
         t0 = time.perf_counter()
         out = asyncio.run(load(port, sets, cid, args.clients, args.seconds))
         wall = time.perf_counter() - t0
@@ -236,7 +235,7 @@ def main() -> None:
 
     reads, writes = out.get("read", []), out.get("write", [])
     print(json.dumps({
-        "server_log": str(tmp / "server.log"),
+        "server_log": str(tmp / "server.log"), "ready_after_s": round(ready_s, 1),
         "clients": args.clients, "api_processes": args.api_processes, "workers": args.workers, "seconds": round(wall, 2),
         "requests": len(reads) + len(writes) + len(out.get("error", [])),
         "requests_per_s": (len(reads) + len(writes)) / wall,

@@ -34,8 +34,17 @@ from surrogate.effects import LIBRARY
 from surrogate.space import SpaceError
 
 from . import insight
+from .campaign import load_campaign
+from .limits import (
+    DEFAULT_MAX_STEPS,
+    MAX_STEPS_CEILING,
+    WALL_S_CEILING,
+    check_max_steps,
+    check_steps,
+)
 from .queue import (
     FINAL,
+    PRIORITY,
     STATES,
     IdempotencyConflictError,
     Job,
@@ -49,6 +58,19 @@ API = "/api/v1"
 DASHBOARD = Path(__file__).resolve().parent / "dashboard"
 
 
+class JobLimits(Strict):
+    """A job's own limits (each defaults to the server's)."""
+
+    max_steps: int | None = Field(
+        None, ge=1, le=MAX_STEPS_CEILING,
+        description="step budget of the run; a scenario planned over it is refused",
+    )  # fmt: skip
+    wall_time_s: float | None = Field(
+        None, ge=1.0, le=WALL_S_CEILING,
+        description="wall-time limit [s]; a job past it fails and is not retried",
+    )  # fmt: skip
+
+
 class SimulateRequest(Strict):
     """A single simulation: a scenario config and dotted-name overrides."""
 
@@ -58,6 +80,10 @@ class SimulateRequest(Strict):
     )
     set: list[str] = Field(
         default_factory=list, max_length=100, description="NAME=VALUE overrides"
+    )
+    limits: JobLimits = Field(
+        default_factory=JobLimits,
+        description="the job's step budget and wall-time limit (default: the server's)",
     )
 
 
@@ -107,6 +133,19 @@ class JobOut(BaseModel):
     cancel_requested: bool
     error: str | None = None
     worker: str | None = None
+    priority: int = Field(
+        description="claim order, highest first: 20 a single run, 10 a user's "
+        "campaign or diagnosis and its runs, 0 the reference campaign and its runs"
+    )
+    max_steps: int | None = Field(
+        None, description="the job's own step budget (null: the server's)"
+    )
+    wall_limit_s: float | None = Field(
+        None, description="the job's own wall-time limit [s] (null: the server's)"
+    )
+    deadline: float | None = Field(
+        None, description="while running: when the attempt passes its wall-time limit"
+    )
     created: float
     started: float | None = None
     finished: float | None = None
@@ -269,9 +308,11 @@ def create_app(
     read_token: str | None = None,
     max_body_bytes: int = 5_000_000,
     api_threads: int = 8,
+    max_steps: int = DEFAULT_MAX_STEPS,
 ) -> FastAPI:
     """The app on database ``db``; ``token`` guards writes (None: generated);
-    ``api_threads`` threads run the endpoints."""
+    ``api_threads`` threads run the endpoints; ``max_steps`` is the step budget of
+    a DEM run that names none (a submission planned over it is refused)."""
 
     @contextlib.asynccontextmanager
     async def lifespan(_: FastAPI):
@@ -295,6 +336,7 @@ def create_app(
     app.state.db = str(db)
     app.state.token = token or secrets.token_urlsafe(24)
     app.state.read_token = read_token
+    app.state.max_steps = check_max_steps("max_steps", max_steps)
 
     JobQueue(app.state.db).close()  # create the file and the schema once
 
@@ -372,14 +414,17 @@ def create_app(
         body: SimulateRequest, q: Q,
         idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
     ) -> Created:  # fmt: skip
-        from dem_core.scenarios import load_config
-
-        load_config(
-            body.scenario, body.set
-        )  # validate now: bad input never reaches a worker
+        """Queue a single simulation, ahead of campaigns and diagnoses. The config is
+        checked now (bad input never reaches a worker), its planned steps too (422
+        naming `time_step.dt` and the figures when over the step budget)."""
+        limits = body.limits
+        check_steps(body.scenario, body.set, limits.max_steps or app.state.max_steps)
         try:
             job, created = q.submit("simulate", {"scenario": body.scenario, "set": body.set},
-                                    idempotency_key=idempotency_key)  # fmt: skip
+                                    idempotency_key=idempotency_key,
+                                    priority=PRIORITY["interactive"],
+                                    max_steps=limits.max_steps,
+                                    wall_limit_s=limits.wall_time_s)  # fmt: skip
         except IdempotencyConflictError as exc:
             raise HTTPException(409, str(exc)) from None
         return Created(id=job.id, created=created)
@@ -453,9 +498,10 @@ def create_app(
         body: dict[str, Any], q: Q,
         idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
     ) -> Created:  # fmt: skip
-        from .campaign import load_campaign
-
-        c = load_campaign(body)
+        """Queue a calibration campaign (its runs go after single simulations); 422
+        naming the field when it is invalid or its runs plan more steps than the
+        server's step budget."""
+        c = load_campaign(body, app.state.max_steps)
         key = idempotency_key and f"campaign:{idempotency_key}"
         earlier = q.con.execute(
             "SELECT kind, payload FROM jobs WHERE idempotency_key = ?", (key,)
@@ -475,7 +521,7 @@ def create_app(
             cid = int(cur.lastrowid)
         try:
             job, created = q.submit("campaign", {"campaign": body, "campaign_id": cid},
-                                    idempotency_key=key)  # fmt: skip
+                                    idempotency_key=key, priority=PRIORITY["user"])  # fmt: skip
         except IdempotencyConflictError as exc:
             q.con.execute("DELETE FROM campaigns WHERE id = ?", (cid,))
             raise HTTPException(409, str(exc)) from None
@@ -787,7 +833,8 @@ def create_app(
                    "parameter_set_id": body.parameter_set_id, "options": body.options()}  # fmt: skip
         try:
             job, created = q.submit("diagnosis", payload,
-                                    idempotency_key=key and f"diagnosis:{key}")  # fmt: skip
+                                    idempotency_key=key and f"diagnosis:{key}",
+                                    priority=PRIORITY["user"])  # fmt: skip
         except IdempotencyConflictError as exc:
             raise HTTPException(409, str(exc)) from None
         with Transaction(q.con):
@@ -887,7 +934,9 @@ def app_from_env() -> FastAPI:
     token = os.environ.get("MILLCAL_TOKEN")
     if not db or not token:
         raise RuntimeError("MILLCAL_DB and MILLCAL_TOKEN must be set")
-    return create_app(db, token=token, read_token=os.environ.get("MILLCAL_READ_TOKEN"))
+    steps = os.environ.get("MILLCAL_MAX_STEPS")
+    return create_app(db, token=token, read_token=os.environ.get("MILLCAL_READ_TOKEN"),
+                      max_steps=int(steps) if steps else DEFAULT_MAX_STEPS)  # fmt: skip
 
 
 def check_baseline(doc: Any, set_id: int) -> None:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from dem_core import ConfigError
+from dem_core.scenarios import load_config
 from surrogate.adaptive import AdaptiveCampaign, Run, RunKind
 from surrogate.calibrate import Requirement, Target
 from surrogate.space import (
@@ -33,6 +34,8 @@ from surrogate.space import (
     field_owner,
     is_finite_number,
 )
+
+from .limits import budget_error
 
 SCHEMA = "millcal.campaign/1"
 RESULT_SCHEMA = "millcal.calibrated/1"
@@ -78,8 +81,9 @@ def _has_field(scenario: Mapping[str, Any], dotted: str) -> bool:
     return top in cls.__dataclass_fields__
 
 
-def load_campaign(data: Mapping[str, Any]) -> Campaign:
-    """Validate a campaign document; errors name the field."""
+def load_campaign(data: Mapping[str, Any], max_steps: int | None = None) -> Campaign:
+    """Validate a campaign document; errors name the field. With ``max_steps``, a
+    campaign whose runs plan more steps than that budget is refused too."""
     from dem_core.scenarios import SCENARIOS, load_config
 
     if not isinstance(data, Mapping):
@@ -247,18 +251,17 @@ def load_campaign(data: Mapping[str, Any]) -> Campaign:
         verify_runs=integer("verify_runs", 1, 1, 10),
         posterior_checks=integer("posterior_checks", 2, 0, 10),
     )  # fmt: skip
-    check_run_configs(campaign)
+    check_run_configs(campaign, max_steps)
     return campaign
 
 
-def check_run_configs(c: Campaign) -> None:
+def check_run_configs(c: Campaign, max_steps: int | None = None) -> None:
     """Build the scenario config of every run kind at the corners that matter
     (every parameter at the middle of its range, each one alone at either bound,
     and all at their lower and at their upper bounds) and refuse the campaign if
-    one is invalid, before any run starts; the error names the parameter and
-    bound, or the test, and the scenario's own message names the field and
-    its allowed range."""
-    from dem_core.scenarios import load_config
+    one is invalid, or (with ``max_steps``) plans more steps than that budget,
+    before any run starts; the error names the parameter and bound, or the
+    test, and the scenario's own message names the field and its allowed range."""
 
     params = c.space.parameters
     probes = [
@@ -271,7 +274,10 @@ def check_run_configs(c: Campaign) -> None:
         at = "".join(f", {f} = {v!r}" for f, v in sorted(kind.conditions.items()))
         for where, values in probes:
             try:
-                load_config(scenario_for(c, kind, values))
+                config = load_config(scenario_for(c, kind, values))
+                over = None if max_steps is None else budget_error(config, max_steps)
+                if over is not None:
+                    raise ConfigError(over)
             except ConfigError as exc:
                 if values is middle:  # name the parameter whose field it is, if one is
                     owner = field_owner(str(exc), [c.fields[p.name] for p in params])

@@ -15,6 +15,10 @@ import numpy as np
 from dem_core import ConfigError
 from surrogate.space import SpaceError
 
+from .limits import DEFAULT_MAX_STEPS, DEFAULT_WALL_S, Limits
+from .server import serve
+from .worker import main_loop
+
 
 def _demo(args: argparse.Namespace) -> int:
     """Run a small rotating-drum slice and print progress and the energy balance."""
@@ -288,27 +292,42 @@ def _diagnose(args: argparse.Namespace) -> int:
 
 def _worker(args: argparse.Namespace) -> int:
     """Run a worker loop on the service database until SIGTERM/SIGINT."""
-    from service.worker import main_loop
-
     return main_loop(
         args.db,
         lease_s=args.lease,
         idle_exit_s=args.idle_exit,
         scheduler=args.scheduler if args.executor == "dask" else None,
         stop_with_parent=args.stop_with_parent,
+        limits=_limits(args),
     )
 
 
+def _limits(args: argparse.Namespace) -> Limits:
+    """The job limits given by ``--max-steps`` and ``--wall-time``."""
+    return Limits(max_steps=args.max_steps).with_simulate_wall(args.wall_time)
+
+
 def _serve(args: argparse.Namespace) -> int:
-    import os
-
-    from service.server import serve
-
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     scheduler = args.scheduler if args.executor == "dask" else None
     return serve(args.db, args.host, args.port, workers,
                  reference=not args.no_reference, scheduler=scheduler,
-                 api_processes=args.api_processes)  # fmt: skip
+                 api_processes=args.api_processes, limits=_limits(args))  # fmt: skip
+
+
+def _limit_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--max-steps", type=int, default=DEFAULT_MAX_STEPS,
+        help="step budget of one DEM run for jobs that name none (default "
+        f"{DEFAULT_MAX_STEPS:.0e}); a run planned over it is refused at submission",
+    )  # fmt: skip
+    parser.add_argument(
+        "--wall-time", type=float,
+        help="wall-time limit [s] of one simulation job that names none (default "
+        f"{DEFAULT_WALL_S['simulate']:g}; campaigns and diagnoses "
+        f"{DEFAULT_WALL_S['campaign']:g}, or this if larger); a job past it fails "
+        "and is not retried",
+    )  # fmt: skip
 
 
 def _executor_flags(parser: argparse.ArgumentParser, text: str) -> None:
@@ -421,6 +440,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="stop (giving the job back) when the starting process is gone",
     )
+    _limit_flags(worker)
     worker.set_defaults(func=_worker)
     serve = sub.add_parser("serve", help="run the API, the dashboard and local workers")
     serve.add_argument(
@@ -446,6 +466,7 @@ def main(argv: list[str] | None = None) -> int:
         "serves more clients at once)",
     )
     _executor_flags(serve, "where the workers run simulations")
+    _limit_flags(serve)
     serve.set_defaults(func=_serve)
     args = parser.parse_args(argv)
     if args.command == "demo":
@@ -483,6 +504,12 @@ def main(argv: list[str] | None = None) -> int:
         and not args.idle_exit > 0
     ):
         parser.error(f"--idle-exit must be > 0 seconds; got {args.idle_exit}")
+    if args.command in ("serve", "worker"):
+        try:
+            _limits(args)
+        except ConfigError as exc:
+            parser.error(str(exc).replace("`max_steps`", "--max-steps")
+                         .replace("`wall_time`", "--wall-time"))  # fmt: skip
     if getattr(args, "executor", "local") == "dask" and not args.scheduler:
         parser.error("--scheduler tcp://host:port is required with --executor dask")
     try:

@@ -70,7 +70,9 @@ def check_max_steps(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ConfigError(f"`{name}` must be an integer; got {value!r}")
     if not 1 <= value <= MAX_STEPS_CEILING:
-        raise ConfigError(f"`{name}` must be in [1, {MAX_STEPS_CEILING:g}]; got {value}")
+        raise ConfigError(
+            f"`{name}` must be in [1, {MAX_STEPS_CEILING:g}]; got {value}"
+        )
     return value
 
 

@@ -6,10 +6,21 @@ can also go back to ``queued`` for a retry). Guarantees:
 - **Atomic claim**: one ``BEGIN IMMEDIATE`` transaction picks the oldest
   queued job of the highest priority whose back-off has passed and gives it to
   one worker with a fresh lease token; two workers never get the same job.
-- **Leases**: a claimed job carries ``lease_expires``; the worker renews it by
-  heartbeat (from the simulation's progress callback). A job whose lease ran
-  out (its worker died or hung) is put back in the queue, with back-off, up to
-  ``max_attempts``; after that it fails.
+- **Leases**: a claimed job carries ``lease_expires``; the worker process renews
+  it from a heartbeat thread of its own, from the claim to the final write,
+  whatever the job is doing (compiling, running a child, fitting a surrogate).
+  A job whose lease ran out (its worker died or hung) is put back in the queue,
+  with back-off, up to ``max_attempts``; after that it fails.
+- **Limits**: a job may carry a step budget (``max_steps``) and a wall-time
+  limit (``wall_limit_s``); at the claim its ``deadline`` is set from the limit
+  (the worker's default for its kind when the job names none). A job past its
+  deadline fails for good, with that reason, and is not retried.
+- **Priorities**: the claim takes the highest ``priority`` first, then the
+  oldest (see :data:`PRIORITY`).
+- **Parents and children**: a parent that ends (failed, cancelled) takes its
+  children with it: queued ones are cancelled at once, running ones are asked
+  to stop. A parent re-queued for a retry keeps them (its next attempt reuses
+  what they did).
 - **Guarded transitions**: heartbeat, completion and failure name the lease
   token; a worker that lost its lease (the job was re-queued and claimed by
   another) cannot overwrite anything.
@@ -22,6 +33,7 @@ can also go back to ``queued`` for a retry). Guarantees:
 
 from __future__ import annotations
 
+import os
 import socket
 import sqlite3
 import uuid
@@ -33,6 +45,19 @@ from .store import Transaction, connect, dumps, loads, now
 
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 FINAL = ("succeeded", "failed", "cancelled")
+
+#: claim order: a user's single simulations first, then a user's campaigns and
+#: diagnoses (their DEM runs inherit their priority), then the reference campaign
+#: that ``millcal serve`` queues on an empty database
+PRIORITY = {"interactive": 20, "user": 10, "reference": 0}
+
+#: a worker whose last heartbeat is older than this is not alive [s] (a worker's
+#: heartbeat thread writes every ``heartbeat_s``, 2 s by default, whatever its job does)
+WORKER_ALIVE_S = 15.0
+
+#: a running job this long past its deadline is failed by whoever reaps leases,
+#: even while its worker still renews the lease (its main thread is hung) [s]
+DEADLINE_GRACE_S = 60.0
 
 
 class JobFinishedError(Exception):
@@ -65,6 +90,10 @@ class Job:
     started: float | None
     finished: float | None
     updated: float
+    priority: int = 0
+    max_steps: int | None = None  # step budget (None: the worker's default)
+    wall_limit_s: float | None = None  # wall-time limit [s] (None: the worker's)
+    deadline: float | None = None  # end of the running attempt's wall time [epoch s]
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> Job:
@@ -77,6 +106,8 @@ class Job:
             parent_id=row["parent_id"], idempotency_key=row["idempotency_key"],
             cancel_requested=bool(row["cancel_requested"]), created=row["created"],
             started=row["started"], finished=row["finished"], updated=row["updated"],
+            priority=row["priority"], max_steps=row["max_steps"],
+            wall_limit_s=row["wall_limit_s"], deadline=row["deadline"],
         )  # fmt: skip
 
     def public(self) -> dict[str, Any]:
@@ -89,8 +120,18 @@ class Job:
             "parent_id": self.parent_id, "idempotency_key": self.idempotency_key,
             "cancel_requested": self.cancel_requested, "error": self.error,
             "worker": self.lease_owner if self.state == "running" else None,
+            "priority": self.priority, "max_steps": self.max_steps,
+            "wall_limit_s": self.wall_limit_s,
+            "deadline": self.deadline if self.state == "running" else None,
             "created": self.created, "started": self.started, "finished": self.finished,
         }  # fmt: skip
+
+
+def past_deadline(deadline: float | None, t: float) -> str:
+    """The error of a job whose wall-time limit passed and whose worker did not
+    stop it (its main thread hung)."""
+    ago = "" if deadline is None else f" {t - deadline:.0f} s ago"
+    return f"wall-time limit passed{ago}; its worker did not stop it (hung)"
 
 
 def backoff(attempts: int, base: float = 2.0, cap: float = 60.0) -> float:
@@ -164,8 +205,11 @@ class JobQueue:
     def submit(
         self, kind: str, payload: Any, idempotency_key: str | None = None,
         parent_id: int | None = None, max_attempts: int = 3, priority: int = 0,
+        max_steps: int | None = None, wall_limit_s: float | None = None,
     ) -> tuple[Job, bool]:  # fmt: skip
-        """Queue a job; returns (job, created). An existing key returns its job."""
+        """Queue a job; returns (job, created). An existing key returns its job.
+        ``max_steps`` and ``wall_limit_s`` [s] are its limits (None: the claiming
+        worker's defaults)."""
         text = dumps(payload)
         with Transaction(self.con):
             if idempotency_key is not None:
@@ -181,8 +225,20 @@ class JobQueue:
             t = now()
             cur = self.con.execute(
                 "INSERT INTO jobs (kind, state, payload, idempotency_key, parent_id, max_attempts,"
-                " priority, created, updated) VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?)",
-                (kind, text, idempotency_key, parent_id, max_attempts, priority, t, t),
+                " priority, max_steps, wall_limit_s, created, updated)"
+                " VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    kind,
+                    text,
+                    idempotency_key,
+                    parent_id,
+                    max_attempts,
+                    priority,
+                    max_steps,
+                    wall_limit_s,
+                    t,
+                    t,
+                ),
             )
             job_id = int(cur.lastrowid)
             self._event(job_id, "queued")
@@ -190,62 +246,73 @@ class JobQueue:
 
     # ------------------------------------------------------------ leases
     def requeue_expired(self) -> int:
-        """Put running jobs whose lease ran out back in the queue (or fail them)."""
+        """Put running jobs whose lease ran out back in the queue (or fail them),
+        and fail running jobs long past their deadline; returns how many."""
         t = now()
         n = 0
         # a read first: a poll that finds nothing expired takes no write lock
         if not self.con.execute(
-            "SELECT 1 FROM jobs WHERE state = 'running' AND lease_expires < ? LIMIT 1",
-            (t,),
+            "SELECT 1 FROM jobs WHERE state = 'running' AND (lease_expires < ?"
+            " OR deadline < ?) LIMIT 1",
+            (t, t - DEADLINE_GRACE_S),
         ).fetchone():
             return 0
         with Transaction(self.con):
             rows = self.con.execute(
-                "SELECT id, attempts, max_attempts, lease_owner, cancel_requested FROM jobs "
-                "WHERE state = 'running' AND lease_expires < ?",
-                (t,),
+                "SELECT id, attempts, max_attempts, lease_owner, cancel_requested,"
+                " lease_expires, deadline, wall_limit_s, started FROM jobs"
+                " WHERE state = 'running' AND (lease_expires < ? OR deadline < ?)",
+                (t, t - DEADLINE_GRACE_S),
             ).fetchall()
             for r in rows:
                 n += 1
-                if r["cancel_requested"]:
-                    self.con.execute(
-                        "UPDATE jobs SET state = 'cancelled', lease_token = NULL, finished = ?,"
-                        " updated = ? WHERE id = ?",
-                        (t, t, r["id"]),
-                    )
+                who = {"worker": r["lease_owner"]}
+                if r["lease_expires"] >= t:  # renewed, but far past its wall time
+                    self._end(r["id"], "failed", t, past_deadline(r["deadline"], t))
+                    self._event(r["id"], "wall-time limit passed, failed", who)
+                elif r["cancel_requested"]:
+                    self._end(r["id"], "cancelled", t)
                     self._event(r["id"], "cancelled (lease expired)")
                 elif r["attempts"] < r["max_attempts"]:
                     self.con.execute(
                         "UPDATE jobs SET state = 'queued', lease_owner = NULL, lease_token = NULL,"
-                        " lease_expires = NULL, not_before = ?, updated = ? WHERE id = ?",
+                        " lease_expires = NULL, deadline = NULL, not_before = ?, updated = ?"
+                        " WHERE id = ?",
                         (t + backoff(r["attempts"], self.backoff_base), t, r["id"]),
                     )
-                    self._event(
-                        r["id"],
-                        "lease expired, re-queued",
-                        {"worker": r["lease_owner"]},
-                    )
+                    self._event(r["id"], "lease expired, re-queued", who)
                 else:
-                    self.con.execute(
-                        "UPDATE jobs SET state = 'failed', error = ?, lease_token = NULL,"
-                        " finished = ?, updated = ? WHERE id = ?",
-                        (
-                            f"lease expired {r['attempts']} times (worker lost)",
-                            t,
-                            t,
-                            r["id"],
-                        ),
-                    )
-                    self._event(
-                        r["id"], "lease expired, failed", {"worker": r["lease_owner"]}
-                    )
+                    error = f"lease expired {r['attempts']} times (worker lost)"
+                    self._end(r["id"], "failed", t, error)
+                    self._event(r["id"], "lease expired, failed", who)
         return n
+
+    def _end(self, job_id: int, state: str, t: float, error: str | None = None) -> None:
+        """Finish ``job_id`` as ``state`` (inside the caller's transaction); a job
+        that failed or was cancelled takes its children with it."""
+        sets = "state = ?, lease_token = NULL, finished = ?, updated = ?"
+        args: list[Any] = [state, t, t]
+        if error is not None:
+            sets += ", error = ?"
+            args.append(error)
+        self.con.execute(f"UPDATE jobs SET {sets} WHERE id = ?", [*args, job_id])
+        if state != "succeeded":
+            # what a failed or cancelled parent submitted is no longer wanted
+            n = self._cancel_children(job_id, t)
+            if n:
+                self._event(job_id, "queued children cancelled", {"count": n})
 
     def claim(
         self, worker: str, kinds: tuple[str, ...] | None = None, lease_s: float = 30.0,
-        parent_id: int | None = None,
+        parent_id: int | None = None, above_priority: int | None = None,
+        wall_limits: dict[str, float] | None = None,
     ) -> Job | None:  # fmt: skip
-        """Give the next runnable job to ``worker`` (or None)."""
+        """Give the next runnable job to ``worker`` (or None): the highest
+        priority first, then the oldest. With ``parent_id``, only that job's
+        children, or (with ``above_priority`` too) any job of a higher priority.
+        The attempt's deadline is its wall-time limit from now (from
+        ``wall_limits[kind]`` when the job names none; no deadline without
+        either)."""
         self.requeue_expired()
         t = now()
         token = uuid.uuid4().hex
@@ -254,23 +321,30 @@ class JobQueue:
         if kinds:
             where.append(f"kind IN ({','.join('?' * len(kinds))})")
             args += list(kinds)
-        if parent_id is not None:
+        if parent_id is not None and above_priority is not None:
+            where.append("(parent_id = ? OR priority > ?)")
+            args += [parent_id, above_priority]
+        elif parent_id is not None:
             where.append("parent_id = ?")
             args.append(parent_id)
         with Transaction(self.con):
             row = self.con.execute(
-                f"SELECT id FROM jobs WHERE {' AND '.join(where)} "
+                f"SELECT id, kind, wall_limit_s FROM jobs WHERE {' AND '.join(where)} "
                 "ORDER BY priority DESC, id LIMIT 1",
                 args,
             ).fetchone()
             if row is None:
                 return None
+            limit = row["wall_limit_s"]
+            if limit is None and wall_limits:
+                limit = wall_limits.get(row["kind"])
             self.con.execute(
                 "UPDATE jobs SET state = 'running', lease_owner = ?, lease_token = ?,"
-                " lease_expires = ?, attempts = attempts + 1, started = COALESCE(started, ?),"
-                " updated = ? WHERE id = ? AND state = 'queued'",
-                (worker, token, t + lease_s, t, t, row["id"]),
-            )
+                " lease_expires = ?, deadline = ?, attempts = attempts + 1,"
+                " started = COALESCE(started, ?), updated = ? WHERE id = ? AND state = 'queued'",
+                (worker, token, t + lease_s, None if limit is None else t + limit, t, t,
+                 row["id"]),
+            )  # fmt: skip
             self._event(row["id"], "claimed", {"worker": worker})
         return self.get(row["id"])
 
@@ -313,12 +387,15 @@ class JobQueue:
                 self._event(job_id, "succeeded")
         return cur.rowcount == 1
 
-    def fail(self, job_id: int, token: str, error: str, retry: bool) -> str | None:
+    def fail(
+        self, job_id: int, token: str, error: str, retry: bool,
+        wait_s: float | None = None,
+    ) -> str | None:  # fmt: skip
         """Fail the attempt. With ``retry`` (a crash, not bad input) and attempts
         left, the job is re-queued after a back-off. Returns the new state, or
-        None without the lease."""
+        None without the lease. ``wait_s``: see :class:`~service.store.Transaction`."""
         t = now()
-        with Transaction(self.con):
+        with Transaction(self.con, wait_s):
             row = self.con.execute(
                 "SELECT attempts, max_attempts FROM jobs WHERE id = ? AND lease_token = ? AND state = 'running'",
                 (job_id, token),
@@ -328,21 +405,14 @@ class JobQueue:
             if retry and row["attempts"] < row["max_attempts"]:
                 self.con.execute(
                     "UPDATE jobs SET state = 'queued', error = ?, lease_owner = NULL, lease_token = NULL,"
-                    " lease_expires = NULL, not_before = ?, updated = ? WHERE id = ?",
+                    " lease_expires = NULL, deadline = NULL, not_before = ?, updated = ?"
+                    " WHERE id = ?",
                     (error, t + backoff(row["attempts"], self.backoff_base), t, job_id),
                 )
                 self._event(job_id, "crashed, re-queued", {"error": error})
                 return "queued"
-            self.con.execute(
-                "UPDATE jobs SET state = 'failed', error = ?, lease_token = NULL, finished = ?,"
-                " updated = ? WHERE id = ?",
-                (error, t, t, job_id),
-            )
             self._event(job_id, "failed", {"error": error})
-            # what a failed parent submitted is no longer wanted
-            n = self._cancel_children(job_id, t)
-            if n:
-                self._event(job_id, "queued children cancelled", {"count": n})
+            self._end(job_id, "failed", t, error)
             return "failed"
 
     def _cancel_children(self, job_id: int, t: float) -> int:
@@ -359,14 +429,14 @@ class JobQueue:
         )
         return n
 
-    def release(self, job_id: int, token: str) -> bool:
+    def release(self, job_id: int, token: str, wait_s: float | None = None) -> bool:
         """Give a running job back to the queue (its worker is shutting down);
-        the attempt does not count."""
+        the attempt does not count. ``wait_s``: see :class:`~service.store.Transaction`."""
         t = now()
-        with Transaction(self.con):
+        with Transaction(self.con, wait_s):
             cur = self.con.execute(
                 "UPDATE jobs SET state = 'queued', attempts = MAX(attempts - 1, 0), lease_owner = NULL,"
-                " lease_token = NULL, lease_expires = NULL, updated = ? "
+                " lease_token = NULL, lease_expires = NULL, deadline = NULL, updated = ? "
                 "WHERE id = ? AND lease_token = ? AND state = 'running'",
                 (t, job_id, token),
             )
@@ -378,14 +448,14 @@ class JobQueue:
         """A running job stopped on request."""
         t = now()
         with Transaction(self.con):
-            cur = self.con.execute(
-                "UPDATE jobs SET state = 'cancelled', lease_token = NULL, finished = ?, updated = ?"
-                " WHERE id = ? AND lease_token = ? AND state = 'running'",
-                (t, t, job_id, token),
-            )
-            if cur.rowcount:
+            held = self.con.execute(
+                "SELECT 1 FROM jobs WHERE id = ? AND lease_token = ? AND state = 'running'",
+                (job_id, token),
+            ).fetchone()
+            if held:
                 self._event(job_id, "cancelled")
-        return cur.rowcount == 1
+                self._end(job_id, "cancelled", t)
+        return held is not None
 
     def cancel(self, job_id: int) -> Job | None:
         """Cancel a queued job at once; ask a running one to stop. Cancelling a
@@ -403,11 +473,8 @@ class JobQueue:
                     f"job {job_id} already {row['state']}; there is nothing to cancel"
                 )
             if row["state"] == "queued":
-                self.con.execute(
-                    "UPDATE jobs SET state = 'cancelled', finished = ?, updated = ? WHERE id = ?",
-                    (t, t, job_id),
-                )
                 self._event(job_id, "cancelled")
+                self._end(job_id, "cancelled", t)
             elif row["state"] == "running":
                 self.con.execute(
                     "UPDATE jobs SET cancel_requested = 1, updated = ? WHERE id = ?",
@@ -421,8 +488,8 @@ class JobQueue:
     def worker_heartbeat(
         self, worker: str, state: str, job_id: int | None = None
     ) -> None:
-        import os
-
+        """Record that ``worker`` (this process) is alive, in ``state`` ("idle",
+        "busy", "stopping", "stopped"), running ``job_id``."""
         t = now()
         self.con.execute(
             "INSERT INTO workers (id, host, pid, started, heartbeat, state, job_id) "
@@ -430,6 +497,16 @@ class JobQueue:
             " state = excluded.state, job_id = excluded.job_id",
             (worker, socket.gethostname(), os.getpid(), t, t, state, job_id),
         )
+
+    def mark_worker_dead(self, pid: int, host: str | None = None) -> int:
+        """The process ``pid`` on ``host`` (this one by default) is gone: its worker
+        rows say so at once instead of ageing out. Returns the rows changed."""
+        cur = self.con.execute(
+            "UPDATE workers SET state = 'dead', job_id = NULL WHERE pid = ? AND host = ?"
+            " AND state NOT IN ('stopped', 'dead')",
+            (pid, host or socket.gethostname()),
+        )
+        return cur.rowcount
 
     def metrics(self, window_s: float = 600.0) -> dict[str, Any]:
         t = now()
@@ -444,7 +521,8 @@ class JobQueue:
         ).fetchone()[0]
         workers = [
             {"id": r["id"], "host": r["host"], "pid": r["pid"], "state": r["state"], "job_id": r["job_id"],
-             "heartbeat_age_s": t - r["heartbeat"], "alive": t - r["heartbeat"] < 60.0}
+             "heartbeat_age_s": t - r["heartbeat"],
+             "alive": r["state"] not in ("stopped", "dead") and t - r["heartbeat"] < WORKER_ALIVE_S}
             for r in self.con.execute("SELECT * FROM workers ORDER BY id")
         ]  # fmt: skip
         return {

@@ -39,6 +39,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     lease_expires REAL,
     progress REAL NOT NULL DEFAULT 0,
     progress_info TEXT,
+    max_steps INTEGER,
+    wall_limit_s REAL,
+    deadline REAL,
     cancel_requested INTEGER NOT NULL DEFAULT 0,
     created REAL NOT NULL,
     started REAL,
@@ -118,7 +121,30 @@ def connect(path: str | Path, create: bool = True) -> sqlite3.Connection:
     con.execute("PRAGMA busy_timeout=30000")
     if create:
         con.executescript(SCHEMA)
+        migrate(con)
     return con
+
+
+#: columns added to ``jobs`` after its first release: (name, SQL type)
+ADDED_JOB_COLUMNS = (
+    ("max_steps", "INTEGER"),  # the job's step budget (None: the worker's default)
+    ("wall_limit_s", "REAL"),  # its wall-time limit [s] (None: the worker's default)
+    ("deadline", "REAL"),  # when the running attempt passes that limit [epoch s]
+)
+
+
+def migrate(con: sqlite3.Connection) -> None:
+    """Bring a database made by an earlier release up to :data:`SCHEMA`: add the
+    columns it lacks (idempotent; several processes may race to do it)."""
+    have = {r[1] for r in con.execute("PRAGMA table_info(jobs)")}
+    for name, sql_type in ADDED_JOB_COLUMNS:
+        if name in have:
+            continue
+        try:
+            con.execute(f"ALTER TABLE jobs ADD COLUMN {name} {sql_type}")
+        except sqlite3.OperationalError as exc:  # another process added it first
+            if "duplicate column" not in str(exc):
+                raise
 
 
 def now() -> float:
@@ -158,13 +184,19 @@ _WRITE_TURN = threading.RLock()
 
 class Transaction:
     """``with Transaction(con):`` runs the block in BEGIN IMMEDIATE … COMMIT, one
-    write transaction of this process at a time."""
+    write transaction of this process at a time. With ``wait_s``, waiting longer
+    than that for this process's turn raises :class:`sqlite3.OperationalError`
+    (a heartbeat thread must not wait for ever on a main thread that hangs)."""
 
-    def __init__(self, con: sqlite3.Connection) -> None:
+    def __init__(self, con: sqlite3.Connection, wait_s: float | None = None) -> None:
         self.con = con
+        self.wait_s = wait_s
 
     def __enter__(self) -> sqlite3.Connection:
-        _WRITE_TURN.acquire()
+        if not _WRITE_TURN.acquire(timeout=-1 if self.wait_s is None else self.wait_s):
+            raise sqlite3.OperationalError(
+                f"no write turn within {self.wait_s} s (another thread holds it)"
+            )
         try:
             self.con.execute("BEGIN IMMEDIATE")
         except BaseException:

@@ -1,23 +1,37 @@
 """Workers: claim jobs from the queue, run them, renew their leases, write results.
 
+**Liveness.** Each worker process has one heartbeat thread (:class:`Pulse`) with
+its own database connection. From the claim of a job to its final write it
+renews the job's lease every ``heartbeat_s``, whatever the job is doing:
+compiling kernels, running a child inline, fitting a surrogate. So only a dead
+process loses a lease (or a hung one, at its wall-time limit); a slow one never
+does. The same thread writes the worker's own heartbeat (``/metrics`` reads its
+age), the job's latest progress, and notices a cancel, a lost lease, a passed
+deadline and a parent process that is gone.
+
+**Stopping.** The job's main thread checks for a stop at every progress report
+(a DEM run reports after every chunk of about a second of wall time): a worker
+asked to stop (SIGTERM, or its parent gone) gives its job back at the next
+check. Where a job reports no progress for ``grace_s`` after a stop was asked
+(a cold compile, a long fit), the heartbeat thread gives the job back itself
+and ends the process. A job past its wall-time limit fails for good.
+
 Job kinds:
 
-- ``simulate``: one scenario run (payload ``{"scenario": {...}, "set": [...]}``);
-  the simulation's progress callback renews the lease and records progress.
+- ``simulate``: one scenario run (payload ``{"scenario": {...}, "set": [...]}``).
 - ``campaign``: a calibration campaign (payload ``{"campaign": {...},
-  "campaign_id": n}``). Its DEM runs become child ``simulate`` jobs with
-  idempotency keys derived from the campaign and the run, so a campaign that
-  is restarted (its worker died, the server was restarted) finds the runs
-  already done and goes on. While it waits for its children the campaign's
-  worker runs queued children itself, so one worker is enough. The calibrated
-  set is stored in ``parameter_sets``.
+  "campaign_id": n}``). Its DEM runs become child ``simulate`` jobs of its
+  priority, with idempotency keys derived from the campaign and the run, so a
+  campaign that is restarted (its worker died, the server was restarted) finds
+  the runs already done and goes on. While it waits for its children the
+  campaign's worker runs queued children itself (or a single run of a higher
+  priority), so one worker is enough. The calibrated set is stored in
+  ``parameter_sets``.
 - ``diagnosis``: the missing-physics diagnosis of a stored recording (payload
   ``{"recording_id": n, "parameter_set_id": m | null, "options": {"effects",
   "runs_per_dim", "seed"}}``). Its DEM runs execute in the worker (or on its
   Dask cluster) and are cached in ``<db dir>/dem-cache``, so later diagnoses of
-  the same set-ups reuse them; the lease is renewed from a thread while the
-  analysis, which reports no progress, runs. The report is stored in
-  ``diagnoses``.
+  the same set-ups reuse them. The report is stored in ``diagnoses``.
 
 Bad input (a :class:`~dem_core.ConfigError`) fails a job at once; any other
 exception is a crash and the job is retried with back-off. A job whose lease
@@ -31,19 +45,31 @@ import os
 import signal
 import socket
 import sqlite3
+import sys
 import threading
 import time
 import traceback
 import uuid
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dem_core import ConfigError
+from dem_core.scenarios import load_config, run_scenario, to_dict
 from surrogate.space import SpaceError
 
+from .campaign import load_campaign, local_executor, run_campaign
+from .diagnosis import DiagnosisOptions, finite, load_recording, run_diagnosis
+from .executors import dask_client, dask_executor, run_scenario_dict
+from .limits import Limits, over_budget
 from .queue import FINAL, Job, JobQueue
 from .store import Transaction, dumps, loads, now
+
+#: exit status of a worker whose heartbeat thread ended it: it gave its job back
+#: after a stop was asked and the job did not stop (0), or a job passed its
+#: wall-time limit and did not stop (a hung job: the process is not trusted)
+EXIT_STOPPED, EXIT_HUNG, EXIT_FATAL = 0, 3, 1
 
 
 class PermanentError(Exception):
@@ -51,21 +77,170 @@ class PermanentError(Exception):
 
 
 class JobStopped(Exception):  # noqa: N818  (a stop signal, not an error)
-    """Raised inside a running job when it must stop (``reason``: "cancel", "lost", or
-    "shutdown" when the worker was asked to stop: the job goes back to the queue)."""
+    """Raised inside a running job when it must stop. ``reason``: "cancel", "lost"
+    (another worker owns it now), "shutdown" (the worker was asked to stop: the job
+    goes back to the queue), "timeout" (past its wall-time limit) or "budget" (past
+    its step budget); ``detail`` says more."""
 
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
+    def __init__(self, reason: str, detail: str = "") -> None:
+        super().__init__(detail or reason)
         self.reason = reason
+        self.detail = detail
+
+
+@dataclass
+class Held:
+    """A job this worker holds: its lease, limits and the state the heartbeat
+    thread last saw ("ok", "cancel", "lost" or "timeout")."""
+
+    job_id: int
+    token: str
+    kind: str
+    deadline: float | None  # [epoch s]
+    wall_limit_s: float | None
+    max_steps: int
+    state: str = "ok"
+    timed_out_at: float | None = None  # monotonic time the deadline was seen passed
+    progress: float | None = None  # latest report, written by the next heartbeat
+    info: Any = None
+    steps_before: int = 0  # steps of the simulations finished before this one
+    last_steps: int = 0
+
+
+@dataclass
+class Pulse:
+    """The worker's heartbeat thread (see the module docstring)."""
+
+    worker: Worker
+    every_s: float
+    grace_s: float
+    held: list[Held] = field(default_factory=list)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _wake: threading.Event = field(default_factory=threading.Event)
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+    error: str | None = None  # what ended the thread, when it was not asked to
+
+    def start(self) -> None:
+        if self._thread is None or not self._thread.is_alive():
+            self._stop.clear()
+            self._thread = threading.Thread(
+                target=self._run, name="millcal-heartbeat", daemon=True
+            )
+            self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(30)
+
+    def hold(self, job: Job) -> Held:
+        w = self.worker
+        h = Held(job.id, job.lease_token, job.kind, job.deadline, job.wall_limit_s,
+                 job.max_steps or w.limits.max_steps)  # fmt: skip
+        if h.wall_limit_s is None and job.deadline is not None:
+            h.wall_limit_s = w.limits.wall_s.get(job.kind)
+        with self._lock:
+            self.held.append(h)
+        self.start()
+        self.wake()
+        return h
+
+    def drop(self, h: Held) -> None:
+        with self._lock:
+            self.held = [x for x in self.held if x is not h]
+        self.wake()
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    def _run(self) -> None:
+        w = self.worker
+        queue = JobQueue(w.queue.path, create=False)
+        try:
+            while not self._stop.is_set():
+                self._wake.wait(self.every_s)
+                self._wake.clear()
+                if self._stop.is_set():
+                    break
+                with contextlib.suppress(sqlite3.Error):  # a busy database: next time
+                    self._beat(queue)
+                self._watch(queue)
+        except Exception as exc:  # a bug here would lose every lease: end the worker
+            self.error = "".join(traceback.format_exception_only(type(exc), exc))
+            w.request_stop(f"heartbeat thread failed: {self.error.strip()}")
+        finally:
+            queue.close()
+
+    def _beat(self, queue: JobQueue) -> None:
+        w = self.worker
+        with self._lock:
+            held = list(self.held)
+        t = now()
+        for h in held:
+            state = queue.heartbeat(h.job_id, h.token, h.progress, h.info, w.lease_s)
+            if h.state == "ok":
+                h.state = state
+            if h.state == "ok" and h.deadline is not None and t > h.deadline:
+                h.state = "timeout"
+                h.timed_out_at = time.monotonic()
+        state = "stopping" if w.stopping else ("busy" if held else "idle")
+        queue.worker_heartbeat(w.id, state, held[-1].job_id if held else None)
+
+    def _watch(self, queue: JobQueue) -> None:
+        """Ask for a stop when the parent process is gone; end the process when a
+        stop or a deadline is not honoured within ``grace_s``."""
+        w = self.worker
+        if w.parent_pid is not None and os.getppid() != w.parent_pid:
+            w.request_stop("the process that started this worker is gone")
+        with self._lock:
+            held = list(self.held)
+        if not held:
+            return
+        t = time.monotonic()
+        hung = [h for h in held if h.timed_out_at is not None
+                and t - h.timed_out_at > self.grace_s]  # fmt: skip
+        if hung:
+            for h in hung:
+                with contextlib.suppress(sqlite3.Error):
+                    queue.fail(h.job_id, h.token, wall_time_error(h), retry=False,
+                               wait_s=5.0)  # fmt: skip
+            self._give_back(queue, [h for h in held if h not in hung])
+            w.log(f"job {hung[0].job_id} passed its wall-time limit and did not stop; "
+                  "worker exits")  # fmt: skip
+            os._exit(EXIT_HUNG)
+        if w.stop_since is not None and t - w.stop_since > self.grace_s:
+            self._give_back(queue, held)
+            w.log(f"job {held[-1].job_id} did not stop within {self.grace_s:g} s of "
+                  f"the stop ({w.stop_reason}); given back, worker exits")  # fmt: skip
+            os._exit(EXIT_STOPPED)
+
+    def _give_back(self, queue: JobQueue, held: list[Held]) -> None:
+        for h in reversed(held):  # a child run inline before its parent
+            with contextlib.suppress(sqlite3.Error):
+                queue.release(h.job_id, h.token, wait_s=5.0)
+        with contextlib.suppress(sqlite3.Error):
+            queue.worker_heartbeat(self.worker.id, "stopped")
+
+
+def wall_time_error(h: Held) -> str:
+    limit = f" of {h.wall_limit_s:g} s" if h.wall_limit_s is not None else ""
+    return f"exceeded its wall-time limit{limit}; not retried"
 
 
 class Worker:
-    """One worker loop on a database file."""
+    """One worker loop on a database file.
+
+    ``lease_s`` is a job's lease [s], renewed every ``heartbeat_s`` by the
+    heartbeat thread; ``grace_s`` [s] is how long a stop or a passed deadline
+    may go unhonoured before that thread ends the process; ``limits`` apply to
+    jobs that name none."""
 
     def __init__(
         self, db: str | Path, worker_id: str | None = None, kinds: tuple[str, ...] | None = None,
         lease_s: float = 30.0, poll_s: float = 0.5, heartbeat_s: float = 2.0,
-        dask_client=None,
+        dask_client=None, limits: Limits | None = None, grace_s: float = 10.0,
     ) -> None:  # fmt: skip
         self.queue = JobQueue(db)
         self.id = (
@@ -76,8 +251,24 @@ class Worker:
         self.poll_s = poll_s
         self.heartbeat_s = min(heartbeat_s, lease_s / 3.0)
         self.dask = dask_client  # simulate jobs then run on this Dask cluster
+        self.limits = limits or Limits()
         self.parent_pid: int | None = None  # stop when this parent process is gone
         self.stopping = False
+        self.stop_since: float | None = None  # monotonic time of the first stop request
+        self.stop_reason = ""
+        self.pulse = Pulse(self, self.heartbeat_s, grace_s)
+
+    def request_stop(self, reason: str) -> None:
+        """Stop after the current job gives itself back (safe from a signal
+        handler and from the heartbeat thread)."""
+        if not self.stopping:
+            self.stop_since = time.monotonic()
+            self.stop_reason = reason
+        self.stopping = True
+
+    def log(self, text: str) -> None:
+        sys.stderr.write(f"millcal worker {self.id}: {text}\n")
+        sys.stderr.flush()
 
     # ------------------------------------------------------------ loop
     def run(self, max_jobs: int | None = None, idle_exit_s: float | None = None) -> int:
@@ -85,26 +276,40 @@ class Worker:
         done = 0
         idle_since = time.monotonic()
         self.queue.worker_heartbeat(self.id, "idle")
-        while not self.stopping:
-            if self.parent_pid is not None and os.getppid() != self.parent_pid:
-                break  # the process that started this worker is gone
-            if self.run_one():
-                done += 1
-                idle_since = time.monotonic()
-                if max_jobs is not None and done >= max_jobs:
+        self.pulse.start()
+        try:
+            while not self.stopping:
+                if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                    break  # the process that started this worker is gone
+                if self.run_one():
+                    done += 1
+                    idle_since = time.monotonic()
+                    if max_jobs is not None and done >= max_jobs:
+                        break
+                    continue
+                if (
+                    idle_exit_s is not None
+                    and time.monotonic() - idle_since > idle_exit_s
+                ):
                     break
-                continue
-            self.queue.worker_heartbeat(self.id, "idle")
-            if idle_exit_s is not None and time.monotonic() - idle_since > idle_exit_s:
-                break
-            time.sleep(self.poll_s)
-        self.queue.worker_heartbeat(self.id, "stopped")
+                time.sleep(self.poll_s)
+        finally:
+            self.pulse.stop()
+            self.queue.worker_heartbeat(self.id, "stopped")
         return done
 
-    def run_one(self, parent_id: int | None = None) -> bool:
-        """Claim one job (of ``parent_id``'s children if given) and run it."""
-        job = self.queue.claim(self.id, self.kinds if parent_id is None else None,
-                               self.lease_s, parent_id=parent_id)  # fmt: skip
+    def run_one(
+        self, parent_id: int | None = None, above_priority: int | None = None
+    ) -> bool:
+        """Claim one job and run it: the next of this worker's kinds, or with
+        ``parent_id`` a single run that is a child of that job (or, with
+        ``above_priority``, of a higher priority than it)."""
+        if self.stopping:  # a worker that is stopping takes nothing new
+            return False
+        kinds = self.kinds if parent_id is None else ("simulate",)
+        job = self.queue.claim(self.id, kinds, self.lease_s, parent_id=parent_id,
+                               above_priority=above_priority,
+                               wall_limits=dict(self.limits.wall_s))  # fmt: skip
         if job is None:
             return False
         self.execute(job)
@@ -112,82 +317,104 @@ class Worker:
 
     def execute(self, job: Job) -> None:
         token = job.lease_token
-        self.queue.worker_heartbeat(self.id, "busy", job.id)
-        beat = Heartbeat(
-            self.queue, job.id, token, self.lease_s, self.heartbeat_s, self
-        )
+        held = self.pulse.hold(job)
+        beat = Heartbeat(self, held)
         try:
-            handler = HANDLERS.get(job.kind)
-            if handler is None:
-                raise ConfigError(
-                    f"unknown job kind {job.kind!r}; kinds are {sorted(HANDLERS)}"
-                )
-            result = handler(self, job, beat)
-        except JobStopped as stop:
-            if stop.reason == "cancel":
-                self.queue.mark_cancelled(job.id, token)
-            elif stop.reason == "shutdown":
-                self.queue.release(job.id, token)
-            return
-        except (ConfigError, SpaceError) as exc:
-            self.queue.fail(job.id, token, f"invalid input: {exc}", retry=False)
-            return
-        except PermanentError as exc:
-            self.queue.fail(job.id, token, str(exc), retry=False)
-            return
-        except Exception as exc:  # a crash: retried with back-off
-            detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-            self.queue.fail(job.id, token, f"crashed: {detail}", retry=True)
-            return
+            try:
+                handler = HANDLERS.get(job.kind)
+                if handler is None:
+                    raise ConfigError(
+                        f"unknown job kind {job.kind!r}; kinds are {sorted(HANDLERS)}"
+                    )
+                result = handler(self, job, beat)
+            except JobStopped as stop:
+                self.stopped(job, stop, held)
+                return
+            except (ConfigError, SpaceError) as exc:
+                self.queue.fail(job.id, token, f"invalid input: {exc}", retry=False)
+                return
+            except PermanentError as exc:
+                self.queue.fail(job.id, token, str(exc), retry=False)
+                return
+            except Exception as exc:  # a crash: retried with back-off
+                detail = "".join(
+                    traceback.format_exception_only(type(exc), exc)
+                ).strip()
+                self.queue.fail(job.id, token, f"crashed: {detail}", retry=True)
+                return
+            if held.state == "timeout":  # it finished, but after its deadline
+                self.queue.fail(job.id, token, wall_time_error(held), retry=False)
+                return
+            self.queue.complete(job.id, token, result)
         finally:
-            self.queue.worker_heartbeat(self.id, "idle")
-        self.queue.complete(job.id, token, result)
+            self.pulse.drop(held)
+
+    def stopped(self, job: Job, stop: JobStopped, held: Held) -> None:
+        """Write what a stopped job became."""
+        token = job.lease_token
+        if stop.reason == "cancel":
+            self.queue.mark_cancelled(job.id, token)
+        elif stop.reason == "shutdown":
+            self.queue.release(job.id, token)
+        elif stop.reason == "timeout":
+            self.queue.fail(job.id, token, wall_time_error(held), retry=False)
+        elif stop.reason == "budget":
+            self.queue.fail(job.id, token, stop.detail, retry=False)
+        # "lost": another worker owns the job now; nothing is written
 
 
 class Heartbeat:
-    """Renews a job's lease at most every ``every_s`` and stops the job when asked."""
+    """A running job's progress report and stop check, called by its handler
+    (from a simulation's progress callback, between a campaign's runs).
 
-    def __init__(
-        self, queue: JobQueue, job_id: int, token: str, lease_s: float, every_s: float,
-        worker: Worker | None = None,
-    ) -> None:  # fmt: skip
-        self.queue, self.job_id, self.token = queue, job_id, token
-        self.lease_s, self.every_s = lease_s, every_s
+    Every call checks for a stop and raises :class:`JobStopped`; the latest
+    progress is written by the heartbeat thread, at once with ``force``. A
+    report with ``steps`` (a DEM run's) is held to the job's step budget."""
+
+    def __init__(self, worker: Worker, held: Held) -> None:
         self.worker = worker
-        self.last = 0.0
+        self.held = held
 
     def __call__(
         self, progress: float | None = None, info: Any = None, force: bool = False
     ) -> None:
-        # a stop is honoured at every call; only the lease renewal is throttled
-        w = self.worker
-        if w is not None and (
-            w.stopping or (w.parent_pid is not None and os.getppid() != w.parent_pid)
-        ):
-            raise JobStopped("shutdown")
-        t = time.monotonic()
-        if not force and t - self.last < self.every_s:
-            return
-        self.last = t
-        state = self.queue.heartbeat(
-            self.job_id, self.token, progress, info, self.lease_s
-        )
-        if self.worker is not None:
-            self.queue.worker_heartbeat(self.worker.id, "busy", self.job_id)
-        if state != "ok":
-            raise JobStopped(state)
+        w, h = self.worker, self.held
+        if w.stopping:
+            raise JobStopped("shutdown", w.stop_reason)
+        if h.state != "ok":
+            raise JobStopped(h.state)
+        if isinstance(info, dict) and isinstance(info.get("steps"), int):
+            self.check_steps(info)
+        h.progress, h.info = progress, info
+        if force:
+            w.pulse.wake()
+
+    def check_steps(self, info: dict[str, Any]) -> None:
+        """Stop a run whose steps (taken, or planned from ``t_end`` and ``dt``)
+        pass the step budget."""
+        h = self.held
+        steps = info["steps"]
+        if steps < h.last_steps:  # a new simulation of the same run
+            h.steps_before += h.last_steps
+        h.last_steps = steps
+        taken = h.steps_before + steps
+        if taken > h.max_steps:
+            raise JobStopped("budget", over_budget(taken, h.max_steps, planned=False))
+        dt, t, t_end = info.get("dt"), info.get("t"), info.get("t_end")
+        if dt and t is not None and t_end is not None and dt > 0:
+            planned = taken + max(0.0, t_end - t) / dt
+            if planned > h.max_steps:
+                raise JobStopped(
+                    "budget", over_budget(planned, h.max_steps, planned=True)
+                )
 
 
 # ---------------------------------------------------------------- handlers
 def run_simulate(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
-    """One scenario run; progress renews the lease."""
-    from dem_core.scenarios import load_config, run_scenario, to_dict
-
+    """One scenario run; it reports progress after every chunk."""
     payload = job.payload
     config = load_config(payload["scenario"], payload.get("set", []))
     if worker.dask is not None:
-        from .executors import run_scenario_dict
-
         future = worker.dask.submit(run_scenario_dict, payload, pure=False)
         try:
             while not future.done():
@@ -207,9 +434,8 @@ def run_simulate(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
 
 
 def run_campaign_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
-    """A calibration campaign whose DEM runs are child jobs of this one."""
-    from .campaign import load_campaign, run_campaign
-
+    """A calibration campaign whose DEM runs are child jobs of this one, of its
+    priority and step budget."""
     campaign = load_campaign(job.payload["campaign"])
     queue = worker.queue
     totals = {"runs": 0}
@@ -220,6 +446,7 @@ def run_campaign_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any
             child, _ = queue.submit(
                 "simulate", {"scenario": cfg, "observables": obs},
                 idempotency_key=f"campaign-job-{job.id}:{key}", parent_id=job.id,
+                priority=job.priority, max_steps=job.max_steps,
             )  # fmt: skip
             ids.append(child.id)
         pending = dict(enumerate(ids))
@@ -236,7 +463,8 @@ def run_campaign_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any
                     done(k, {name: float(child.result[f]) for name, f in obs.items()})
                     totals["runs"] += 1
                     del pending[k]
-            if pending and not worker.run_one(parent_id=job.id):
+            if pending and not worker.run_one(parent_id=job.id,
+                                              above_priority=job.priority):  # fmt: skip
                 time.sleep(worker.poll_s)
 
     def progress(info: dict) -> None:
@@ -246,6 +474,8 @@ def run_campaign_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any
                 {"phase": "campaign", **info},
                 force=True,
             )
+        else:
+            beat()
 
     doc = run_campaign(campaign, progress=progress, execute=execute)
     campaign_id = job.payload.get("campaign_id")
@@ -269,44 +499,6 @@ def store_parameter_set(
     return int(cur.lastrowid)
 
 
-class KeepAlive:
-    """Renews a job's lease from a thread of its own (with its own connection) while
-    a step that reports no progress runs. ``check()`` raises :class:`JobStopped`
-    once a renewal found the job cancelled or its lease lost."""
-
-    def __init__(
-        self, db: str, job_id: int, token: str, lease_s: float, every_s: float
-    ) -> None:
-        self.db, self.job_id, self.token = db, job_id, token
-        self.lease_s, self.every_s = lease_s, every_s
-        self.state = "ok"
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def __enter__(self) -> KeepAlive:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def _run(self) -> None:
-        queue = JobQueue(self.db, create=False)
-        try:
-            while self.state == "ok" and not self._stop.wait(self.every_s):
-                with contextlib.suppress(sqlite3.Error):  # a busy database: next time
-                    self.state = queue.heartbeat(
-                        self.job_id, self.token, lease_s=self.lease_s
-                    )
-        finally:
-            queue.close()
-
-    def check(self) -> None:
-        if self.state != "ok":
-            raise JobStopped(self.state)
-
-
 def dem_cache_dir(db: str) -> str | None:
     """The folder of cached diagnosis DEM runs, next to the database file."""
     if db == ":memory:":
@@ -316,8 +508,6 @@ def dem_cache_dir(db: str) -> str | None:
 
 def diagnosis_options(options: dict[str, Any], cache_dir: str | None = None):
     """The :class:`~service.diagnosis.DiagnosisOptions` of a ``diagnosis`` payload."""
-    from .diagnosis import DiagnosisOptions
-
     effects = options.get("effects")
     return DiagnosisOptions(
         runs_per_dim=options.get("runs_per_dim", 5), seed=options.get("seed", 1),
@@ -367,9 +557,6 @@ def diagnosis_progress(info: dict) -> tuple[float | None, dict[str, Any]]:
 
 def run_diagnosis_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, Any]:
     """Diagnose a stored recording; the report goes to ``diagnoses``."""
-    from .campaign import local_executor
-    from .diagnosis import finite, load_recording, run_diagnosis
-
     queue, payload = worker.queue, job.payload
     recording = load_recording(
         stored_document(queue, "recordings", payload["recording_id"])
@@ -378,21 +565,16 @@ def run_diagnosis_job(worker: Worker, job: Job, beat: Heartbeat) -> dict[str, An
     baseline = stored_document(queue, "parameter_sets", set_id) if set_id else None
     opts = diagnosis_options(payload.get("options") or {}, dem_cache_dir(queue.path))
     if worker.dask is not None:
-        from .executors import dask_executor
-
         execute = dask_executor(worker.dask)
     else:
         execute = local_executor(1)
-    with KeepAlive(queue.path, job.id, job.lease_token, worker.lease_s,
-                   worker.heartbeat_s) as alive:  # fmt: skip
 
-        def progress(info: dict) -> None:
-            alive.check()
-            frac, shown = diagnosis_progress(info)
-            beat(frac, shown, force=info.get("event") != "run done")
+    def progress(info: dict) -> None:
+        frac, shown = diagnosis_progress(info)
+        beat(frac, shown, force=info.get("event") != "run done")
 
-        report = finite(run_diagnosis(recording, baseline, opts, progress, execute))
-        alive.check()
+    report = finite(run_diagnosis(recording, baseline, opts, progress, execute))
+    beat()
     diagnosis_id = store_diagnosis(queue, job, report)
     return {"diagnosis_id": diagnosis_id, "schema": report["schema"],
             "verdict": report["verdict"]}  # fmt: skip
@@ -437,26 +619,38 @@ def main_loop(
     idle_exit_s: float | None = None,
     scheduler: str | None = None,
     stop_with_parent: bool = False,
+    limits: Limits | None = None,
 ) -> int:
     """Entry point of ``millcal worker``: run until SIGTERM/SIGINT (simulations on the
     Dask scheduler at ``scheduler`` when given; with ``stop_with_parent``, also when the
-    process that started it is gone, giving its job back)."""
+    process that started it is gone, giving its job back). Returns the exit status:
+    0 after a stop that was asked for, 1 after a fatal error (the database cannot be
+    opened or written, the heartbeat thread failed), so that a process manager
+    restarts the worker."""
     # DEM work yields the CPU to the API on a shared machine
     with contextlib.suppress(OSError):
         os.nice(10)
-    client = None
-    if scheduler:
-        from .executors import dask_client
-
-        client = dask_client(scheduler)
-    w = Worker(db, lease_s=lease_s, dask_client=client)
+    parent = os.getppid()
+    try:
+        client = dask_client(scheduler) if scheduler else None
+        w = Worker(db, lease_s=lease_s, dask_client=client, limits=limits)
+    except (sqlite3.Error, OSError) as exc:
+        sys.stderr.write(f"millcal worker: fatal: {type(exc).__name__}: {exc}\n")
+        return EXIT_FATAL
     if stop_with_parent:
-        w.parent_pid = os.getppid()
+        w.parent_pid = parent
 
-    def stop(*_):
-        w.stopping = True
+    def stop(signum, _frame):
+        w.request_stop(signal.Signals(signum).name)
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    w.run(idle_exit_s=idle_exit_s)
+    try:
+        w.run(idle_exit_s=idle_exit_s)
+    except (sqlite3.Error, OSError) as exc:
+        w.log(f"fatal: {type(exc).__name__}: {exc}")
+        return EXIT_FATAL
+    if w.pulse.error is not None:
+        w.log(f"fatal: the heartbeat thread failed: {w.pulse.error.strip()}")
+        return EXIT_FATAL
     return 0

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import httpx
 
+from service.readiness import health_url, wait_until_ready
+
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "dashboard-t0ken"
 API = "/api/v1"
@@ -88,11 +90,8 @@ class Service:
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
         self.thread.start()
-        end = time.monotonic() + 20
-        while not self.server.started:
-            if time.monotonic() > end:
-                raise RuntimeError("the app did not start")
-            time.sleep(0.05)
+        # minutes, not seconds: a busy machine starts the app slowly
+        wait_until_ready(health_url("127.0.0.1", self.port), poll_s=0.05)
         self.api = httpx.Client(base_url=self.url + API, timeout=60,
                                 headers={"Authorization": f"Bearer {TOKEN}"})  # fmt: skip
         self.workers: list[subprocess.Popen] = []
@@ -110,7 +109,7 @@ class Service:
         assert r.status_code == 201, r.text
         return r.json()["id"]
 
-    def wait(self, path: str, done, timeout: float = 120.0) -> dict:
+    def wait(self, path: str, done, timeout: float = 600.0) -> dict:
         """GET ``path`` until ``done(answer)``; the last answer."""
         end = time.monotonic() + timeout
         while True:

@@ -388,3 +388,49 @@ def test_dashboard_is_served_without_external_scripts(client):
     assert "millcal" in html
     assert "http" not in html.replace("http-equiv", "")
     assert client.get("/static/app.js").status_code == 200
+
+
+def test_a_run_over_the_step_budget_is_refused_at_submission_with_the_figures(client):
+    r = client.post("/api/v1/jobs", headers=AUTH,
+                    json={"scenario": MILL, "set": ["time_step.dt=1e-300"]})  # fmt: skip
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert "`time_step.dt` = 1e-300 s needs 5.14e+298 steps" in detail
+    assert "steps for the 0.0514 s this run may simulate" in detail
+    assert "the step budget is 2e+08 (`max_steps`)" in detail
+    # a job's own budget counts, within the allowed range
+    small = {"scenario": MILL, "limits": {"max_steps": 1000}}
+    r = client.post("/api/v1/jobs", headers=AUTH, json=small)
+    assert r.status_code == 422
+    assert "needs at least" in r.json()["detail"]
+    r = client.post("/api/v1/jobs", headers=AUTH,
+                    json={"scenario": MILL, "limits": {"wall_time_s": 0.5}})  # fmt: skip
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["field"] == "limits.wall_time_s"
+    assert JobQueue(client.app.state.db).list()[1] == 0  # nothing was queued
+
+
+def test_single_runs_are_queued_ahead_of_campaigns_and_carry_their_limits(client):
+    body = {"scenario": MILL, "limits": {"max_steps": 10**7, "wall_time_s": 600}}
+    r = client.post("/api/v1/jobs", headers=AUTH, json=body)
+    job = client.get(f"/api/v1/jobs/{r.json()['id']}").json()
+    assert (job["priority"], job["max_steps"], job["wall_limit_s"]) == (
+        20,
+        10**7,
+        600.0,
+    )
+    campaign = json.loads((ROOT / "examples/campaigns/seed_powder.json").read_text())
+    r = client.post("/api/v1/campaigns", headers=AUTH, json=campaign)
+    assert r.status_code == 201
+    cjob = client.get(f"/api/v1/campaigns/{r.json()['id']}").json()["job_id"]
+    assert client.get(f"/api/v1/jobs/{cjob}").json()["priority"] == 10
+
+
+def test_a_campaign_whose_runs_exceed_the_step_budget_is_refused(client):
+    campaign = json.loads((ROOT / "examples/campaigns/seed_powder.json").read_text())
+    test = next(iter(campaign["tests"]))
+    campaign["tests"][test]["scenario"]["time_step"] = {"dt": 1e-15}
+    r = client.post("/api/v1/campaigns", headers=AUTH, json=campaign)
+    assert r.status_code == 422
+    assert f"`tests.{test}`" in r.json()["detail"]
+    assert "`time_step.dt` = 1e-15 s needs" in r.json()["detail"]

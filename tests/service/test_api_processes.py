@@ -6,10 +6,11 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
+
+from service.readiness import health_url, wait_until_ready
 
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "two-processes"
@@ -20,24 +21,17 @@ def test_two_api_processes_serve_one_database(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     db = tmp_path / "two.db"
+    log = tmp_path / "server.log"
     server = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--db", str(db), "--port", str(port),
          "--workers", "0", "--no-reference", "--api-processes", "2"],
         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": TOKEN},
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL, stderr=log.open("w"),
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}/api/v1"
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            assert server.poll() is None, server.stderr.read().decode()
-            try:
-                if httpx.get(f"{base}/health", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline, "the server did not start"
-            time.sleep(0.3)
+        # minutes, not seconds: on a busy machine the processes start slowly
+        wait_until_ready(health_url("127.0.0.1", port), server, log=log)
         job = {"scenario": {"scenario": "bulk_density", "cylinder_diameter": 0.02}}
         auth = {"Authorization": f"Bearer {TOKEN}", "Idempotency-Key": "once"}
         ids = set()

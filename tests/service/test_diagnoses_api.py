@@ -3,7 +3,6 @@
 
 import json
 import re
-import time
 from pathlib import Path
 
 import pytest
@@ -12,13 +11,7 @@ from fastapi.testclient import TestClient
 from dem_core import ConfigError
 from service.app import create_app
 from service.queue import JobQueue
-from service.worker import (
-    JobStopped,
-    KeepAlive,
-    Worker,
-    diagnosis_progress,
-    store_parameter_set,
-)
+from service.worker import Worker, diagnosis_progress, store_parameter_set
 from surrogate.effects import VERDICTS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -228,22 +221,6 @@ def test_diagnosis_progress_maps_the_events_to_a_fraction():
     assert info == {"phase": "refinement", "runs_done": 2, "of": 4}
     assert diagnosis_progress({"event": "refinement", "round": 1, "runs": 4}) == (
         None, {"phase": "refinement", "round": 1, "runs": 4})  # fmt: skip
-
-
-def test_keep_alive_renews_the_lease_and_sees_a_cancel(db):
-    q = JobQueue(db)
-    job, _ = q.submit("diagnosis", {"recording_id": 1})
-    job = q.claim("w", lease_s=1.0)
-    with KeepAlive(
-        str(db), job.id, job.lease_token, lease_s=1.0, every_s=0.05
-    ) as alive:
-        time.sleep(1.5)
-        assert q.get(job.id).lease_expires > time.time()
-        alive.check()
-        q.cancel(job.id)
-        time.sleep(0.3)
-        with pytest.raises(JobStopped):
-            alive.check()
 
 
 def test_a_diagnosis_runs_in_a_worker_and_its_report_is_served(

@@ -162,3 +162,99 @@ def test_worker_runs_a_simulation_job_and_rejects_bad_input_without_retry(db):
     m = q.metrics()
     assert m["jobs"]["succeeded"] == 1
     assert m["workers"][0]["state"] == "stopped"
+
+
+def _parent_with_children(q: JobQueue):
+    """A claimed campaign job with one running and two queued children."""
+    parent, _ = q.submit("campaign", {})
+    p = q.claim("a", kinds=("campaign",), lease_s=0.05)
+    for k in range(3):
+        q.submit("simulate", {"k": k}, parent_id=parent.id)
+    running = q.claim("b", kinds=("simulate",), lease_s=60)
+    return p, running
+
+
+@pytest.mark.parametrize(
+    "end", ["failed", "lease exhausted", "cancelled while running", "wall time"]
+)
+def test_a_parent_that_ends_in_any_way_leaves_no_queued_or_running_child(db, end):
+    q = JobQueue(db, backoff_base=0.0)
+    p, running = _parent_with_children(q)
+    if end == "failed":
+        assert q.fail(p.id, p.lease_token, "bad", retry=False) == "failed"
+    elif end == "lease exhausted":
+        q.con.execute("UPDATE jobs SET attempts = max_attempts WHERE id = ?", (p.id,))
+        time.sleep(0.1)
+        assert q.requeue_expired() == 1
+        assert "lease expired 3 times" in q.get(p.id).error
+    elif end == "cancelled while running":
+        q.cancel(p.id)
+        assert q.mark_cancelled(p.id, p.lease_token)
+    else:  # renewed, but its worker let it run far past its deadline
+        q.con.execute(
+            "UPDATE jobs SET deadline = ?, lease_expires = ? WHERE id = ?",
+            (time.time() - 3600.0, time.time() + 60.0, p.id),
+        )
+        assert q.requeue_expired() == 1
+        assert "wall-time limit passed" in q.get(p.id).error
+    assert q.get(p.id).state == ("cancelled" if "cancel" in end else "failed")
+    assert q.children(p.id, "queued") == 0
+    assert q.children(p.id, "cancelled") == 2
+    # the running child is asked to stop at its next heartbeat
+    assert q.heartbeat(running.id, running.lease_token) == "cancel"
+
+
+def test_the_claim_takes_single_runs_first_and_the_reference_campaign_last(db):
+    from service.queue import PRIORITY
+
+    q = JobQueue(db)
+    ref, _ = q.submit("campaign", {"n": 0}, priority=PRIORITY["reference"])
+    ref_run, _ = q.submit("simulate", {"n": 1}, parent_id=ref.id,
+                          priority=PRIORITY["reference"])  # fmt: skip
+    user, _ = q.submit("campaign", {"n": 2}, priority=PRIORITY["user"])
+    single, _ = q.submit("simulate", {"n": 3}, priority=PRIORITY["interactive"])
+    order = [q.claim("w").id for _ in range(4)]
+    assert order == [single.id, user.id, ref.id, ref_run.id]
+
+
+def test_a_campaign_waiting_for_its_runs_takes_a_single_run_of_higher_priority(db):
+    q = JobQueue(db)
+    camp, _ = q.submit("campaign", {}, priority=0)
+    c = q.claim("w", kinds=("campaign",))
+    other, _ = q.submit("campaign", {"other": 1}, priority=10)
+    own, _ = q.submit("simulate", {"k": 1}, parent_id=c.id, priority=0)
+    single, _ = q.submit("simulate", {"k": 2}, priority=20)
+    # inline, a campaign takes single runs only: first the user's, then its own
+    first = q.claim("w", kinds=("simulate",), parent_id=camp.id, above_priority=0)
+    second = q.claim("w", kinds=("simulate",), parent_id=camp.id, above_priority=0)
+    assert (first.id, second.id) == (single.id, own.id)
+    assert (
+        q.claim("w", kinds=("simulate",), parent_id=camp.id, above_priority=0) is None
+    )
+    assert q.get(other.id).state == "queued"
+
+
+def test_an_old_database_gains_the_new_columns(tmp_path):
+    import sqlite3
+
+    path = tmp_path / "old.db"
+    con = sqlite3.connect(path)
+    con.execute(
+        "CREATE TABLE jobs (id INTEGER PRIMARY KEY, kind TEXT NOT NULL, state TEXT NOT NULL,"
+        " payload TEXT NOT NULL, result TEXT, error TEXT, idempotency_key TEXT UNIQUE,"
+        " parent_id INTEGER, priority INTEGER NOT NULL DEFAULT 0, attempts INTEGER NOT NULL"
+        " DEFAULT 0, max_attempts INTEGER NOT NULL DEFAULT 3, not_before REAL NOT NULL"
+        " DEFAULT 0, lease_owner TEXT, lease_token TEXT, lease_expires REAL, progress REAL"
+        " NOT NULL DEFAULT 0, progress_info TEXT, cancel_requested INTEGER NOT NULL DEFAULT 0,"
+        " created REAL NOT NULL, started REAL, finished REAL, updated REAL NOT NULL)"
+    )
+    con.execute(
+        "INSERT INTO jobs (kind, state, payload, created, updated)"
+        " VALUES ('simulate', 'queued', '{}', 0, 0)"
+    )
+    con.commit()
+    con.close()
+    q = JobQueue(path)
+    job = q.claim("w", wall_limits={"simulate": 60.0})
+    assert job.max_steps is None
+    assert job.deadline > job.started

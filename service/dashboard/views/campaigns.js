@@ -33,6 +33,19 @@ export async function list(ctx, _args, query) {
   return { refresh: draw };
 }
 
+/** What became of a campaign, in words: a set is promised only where there is one. */
+function outcome(c) {
+  const runs = `${c.runs_done} DEM run${c.runs_done === 1 ? "" : "s"} done`;
+  if (ACTIVE.includes(c.state)) return "";
+  if (c.state === "succeeded") {
+    return c.parameter_set_ids.length ? `The campaign has finished after ${runs}: its calibrated set is below.`
+      : `The campaign has finished after ${runs}, but stored no calibrated set.`;
+  }
+  if (c.state === "failed") return `The campaign failed after ${runs}; it has no calibrated set. Its runs are kept.`;
+  if (c.state === "cancelled") return `The campaign was cancelled after ${runs}; it has no calibrated set.`;
+  return `The campaign is ${esc(c.state)}.`;
+}
+
 /** The progress panel of a campaign: counts by state with bars, ETA, the last iteration. */
 function progressPanel(c, runs) {
   const budget = c.budget || 1;
@@ -52,8 +65,9 @@ function progressPanel(c, runs) {
       <h4>Latest calibration step</h4>
       ${latest ? `<dl class="facts"><dt>iteration</dt><dd>${latest.iteration} after ${latest.runs} runs</dd><dt>χ²</dt><dd>${num(latest.chi2, 3)}</dd>
         <dt>posterior doubt</dt><dd>${num(latest.posterior_doubt, 3)}</dd>
-        <dt>best so far</dt><dd>${Object.entries(latest.best || {}).map(([k, v]) => `${esc(k)} = ${num(v)}`).join("<br>")}</dd></dl>` : (ACTIVE.includes(c.state) ? "<p>none yet: the initial design is running</p>" : "<p>the campaign has finished: its calibrated set is below</p>")}
-      ${running.length ? `<h4>Running now</h4><ul class="plain">${running.map((r) => `<li><a href="#/jobs/${r.job_id}">job ${r.job_id}</a> ${esc(r.kind || "")} ${bar(r.progress, `job ${r.job_id}`)}</li>`).join("")}</ul>` : ""}
+        <dt>best so far</dt><dd>${Object.entries(latest.best || {}).map(([k, v]) => `${esc(k)} = ${num(v)}`).join("<br>")}</dd></dl>` : `<p>${ACTIVE.includes(c.state) ? "none yet: the initial design is running" : "none"}</p>`}
+      <p id="campaign-outcome">${outcome(c)}</p>
+      ${ACTIVE.includes(c.state) && running.length ? `<h4>Running now</h4><ul class="plain">${running.map((r) => `<li><a href="#/jobs/${r.job_id}">job ${r.job_id}</a> ${esc(r.kind || "")} ${bar(r.progress, `job ${r.job_id}`)}</li>`).join("")}</ul>` : ""}
     </div></div>`;
 }
 
