@@ -1,7 +1,9 @@
 """API load: concurrent clients against `millcal serve` while two workers run DEM jobs.
 
 Starts the service on a fresh database (two API processes, two workers, no
-reference campaign), stores a few calibrated sets and one campaign to read, then
+reference campaign), stores a few calibrated sets and one campaign to read, queues
+one long DEM run per worker (``--preload``) so that the workers are busy throughout,
+waits for the server's health check to answer (minutes, on a busy machine), then
 runs ``--clients`` concurrent clients for ``--seconds`` on loopback. Each client
 loops over a mix: list parameter sets (40 %), read one set (20 %), read the
 campaign status (20 %), read the queue metrics (10 %), submit a small simulation
@@ -14,7 +16,7 @@ streams (about 0.1 ms of CPU per request), so that on a small machine the load
 generator does not take the server's core and count its own queueing as latency.
 
 Usage: python bench/api_load.py [--clients 50] [--seconds 30] [--api-processes 2]
-    [--workers 2]
+    [--workers 2] [--preload N]
 """
 
 from __future__ import annotations
@@ -37,7 +39,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from service.queue import JobQueue  # noqa: E402
 from service.readiness import health_url, wait_until_ready  # noqa: E402
+from service.store import dumps, now  # noqa: E402
+from service.worker import store_parameter_set  # noqa: E402
 
 TOKEN = "load-test-token"
 JOB = {
@@ -55,12 +60,13 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def seed_database(db: Path) -> tuple[list[int], int]:
-    from service.queue import JobQueue
-    from service.store import dumps, now
-    from service.worker import store_parameter_set
-
+def seed_database(db: Path, preload: int = 0) -> tuple[list[int], int]:
+    """Calibrated sets and a campaign to read, and ``preload`` long mill runs queued
+    so that the workers run DEM work from the first second of the load."""
     q = JobQueue(db)
+    for k in range(preload):
+        q.submit("simulate", {"scenario": {**JOB["scenario"], "measure_revolutions": 200.0,
+                                           "seed": k}})  # fmt: skip
     doc = {"schema": "millcal.calibrated/1", "campaign": "load", "passed": True,
            "parameters": {"mu": {"value": 0.5, "interval90": [0.4, 0.6], "identifiable": True,
                                  "fields": ["particle_particle.sliding_friction"]}}}  # fmt: skip
@@ -205,10 +211,18 @@ def main() -> None:
         default=2,
         help="DEM workers running beside the API (default 2)",
     )
+    ap.add_argument(
+        "--preload",
+        type=int,
+        default=None,
+        help="long DEM runs queued before the load, so that the workers are busy "
+        "throughout (default: one per worker)",
+    )
     args = ap.parse_args()
+    preload = args.workers if args.preload is None else args.preload
     tmp = Path(tempfile.mkdtemp(prefix="millcal-load-"))
     db = tmp / "m.db"
-    sets, cid = seed_database(db)
+    sets, cid = seed_database(db, preload)
     port = free_port()
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MILLCAL_TOKEN": TOKEN}
     server = subprocess.Popen(
@@ -236,7 +250,8 @@ def main() -> None:
     reads, writes = out.get("read", []), out.get("write", [])
     print(json.dumps({
         "server_log": str(tmp / "server.log"), "ready_after_s": round(ready_s, 1),
-        "clients": args.clients, "api_processes": args.api_processes, "workers": args.workers, "seconds": round(wall, 2),
+        "clients": args.clients, "api_processes": args.api_processes, "workers": args.workers,
+        "preloaded_runs": preload, "workers_busy": metrics["running"], "seconds": round(wall, 2),
         "requests": len(reads) + len(writes) + len(out.get("error", [])),
         "requests_per_s": (len(reads) + len(writes)) / wall,
         "read_p50_ms": pct(reads, 50), "read_p99_ms": pct(reads, 99),

@@ -14,6 +14,7 @@ services:
     depends_on: [api]
     command: ["millcal", "worker", "--db", "/data/millcal.db"]
     volumes: ["millcal-data:/data"]
+    restart: unless-stopped  # a worker exits 1 on a fatal error
     deploy: {replicas: 2}
   dask-worker-queue:
     image: millcal:latest
@@ -21,6 +22,7 @@ services:
     depends_on: [api, scheduler]
     command: ["millcal", "worker", "--db", "/data/millcal.db", "--executor", "dask", "--scheduler", "tcp://scheduler:8786"]
     volumes: ["millcal-data:/data"]
+    restart: unless-stopped
   scheduler:
     image: millcal:latest
     profiles: ["dask"]

@@ -23,6 +23,9 @@ expect = sync_api.expect
 
 from dashboard_service import CAMPAIGN, RECORDING, TOKEN  # noqa: E402
 
+from service.queue import JobQueue  # noqa: E402
+from service.store import Transaction, dumps, now  # noqa: E402
+
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 FINAL = ("succeeded", "failed", "cancelled")
 
@@ -418,3 +421,34 @@ def test_the_overview_matches_the_metrics_and_works_from_the_keyboard(page, serv
     )
     assert unlabelled == []
     assert math.isfinite(m["throughput_jobs_per_min"])
+
+
+def test_a_failed_campaign_says_so_with_its_reason_and_promises_no_set(page, service):
+    q = JobQueue(service.db)
+    t = now()
+    reason = "lease expired 3 times (worker lost)"
+    with Transaction(q.con):  # failed already: no worker can claim it
+        job = q.con.execute(
+            "INSERT INTO jobs (kind, state, payload, error, created, started, finished,"
+            " updated) VALUES ('campaign', 'failed', ?, ?, ?, ?, ?, ?)",
+            (dumps({"campaign": CAMPAIGN}), reason, t, t, t, t),
+        ).lastrowid
+        cid = q.con.execute(
+            "INSERT INTO campaigns (name, body, job_id, created) VALUES (?, ?, ?, ?)",
+            ("failed-one", dumps(CAMPAIGN), job, t),
+        ).lastrowid
+    got = service.api.get(f"/campaigns/{cid}").json()
+    assert (got["state"], got["error"], got["parameter_set_ids"]) == (
+        "failed",
+        reason,
+        [],
+    )
+    page.open(f"/campaigns/{cid}")
+    outcome = page.locator("#campaign-outcome")
+    expect(outcome).to_have_text(
+        "The campaign failed after 0 DEM runs done; it has no calibrated set. "
+        "Its runs are kept."
+    )
+    expect(page.locator("#campaign-progress")).to_contain_text(reason)
+    expect(page.locator("#campaign-progress")).not_to_contain_text("set is below")
+    expect(page.locator("#campaign-progress")).not_to_contain_text("Running now")
