@@ -13,9 +13,11 @@ from service.cli import main
         (["demo", "--particles", "0"], "--particles"),
         (["demo", "--rpm", "-3"], "--rpm"),
         (["demo", "--seconds", "0"], "--seconds"),
+        (["serve", "--max-steps", "0"], "--max-steps must be in [1, 1e+11]; got 0"),
+        (["worker", "--wall-time", "0.5"], "--wall-time must be in [1, 2.592e+06]"),
     ],
 )
-def test_bad_demo_arguments_name_the_field(args, field, capsys):
+def test_bad_arguments_name_the_flag_and_its_range(args, field, capsys):
     with pytest.raises(SystemExit) as exc:
         main(args)
     assert exc.value.code == 2
