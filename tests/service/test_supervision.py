@@ -60,6 +60,27 @@ def test_a_worker_asked_to_stop_gives_back_a_job_that_reports_nothing(tmp_path):
     assert [x["state"] for x in q.metrics()["workers"]] == ["stopped"]
 
 
+def test_a_hung_job_past_its_wall_time_fails_and_its_worker_exits(tmp_path):
+    db = tmp_path / "hung.db"
+    q = JobQueue(db)
+    job, _ = q.submit("sleep", {"seconds": 600}, wall_limit_s=1.0)
+    w = subprocess.Popen([sys.executable, "-c", SLEEPY_WORKER, str(db)], cwd=ROOT,
+                         env=ENV, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        # the job never reports: past its deadline and the grace, the heartbeat
+        # thread fails it for good and ends the untrusted process
+        assert w.wait(300) == 3
+    finally:
+        if w.poll() is None:
+            w.kill()
+    j = q.get(job.id)
+    assert (j.state, j.attempts) == ("failed", 1)
+    assert j.error == "exceeded its wall-time limit of 1 s; not retried"
+    assert (
+        "passed its wall-time limit and did not stop; worker exits" in w.stderr.read()
+    )
+
+
 def test_a_worker_whose_parent_is_gone_stops_and_gives_its_job_back(tmp_path):
     db = tmp_path / "orphan.db"
     q = JobQueue(db)
