@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from dem_core.materials import Interaction, Material
 
@@ -83,6 +84,7 @@ def test_the_shell_of_a_periodic_slice_reaches_past_the_box(tmp_path):
     assert set(caps) == {0.0, 0.012}
 
 
+@pytest.mark.slow  # a long physics check: `make test-all`
 def test_a_two_bowl_mill_turns_each_bowl_and_sums_their_power(tmp_path, monkeypatch):
     """The LIGGGHTS mill of a two-bowl config: one mesh per bowl at its own
     orbit position, each turned about the sun axis and then its own, and the

@@ -173,6 +173,7 @@ def test_mill_in_a_dense_gas_books_the_drag_and_its_energy_balance_closes():
     assert result.power_w > 0.0
 
 
+@pytest.mark.slow  # a long physics check: `make test-all`
 def test_a_charge_rides_with_a_rough_shell_and_slips_on_a_smooth_one():
     ride = {}
     for mu_w in (0.7, 0.15):

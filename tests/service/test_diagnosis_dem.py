@@ -55,6 +55,7 @@ def template_model(cache: str):
     return model
 
 
+@pytest.mark.slow  # a long physics check: `make test-all`
 def test_hidden_drive_losses_are_named(cache):
     rec, answer = make_recording(TEMPLATE, THETA, "drive_losses", [0.004, 1e-4],
                                  seed=case_seed("test-drive"))  # fmt: skip
@@ -102,6 +103,7 @@ def test_hidden_drive_losses_are_named(cache):
     assert rep["provenance"]["dem_runs_executed"] >= rnd["runs"]  # with the designs
 
 
+@pytest.mark.slow  # a long physics check: `make test-all`
 def test_null_recordings_name_nothing(cache):
     # a null recording is flagged (unexplained) at the decision rule's false-alarm
     # rate, a few per cent; a library effect must never be named on one
@@ -125,6 +127,7 @@ def test_null_recordings_name_nothing(cache):
     assert effects.count("none") >= 2, verdicts
 
 
+@pytest.mark.slow  # a long physics check: `make test-all`
 def test_command_line_writes_json_and_html(cache, tmp_path, capsys):
     rec, _ = make_recording(TEMPLATE, THETA, None, [], seed=case_seed("test-cli"))
     src = tmp_path / "rec.json"
