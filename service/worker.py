@@ -620,10 +620,12 @@ def main_loop(
     scheduler: str | None = None,
     stop_with_parent: bool = False,
     limits: Limits | None = None,
+    grace_s: float = 10.0,
 ) -> int:
     """Entry point of ``millcal worker``: run until SIGTERM/SIGINT (simulations on the
     Dask scheduler at ``scheduler`` when given; with ``stop_with_parent``, also when the
-    process that started it is gone, giving its job back). Returns the exit status:
+    process that started it is gone, giving its job back; ``grace_s``: see
+    :class:`Worker`). Returns the exit status:
     0 after a stop that was asked for, 1 after a fatal error (the database cannot be
     opened or written, the heartbeat thread failed), so that a process manager
     restarts the worker."""
@@ -633,7 +635,8 @@ def main_loop(
     parent = os.getppid()
     try:
         client = dask_client(scheduler) if scheduler else None
-        w = Worker(db, lease_s=lease_s, dask_client=client, limits=limits)
+        w = Worker(db, lease_s=lease_s, dask_client=client, limits=limits,
+                   grace_s=grace_s)  # fmt: skip
     except (sqlite3.Error, OSError) as exc:
         sys.stderr.write(f"millcal worker: fatal: {type(exc).__name__}: {exc}\n")
         return EXIT_FATAL

@@ -34,10 +34,12 @@ def angles() -> dict[str, float]:
     }
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_angle_of_repose_rises_with_sliding_friction(angles):
     assert angles["base"] > angles["low_sliding"] + 3.0
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_angle_of_repose_rises_with_rolling_friction(angles):
     assert angles["base"] > angles["low_rolling"] + 3.0
 

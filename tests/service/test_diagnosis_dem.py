@@ -180,6 +180,7 @@ def test_bad_recordings_name_the_field(tmp_path):
     assert exc.value.code == 2
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_detectability_names_the_experiments_that_see_an_effect(cache):
     """The linearised power tool: drive losses stand out in the empty bowl; a
     trace of cohesion, which the powder parameters can absorb, is below the
@@ -245,6 +246,7 @@ def test_detectability_names_the_experiments_that_see_an_effect(cache):
         detectability(model, THETA, {"static_electricity": [1.0]})
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_runs_at_the_fits_cover_each_fit_at_every_measured_condition_once(cache):
     """Where the surrogates are checked and refined: the baseline fit and each
     leading refit at every measured condition, a constitutive effect's in its own

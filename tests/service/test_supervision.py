@@ -20,7 +20,8 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 SLEEPY_WORKER = (
     "import sys, time; from service import worker; "
     "worker.HANDLERS['sleep'] = lambda w, job, beat: time.sleep(job.payload['seconds']); "
-    "sys.exit(worker.main_loop(sys.argv[1], lease_s=2.0, stop_with_parent=True))"
+    "sys.exit(worker.main_loop(sys.argv[1], lease_s=2.0, stop_with_parent=True, "
+    "grace_s=2.0))"
 )
 
 
@@ -56,7 +57,7 @@ def test_a_worker_asked_to_stop_gives_back_a_job_that_reports_nothing(tmp_path):
     j = q.get(job.id)
     assert (j.state, j.attempts) == ("queued", 0)
     assert "released (worker stopping)" in [e["kind"] for e in q.events(job.id)]
-    assert "did not stop within 10 s of the stop (SIGTERM)" in w.stderr.read()
+    assert "did not stop within 2 s of the stop (SIGTERM)" in w.stderr.read()
     assert [x["state"] for x in q.metrics()["workers"]] == ["stopped"]
 
 

@@ -86,6 +86,7 @@ def run(values: np.ndarray, seed: int) -> dsc.Diagnosis:
                         top=2, seed=seed)  # fmt: skip
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_null_data_name_no_effect_in_at_least_19_of_20():
     verdicts = [run(ToyModel().charge(THETA, 0.0), seed).verdict["effect"]
                 for seed in range(20)]  # fmt: skip
@@ -299,6 +300,7 @@ class BiasedSurrogate(ToyModel):
         return mean, np.maximum(sd, 1e-3) ** 2
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_intervals_widen_by_the_error_that_runs_at_the_fit_measure():
     """A surrogate biased along cohesion misplaces its interval; runs of the
     simulator at the refit measure its error (z, per experiment), and the
@@ -393,6 +395,7 @@ def test_a_baseline_parameter_the_effect_trades_against_spans_the_ridge():
     assert b_lo1 <= d.base.theta[1] <= b_hi1
 
 
+@pytest.mark.slow  # a long physics or coverage check: `make test-all`
 def test_profile_intervals_of_the_baseline_cover_the_truth_on_null_data():
     """Twenty noise draws of data the baseline model fits: its profile intervals
     hold the truth about nine times in ten."""
