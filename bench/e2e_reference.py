@@ -1,7 +1,8 @@
 """The front door as a new user meets it: `millcal serve` on a fresh clone, busy machine.
 
 Clones this repository's committed HEAD into a temporary folder, starts
-``--busy`` CPU-bound processes beside it (default 2), and runs ``millcal serve``
+``--busy`` CPU-bound processes beside it (default 2, each in a session of its own,
+like programs started from other terminals), and runs ``millcal serve``
 from the clone with an empty Numba cache (the engine compiles while the first jobs
 run) on an empty database, so that the reference campaign is queued. At
 ``--user-at`` seconds after the start (default 60) it submits a user's drum run
@@ -88,7 +89,10 @@ def main() -> None:
     port = free_port()
     env = {**os.environ, "PYTHONPATH": str(clone), "MILLCAL_TOKEN": TOKEN,
            "NUMBA_CACHE_DIR": str(cache)}  # fmt: skip
-    busy = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(args.busy)]
+    # each in a session of its own, as a program started from another terminal is
+    # (where the kernel schedules by session, such work takes a session's share)
+    busy = [subprocess.Popen([sys.executable, "-c", BUSY], start_new_session=True)
+            for _ in range(args.busy)]  # fmt: skip
     cmd = [
         sys.executable,
         "-m",

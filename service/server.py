@@ -103,11 +103,14 @@ class WorkerPool:
                                         name="millcal-supervisor")  # fmt: skip
 
     def _spawn(self, k: int) -> None:
-        # a session of its own: a Ctrl-C at the terminal reaches ``serve`` alone,
-        # which then stops its workers in order (and restarts none of them)
+        # a process group of its own: a Ctrl-C at the terminal reaches ``serve``
+        # alone, which then stops its workers in order (and restarts none of
+        # them). The same session, though: where the kernel groups processes by
+        # session for scheduling (autogroup), a worker in a session of its own
+        # would take a full share of the CPU whatever its nice value
         self.procs[k] = subprocess.Popen(
             self.command, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
-            start_new_session=True,
+            process_group=0,
         )  # fmt: skip
         self.started[k] = time.monotonic()
         self.restart_at[k] = None
