@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+from test_worker_crash import wait_for
+
 from service.queue import JobQueue
 from service.server import WorkerPool
 
@@ -23,16 +25,6 @@ SLEEPY_WORKER = (
     "sys.exit(worker.main_loop(sys.argv[1], lease_s=2.0, stop_with_parent=True, "
     "grace_s=2.0))"
 )
-
-
-def wait_for(predicate, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"waited {timeout:g} s for {what}")
 
 
 def running(q: JobQueue, job_id: int) -> bool:
