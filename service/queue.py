@@ -51,6 +51,10 @@ FINAL = ("succeeded", "failed", "cancelled")
 #: that ``millcal serve`` queues on an empty database
 PRIORITY = {"interactive": 20, "user": 10, "reference": 0}
 
+#: a DEM run of a priority below this gives its worker up to a job of at least
+#: this priority that found no free worker (see :mod:`service.worker`)
+PREEMPTS_BELOW = PRIORITY["user"]
+
 #: a worker whose last heartbeat is older than this is not alive [s] (a worker's
 #: heartbeat thread writes every ``heartbeat_s``, 2 s by default, whatever its job does)
 WORKER_ALIVE_S = 15.0
@@ -305,14 +309,17 @@ class JobQueue:
     def claim(
         self, worker: str, kinds: tuple[str, ...] | None = None, lease_s: float = 30.0,
         parent_id: int | None = None, above_priority: int | None = None,
-        wall_limits: dict[str, float] | None = None,
+        wall_limits: dict[str, float] | None = None, min_priority: int | None = None,
+        queued_before: float | None = None,
     ) -> Job | None:  # fmt: skip
         """Give the next runnable job to ``worker`` (or None): the highest
         priority first, then the oldest. With ``parent_id``, only that job's
         children, or (with ``above_priority`` too) any job of a higher priority.
         The attempt's deadline is its wall-time limit from now (from
         ``wall_limits[kind]`` when the job names none; no deadline without
-        either)."""
+        either). ``min_priority`` and ``queued_before`` [epoch s] take only jobs
+        of at least that priority queued before then (a worker that would give
+        up its work for them)."""
         self.requeue_expired()
         t = now()
         token = uuid.uuid4().hex
@@ -327,6 +334,12 @@ class JobQueue:
         elif parent_id is not None:
             where.append("parent_id = ?")
             args.append(parent_id)
+        if min_priority is not None:
+            where.append("priority >= ?")
+            args.append(min_priority)
+        if queued_before is not None:
+            where.append("created < ?")
+            args.append(queued_before)
         with Transaction(self.con):
             row = self.con.execute(
                 f"SELECT id, kind, wall_limit_s FROM jobs WHERE {' AND '.join(where)} "
@@ -429,9 +442,13 @@ class JobQueue:
         )
         return n
 
-    def release(self, job_id: int, token: str, wait_s: float | None = None) -> bool:
-        """Give a running job back to the queue (its worker is shutting down);
-        the attempt does not count. ``wait_s``: see :class:`~service.store.Transaction`."""
+    def release(
+        self, job_id: int, token: str, wait_s: float | None = None,
+        why: str = "worker stopping",
+    ) -> bool:  # fmt: skip
+        """Give a running job back to the queue (its worker is shutting down, or
+        takes a job of a higher priority: ``why``); the attempt does not count.
+        ``wait_s``: see :class:`~service.store.Transaction`."""
         t = now()
         with Transaction(self.con, wait_s):
             cur = self.con.execute(
@@ -441,7 +458,7 @@ class JobQueue:
                 (t, job_id, token),
             )
             if cur.rowcount:
-                self._event(job_id, "released (worker stopping)")
+                self._event(job_id, f"released ({why})")
         return cur.rowcount == 1
 
     def mark_cancelled(self, job_id: int, token: str) -> bool:

@@ -63,7 +63,7 @@ from .campaign import load_campaign, local_executor, run_campaign
 from .diagnosis import DiagnosisOptions, finite, load_recording, run_diagnosis
 from .executors import dask_client, dask_executor, run_scenario_dict
 from .limits import Limits, over_budget
-from .queue import FINAL, Job, JobQueue
+from .queue import FINAL, PREEMPTS_BELOW, Job, JobQueue
 from .store import Transaction, dumps, loads, now
 
 #: exit status of a worker whose heartbeat thread ended it: it gave its job back
@@ -79,8 +79,9 @@ class PermanentError(Exception):
 class JobStopped(Exception):  # noqa: N818  (a stop signal, not an error)
     """Raised inside a running job when it must stop. ``reason``: "cancel", "lost"
     (another worker owns it now), "shutdown" (the worker was asked to stop: the job
-    goes back to the queue), "timeout" (past its wall-time limit) or "budget" (past
-    its step budget); ``detail`` says more."""
+    goes back to the queue), "yield" (its worker takes a job of a higher priority:
+    the job goes back to the queue), "timeout" (past its wall-time limit) or
+    "budget" (past its step budget); ``detail`` says more."""
 
     def __init__(self, reason: str, detail: str = "") -> None:
         super().__init__(detail or reason)
@@ -91,11 +92,12 @@ class JobStopped(Exception):  # noqa: N818  (a stop signal, not an error)
 @dataclass
 class Held:
     """A job this worker holds: its lease, limits and the state the heartbeat
-    thread last saw ("ok", "cancel", "lost" or "timeout")."""
+    thread last saw ("ok", "cancel", "lost", "timeout" or "yield")."""
 
     job_id: int
     token: str
     kind: str
+    priority: int
     deadline: float | None  # [epoch s]
     wall_limit_s: float | None
     max_steps: int
@@ -137,8 +139,8 @@ class Pulse:
 
     def hold(self, job: Job) -> Held:
         w = self.worker
-        h = Held(job.id, job.lease_token, job.kind, job.deadline, job.wall_limit_s,
-                 job.max_steps or w.limits.max_steps)  # fmt: skip
+        h = Held(job.id, job.lease_token, job.kind, job.priority, job.deadline,
+                 job.wall_limit_s, job.max_steps or w.limits.max_steps)  # fmt: skip
         if h.wall_limit_s is None and job.deadline is not None:
             h.wall_limit_s = w.limits.wall_s.get(job.kind)
         with self._lock:
@@ -166,6 +168,7 @@ class Pulse:
                     break
                 with contextlib.suppress(sqlite3.Error):  # a busy database: next time
                     self._beat(queue)
+                    self._preempt(queue)
                 self._watch(queue)
         except Exception as exc:  # a bug here would lose every lease: end the worker
             self.error = "".join(traceback.format_exception_only(type(exc), exc))
@@ -187,6 +190,25 @@ class Pulse:
                 h.timed_out_at = time.monotonic()
         state = "stopping" if w.stopping else ("busy" if held else "idle")
         queue.worker_heartbeat(w.id, state, held[-1].job_id if held else None)
+
+    def _preempt(self, queue: JobQueue) -> None:
+        """When this worker runs a DEM run of a low priority (the reference
+        campaign's) and a job of a higher class has waited ``preempt_after_s``
+        for a free worker, claim that job for this worker (atomically: one worker
+        takes it) and ask the run to give itself back at its next report."""
+        w = self.worker
+        with self._lock:
+            top = self.held[-1] if self.held else None
+        if (top is None or w.stopping or w.handover is not None or top.state != "ok"
+                or top.kind != "simulate" or top.priority >= PREEMPTS_BELOW):  # fmt: skip
+            return
+        job = queue.claim(w.id, ("simulate",), w.lease_s,
+                          wall_limits=dict(w.limits.wall_s), min_priority=PREEMPTS_BELOW,
+                          queued_before=now() - w.preempt_after_s)  # fmt: skip
+        if job is None:
+            return
+        w.handover = (job, self.hold(job))
+        top.state = "yield"
 
     def _watch(self, queue: JobQueue) -> None:
         """Ask for a stop when the parent process is gone; end the process when a
@@ -235,12 +257,15 @@ class Worker:
     ``lease_s`` is a job's lease [s], renewed every ``heartbeat_s`` by the
     heartbeat thread; ``grace_s`` [s] is how long a stop or a passed deadline
     may go unhonoured before that thread ends the process; ``limits`` apply to
-    jobs that name none."""
+    jobs that name none. A DEM run of the reference campaign gives its worker up
+    to a single run or a user's campaign that has waited ``preempt_after_s`` [s]
+    for a free worker (it goes back to the queue, its attempt not counted)."""
 
     def __init__(
         self, db: str | Path, worker_id: str | None = None, kinds: tuple[str, ...] | None = None,
         lease_s: float = 30.0, poll_s: float = 0.5, heartbeat_s: float = 2.0,
         dask_client=None, limits: Limits | None = None, grace_s: float = 10.0,
+        preempt_after_s: float = 5.0,
     ) -> None:  # fmt: skip
         self.queue = JobQueue(db)
         self.id = (
@@ -256,6 +281,10 @@ class Worker:
         self.stopping = False
         self.stop_since: float | None = None  # monotonic time of the first stop request
         self.stop_reason = ""
+        self.preempt_after_s = preempt_after_s
+        #: a job the heartbeat thread claimed for this worker, to run once the
+        #: low-priority run it holds has given itself back, with its lease
+        self.handover: tuple[Job, Held] | None = None
         self.pulse = Pulse(self, self.heartbeat_s, grace_s)
 
     def request_stop(self, reason: str) -> None:
@@ -315,9 +344,11 @@ class Worker:
         self.execute(job)
         return True
 
-    def execute(self, job: Job) -> None:
+    def execute(self, job: Job, held: Held | None = None) -> None:
+        """Run a claimed job to its final write (``held``: its lease, when the
+        heartbeat thread already holds it); then a job handed over meanwhile."""
         token = job.lease_token
-        held = self.pulse.hold(job)
+        held = held or self.pulse.hold(job)
         beat = Heartbeat(self, held)
         try:
             try:
@@ -348,6 +379,20 @@ class Worker:
             self.queue.complete(job.id, token, result)
         finally:
             self.pulse.drop(held)
+            self.take_handover()
+
+    def take_handover(self) -> None:
+        """Run the job the heartbeat thread claimed for this worker, if any (give
+        it back when the worker is stopping)."""
+        if self.handover is None:
+            return
+        job, held = self.handover
+        self.handover = None
+        if self.stopping:
+            self.queue.release(job.id, job.lease_token)
+            self.pulse.drop(held)
+            return
+        self.execute(job, held)
 
     def stopped(self, job: Job, stop: JobStopped, held: Held) -> None:
         """Write what a stopped job became."""
@@ -356,6 +401,9 @@ class Worker:
             self.queue.mark_cancelled(job.id, token)
         elif stop.reason == "shutdown":
             self.queue.release(job.id, token)
+        elif stop.reason == "yield":
+            self.queue.release(job.id, token, why=f"its worker took job "
+                               f"{self.handover[0].id}, of a higher priority")  # fmt: skip
         elif stop.reason == "timeout":
             self.queue.fail(job.id, token, wall_time_error(held), retry=False)
         elif stop.reason == "budget":

@@ -9,10 +9,11 @@ import threading
 import time
 
 import pytest
+from test_worker_crash import wait_for
 
 from service import worker as worker_module
 from service.limits import Limits
-from service.queue import JobQueue
+from service.queue import PRIORITY, JobQueue
 from service.worker import Worker
 
 CUP = {"scenario": "bulk_density", "cylinder_diameter": 0.016, "cylinder_height": 0.012,
@@ -151,3 +152,41 @@ def test_a_run_over_its_step_budget_is_stopped_at_its_first_report(db):
     j = q.get(job.id)
     assert (j.state, j.attempts) == ("failed", 1)
     assert "steps; the step budget is 1e+04 (`max_steps`)" in j.error
+
+
+def test_a_reference_run_gives_its_worker_up_to_a_user_s_run(db, monkeypatch):
+    """One worker, busy with a long DEM run of the reference campaign: a user's
+    single run queued meanwhile runs within seconds, not after the long one."""
+
+    def run(_w, job, beat):
+        end = time.monotonic() + job.payload["seconds"]
+        while time.monotonic() < end:
+            beat(None, {"phase": "ticking"})
+            time.sleep(0.05)
+        return {"done": job.payload["seconds"]}
+
+    monkeypatch.setitem(worker_module.HANDLERS, "simulate", run)
+    q = JobQueue(db, backoff_base=0.0)
+    background, _ = q.submit(
+        "simulate", {"seconds": 8.0}, priority=PRIORITY["reference"]
+    )
+    w = Worker(db, lease_s=2.0, heartbeat_s=0.2, preempt_after_s=0.5)
+    t = threading.Thread(target=w.run, kwargs={"max_jobs": 2})
+    t.start()
+    try:
+        wait_for(lambda: q.get(background.id).state == "running", 60, "the long run")
+        user, _ = q.submit(
+            "simulate", {"seconds": 0.2}, priority=PRIORITY["interactive"]
+        )
+        u = wait_for(lambda: (j := q.get(user.id)).state == "succeeded" and j, 30,
+                     "the user's run")  # fmt: skip
+    finally:
+        t.join(60)
+    b = q.get(background.id)
+    assert (b.state, b.attempts, u.attempts) == ("succeeded", 1, 1)
+    assert u.finished < b.finished
+    assert u.finished - u.created < 8.0  # it did not wait for the long run
+    assert (
+        f"released (its worker took job {user.id}, of a higher priority)"
+        in kinds_of(q, background.id)
+    )
