@@ -258,7 +258,7 @@ class Worker:
     heartbeat thread; ``grace_s`` [s] is how long a stop or a passed deadline
     may go unhonoured before that thread ends the process; ``limits`` apply to
     jobs that name none. A DEM run of the reference campaign gives its worker up
-    to a single run or a user's campaign that has waited ``preempt_after_s`` [s]
+    to a single run, or a run of a user's campaign, that has waited ``preempt_after_s`` [s]
     for a free worker (it goes back to the queue, its attempt not counted)."""
 
     def __init__(
