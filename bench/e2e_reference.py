@@ -9,8 +9,8 @@ run) on an empty database, so that the reference campaign is queued. At
 through the API, as a user at the dashboard would. It then waits for the reference
 campaign to end and prints JSON lines: one per minute (states and counts), the
 user's job when it ends, and a summary with the wall time, the campaign's state,
-whether it stored a verified calibrated set, its DEM runs, the lease expiries and
-crash re-queues over every job, the attempts, the user job's wait (queued to
+whether it stored a verified calibrated set, its DEM runs, the lease expiries,
+crash re-queues and runs that gave their worker up to a user's job over every job, the attempts, the user job's wait (queued to
 claimed) and turnaround (queued to finished), and each worker restart.
 
 Usage: python bench/e2e_reference.py [--busy 2] [--workers 2] [--user-at 60]
@@ -172,6 +172,7 @@ def main() -> None:
             "children_left": sum(c["state"] in ("queued", "running") for c in children),
             "lease_expiries": sum(n for k, n in events.items() if "lease expired" in k),
             "crash_requeues": events.get("crashed, re-queued", 0),
+            "runs_given_way": sum(n for k, n in events.items() if "its worker took job" in k),
             "campaign_attempts": ref.attempts,
             "max_child_attempts": max((c["attempts"] for c in children), default=0),
             "user_job_state": user_done.state if user_done else None,
