@@ -340,12 +340,15 @@ class JobQueue:
         if queued_before is not None:
             where.append("created < ?")
             args.append(queued_before)
+        pick = (
+            f"SELECT id, kind, wall_limit_s FROM jobs WHERE {' AND '.join(where)} "
+            "ORDER BY priority DESC, id LIMIT 1"
+        )
+        # a read first: a poll that finds nothing takes no write lock
+        if self.con.execute(pick, args).fetchone() is None:
+            return None
         with Transaction(self.con):
-            row = self.con.execute(
-                f"SELECT id, kind, wall_limit_s FROM jobs WHERE {' AND '.join(where)} "
-                "ORDER BY priority DESC, id LIMIT 1",
-                args,
-            ).fetchone()
+            row = self.con.execute(pick, args).fetchone()
             if row is None:
                 return None
             limit = row["wall_limit_s"]
