@@ -103,14 +103,16 @@ class WorkerPool:
                                         name="millcal-supervisor")  # fmt: skip
 
     def _spawn(self, k: int) -> None:
-        # a process group of its own: a Ctrl-C at the terminal reaches ``serve``
-        # alone, which then stops its workers in order (and restarts none of
-        # them). The same session, though: where the kernel groups processes by
-        # session for scheduling (autogroup), a worker in a session of its own
-        # would take a full share of the CPU whatever its nice value
+        # a session of its own: a Ctrl-C at the terminal reaches ``serve`` alone,
+        # which then stops its workers in order (and restarts none of them). Where
+        # the kernel shares the CPU between sessions (autogroup, the default of
+        # desktop Linux), each worker then takes a session's share beside the
+        # other programs of the machine instead of the DEM work getting one share
+        # for all workers (a calibration beside two busy programs ran 4 times
+        # slower so); the API's short requests still find a core
         self.procs[k] = subprocess.Popen(
             self.command, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
-            process_group=0,
+            start_new_session=True,
         )  # fmt: skip
         self.started[k] = time.monotonic()
         self.restart_at[k] = None
