@@ -27,6 +27,11 @@ SLEEPY_WORKER = (
 )
 
 
+def start_sleepy_worker(db) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", SLEEPY_WORKER, str(db)], cwd=ROOT,
+                            env=ENV, stderr=subprocess.PIPE, text=True)  # fmt: skip
+
+
 def running(q: JobQueue, job_id: int) -> bool:
     return q.get(job_id).state == "running"
 
@@ -35,8 +40,7 @@ def test_a_worker_asked_to_stop_gives_back_a_job_that_reports_nothing(tmp_path):
     db = tmp_path / "stop.db"
     q = JobQueue(db)
     job, _ = q.submit("sleep", {"seconds": 600})
-    w = subprocess.Popen([sys.executable, "-c", SLEEPY_WORKER, str(db)], cwd=ROOT,
-                         env=ENV, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    w = start_sleepy_worker(db)
     try:
         wait_for(lambda: running(q, job.id), 300, "the worker to claim the job")
         time.sleep(1.0)
@@ -57,8 +61,7 @@ def test_a_hung_job_past_its_wall_time_fails_and_its_worker_exits(tmp_path):
     db = tmp_path / "hung.db"
     q = JobQueue(db)
     job, _ = q.submit("sleep", {"seconds": 600}, wall_limit_s=1.0)
-    w = subprocess.Popen([sys.executable, "-c", SLEEPY_WORKER, str(db)], cwd=ROOT,
-                         env=ENV, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    w = start_sleepy_worker(db)
     try:
         # the job never reports: past its deadline and the grace, the heartbeat
         # thread fails it for good and ends the untrusted process
